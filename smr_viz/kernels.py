@@ -1,0 +1,448 @@
+"""The physics and control kernels: scalar code, compiled by numba when available.
+
+Everything the simulator does per step lives here, written with ``math`` on scalars
+so that it reads as the paper's equations (equation numbers in the comments) and
+compiles to allocation-free machine code. The parameters travel as one packed
+float64 vector (see :func:`smr_viz.model.pack`, indices ``I_*`` below), so a compiled
+function takes ``(x, p)`` and nothing else.
+
+State ``x = [x, y, psi, varphi, theta, psi_dot, varphi_dot, theta_dot]`` (SI, rad).
+
+Where the paper is misprinted or ambiguous the reading used is the one recorded in
+``PAPER-NOTES.md``; each such place is marked ``READING:`` below.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ._jit import njit, njit_parallel, prange
+
+# ---- packed parameter vector layout ------------------------------------------------
+I_J, I_H, I_A, I_B, I_ELL, I_R, I_G, I_C3, I_C4, I_L = range(10)
+I_SIGMA, I_KAPPA, I_KD, I_KC, I_KB, I_KF = range(10, 16)
+I_UMAX, I_GPSI, I_GX, I_GY, I_MODE, I_SIGN, I_EPS, I_SAT, I_THLIM = range(16, 25)
+# Parameters of the saturation-aware motion layer (smr_viz.control.bounded).
+I_AW0 = 25
+N_PARAMS = 40
+
+MODE_NONE, MODE_BALANCE, MODE_FULL = 0.0, 1.0, 2.0
+SAT_CLIP, SAT_AWARE = 0.0, 1.0
+
+STATUS_OK, STATUS_FALLEN, STATUS_DIVERGED = 0, 1, 2
+
+# Columns of a recorded row (the trace names of smr_viz.trace.TRACE_FIELDS).
+N_COLS = 15
+
+
+# ---- dynamics ------------------------------------------------------------------------
+@njit
+def forward_dynamics(x, u1, u2, p, out):  # noqa: ANN001, ANN201
+    """x_dot for inputs (u1, u2): eq. 31 in its physically correct form, eq. 20.
+
+    READING (PAPER-NOTES items 3-5): the psi_dot terms of lines 1 and 3 carry the
+    factor ell, and line 3 has varphi_ddot (not varphi_dot):
+
+      (J + h ell s^2) psi_dd + 2 h ell psi_d th_d s c + h r psi_d varphi_d s = u2
+      a varphi_dd + h r c th_dd - h r s (psi_d^2 + th_d^2)                 = u1
+      b th_dd + h r c varphi_dd - h ell psi_d^2 s c - h g s                = -u1
+    """
+    psi = x[2]
+    th = x[4]
+    psid = x[5]
+    phid = x[6]
+    thd = x[7]
+    J = p[I_J]
+    h = p[I_H]
+    a = p[I_A]
+    b = p[I_B]
+    ell = p[I_ELL]
+    r = p[I_R]
+    g = p[I_G]
+    s = math.sin(th)
+    c = math.cos(th)
+    # kinematics, eq. 20 / constraint eq. 5
+    out[0] = r * phid * math.cos(psi)
+    out[1] = r * phid * math.sin(psi)
+    out[2] = psid
+    out[3] = phid
+    out[4] = thd
+    # yaw, eq. 31 line 1
+    out[5] = (u2 - 2.0 * h * ell * psid * thd * s * c - h * r * psid * phid * s) / (J + h * ell * s * s)
+    # wheel and pitch, eq. 31 lines 2-3: [[a, hrc], [hrc, b]] [phi_dd, th_dd] = [f1, f2]
+    f1 = u1 + h * r * s * (psid * psid + thd * thd)
+    f2 = -u1 + h * ell * psid * psid * s * c + h * g * s
+    m12 = h * r * c
+    det = a * b - m12 * m12
+    out[6] = (b * f1 - m12 * f2) / det
+    out[7] = (a * f2 - m12 * f1) / det
+
+
+@njit
+def energies(x, p):  # noqa: ANN001, ANN201
+    """(E, E_c): total mechanical energy T + V (eq. 29, reduced) and shaped energy (eq. 16).
+
+    E_c = T_c + V of the (varphi, theta) subsystem with M_c of eq. 10 and
+    rho = -(1 + h r cos th / a) / sigma; it does not include the yaw motion.
+    """
+    th = x[4]
+    psid = x[5]
+    phid = x[6]
+    thd = x[7]
+    J = p[I_J]
+    h = p[I_H]
+    a = p[I_A]
+    b = p[I_B]
+    ell = p[I_ELL]
+    r = p[I_R]
+    g = p[I_G]
+    sigma = p[I_SIGMA]
+    s = math.sin(th)
+    c = math.cos(th)
+    V = h * g * c
+    T = 0.5 * ((J + h * ell * s * s) * psid * psid + a * phid * phid + 2.0 * h * r * c * phid * thd + b * thd * thd)
+    rho = -(1.0 + h * r * c / a) / sigma
+    mc12 = h * r * c + a * rho
+    mc22 = b + (sigma + 1.0) * a * rho * rho + 2.0 * rho * h * r * c
+    Tc = 0.5 * (a * phid * phid + 2.0 * mc12 * phid * thd + mc22 * thd * thd)
+    return T + V, Tc + V
+
+
+# ---- balance: controlled Lagrangian --------------------------------------------------
+@njit
+def cl_input(theta, theta_dot, p):  # noqa: ANN001, ANN201
+    """u_c of eq. 15, the matching control of the controlled Lagrangian."""
+    h = p[I_H]
+    a = p[I_A]
+    b = p[I_B]
+    r = p[I_R]
+    g = p[I_G]
+    isg = 1.0 / p[I_SIGMA]
+    s = math.sin(theta)
+    c = math.cos(theta)
+    hrc = h * r * c
+    num = isg * s * (h * g * (a + hrc) - (b + hrc) * h * r * theta_dot * theta_dot)
+    k = 1.0 + hrc / a
+    den = b + isg * a * k * k - hrc * hrc / a
+    return num / den
+
+
+@njit
+def dissipation_input(theta, varphi_dot, theta_dot, p):  # noqa: ANN001, ANN201
+    """u_d = -q_dot^T M_c M^-1 [1, -1]^T of eq. 18 (as printed; PAPER-NOTES item 7)."""
+    h = p[I_H]
+    a = p[I_A]
+    b = p[I_B]
+    r = p[I_R]
+    sigma = p[I_SIGMA]
+    c = math.cos(theta)
+    hrc = h * r * c
+    det = a * b - hrc * hrc
+    # w = M^-1 [1, -1]^T with M = [[a, hrc], [hrc, b]] (eq. 7)
+    w1 = (b + hrc) / det
+    w2 = -(a + hrc) / det
+    rho = -(1.0 + hrc / a) / sigma
+    mc12 = hrc + a * rho
+    mc22 = b + (sigma + 1.0) * a * rho * rho + 2.0 * rho * hrc
+    v1 = a * w1 + mc12 * w2
+    v2 = mc12 * w1 + mc22 * w2
+    return -(varphi_dot * v1 + theta_dot * v2)
+
+
+@njit
+def balance_input(x, p):  # noqa: ANN001, ANN201
+    """u_s = k_c u_c + k_d u_d, eq. 19."""
+    th = x[4]
+    return p[I_KC] * cl_input(th, x[7], p) + p[I_KD] * dissipation_input(th, x[6], x[7], p)
+
+
+# ---- posture: SE(2) logarithmic feedback + backstepping ------------------------------
+@njit
+def wrap_angle(a):  # noqa: ANN001, ANN201
+    """a wrapped to (-pi, pi]."""
+    return a - 2.0 * math.pi * math.ceil((a - math.pi) / (2.0 * math.pi))
+
+
+@njit
+def alpha_and_derivative(psi):  # noqa: ANN001, ANN201
+    """alpha(psi) = (psi/2) cot(psi/2) of eq. 21 and d alpha / d psi; NaN-free at 0."""
+    if abs(psi) < 0.05:
+        p2 = psi * psi
+        alpha = 1.0 - p2 / 12.0 - p2 * p2 / 720.0 - p2 * p2 * p2 / 30240.0
+        dalpha = -psi / 6.0 - psi * p2 / 180.0 - psi * p2 * p2 / 5040.0 - psi * p2 * p2 * p2 / 151200.0
+        return alpha, dalpha
+    z = 0.5 * psi
+    sz = math.sin(z)
+    cot = math.cos(z) / sz
+    return z * cot, 0.5 * cot - 0.5 * z / (sz * sz)
+
+
+@njit
+def posture_error(x, y, psi, p):  # noqa: ANN001, ANN201
+    """g_d^-1 g as (psi_e, x_e, y_e): the posture seen from the goal frame.
+
+    READING: the paper steers to the identity; for a goal g_d we use the
+    left-invariant error g_d^-1 g, which obeys the same kinematics (eq. 20).
+    """
+    gpsi = p[I_GPSI]
+    dx = x - p[I_GX]
+    dy = y - p[I_GY]
+    cg = math.cos(gpsi)
+    sg = math.sin(gpsi)
+    return wrap_angle(psi - gpsi), cg * dx + sg * dy, -sg * dx + cg * dy
+
+
+@njit
+def posture_terms(x, p):  # noqa: ANN001, ANN201
+    """The kinematic law and its Lyapunov terms at state x.
+
+    Returns (xb1, xb2, xb1_dot, xb2_dot, g1, g2, F):
+      xi_bar = -[s_x / r, psi + kappa psi~] (eq. 22 in vartheta = [varphi_dot, psi_dot]
+               units; READING, PAPER-NOTES item 11: the 1/r),
+      xi_bar_dot = (d xi_bar / dP) B vartheta along the current motion,
+      [g1, g2] = (dF/dP) B with F of eq. 23, and F itself.
+    READING (PAPER-NOTES): psi~ = -arctan(s_y / s_x), principal value (backward
+    driving allowed), s_x = 0 taken as +0; psi~ = 0 at s = 0. The law is singular at
+    s = 0 (grad psi~ ~ 1/|s|): we use psi~_g = w psi~ with w = |s|^2 / (|s|^2 + eps^2),
+    which equals psi~ away from the goal and makes every term bounded near it.
+    """
+    r = p[I_R]
+    kappa = p[I_KAPPA]
+    kF1 = p[I_KF] + 1.0
+    eps2 = p[I_EPS] * p[I_EPS]
+    psi, xe, ye = posture_error(x[0], x[1], x[2], p)
+    half = 0.5 * psi
+    alpha, dalpha = alpha_and_derivative(psi)
+    # s = A^-1(psi) p, eq. 21, and its partials w.r.t. (psi, x_e, y_e)
+    sx = alpha * xe + half * ye
+    sy = -half * xe + alpha * ye
+    dsx_p = dalpha * xe + 0.5 * ye
+    dsx_x = alpha
+    dsx_y = half
+    dsy_p = -0.5 * xe + dalpha * ye
+    dsy_x = -half
+    dsy_y = alpha
+    ss = sx * sx + sy * sy
+    if ss == 0.0:
+        pt = 0.0
+        dpt_p = 0.0
+        dpt_x = 0.0
+        dpt_y = 0.0
+    else:
+        if sx == 0.0:
+            raw = -math.copysign(0.5 * math.pi, sy)
+        else:
+            raw = -math.atan(sy / sx)
+        den = ss + eps2
+        # d(w psi~) = w d psi~ + psi~ dw; w d psi~ = -(sx dsy - sy dsx) / den
+        q = raw * 2.0 * eps2 / (den * den)
+        dpt_p = -(sx * dsy_p - sy * dsx_p) / den + q * (sx * dsx_p + sy * dsy_p)
+        dpt_x = -(sx * dsy_x - sy * dsx_x) / den + q * (sx * dsx_x + sy * dsy_x)
+        dpt_y = -(sx * dsy_y - sy * dsx_y) / den + q * (sx * dsx_y + sy * dsy_y)
+        pt = raw * ss / den
+    # xi_bar (eq. 28, with the 1/r of PAPER-NOTES item 11)
+    xb1 = -sx / r
+    xb2 = -(psi + kappa * pt)
+    # its rate along the motion: psi_e' = psi_dot, p_e' = r varphi_dot [cos psi_e, sin psi_e]
+    psid = x[5]
+    v = r * x[6]
+    dxe = v * math.cos(psi)
+    dye = v * math.sin(psi)
+    sx_dot = dsx_p * psid + dsx_x * dxe + dsx_y * dye
+    pt_dot = dpt_p * psid + dpt_x * dxe + dpt_y * dye
+    xb1_dot = -sx_dot / r
+    xb2_dot = -(psid + kappa * pt_dot)
+    # F of eq. 23 and its gradient
+    F = psi * psi / kappa + ss + kF1 * pt * pt
+    dF_p = 2.0 * psi / kappa + 2.0 * (sx * dsx_p + sy * dsy_p) + 2.0 * kF1 * pt * dpt_p
+    dF_x = 2.0 * (sx * dsx_x + sy * dsy_x) + 2.0 * kF1 * pt * dpt_x
+    dF_y = 2.0 * (sx * dsx_y + sy * dsy_y) + 2.0 * kF1 * pt * dpt_y
+    # (dF/dP) B with B of eq. 27: columns varphi_dot and psi_dot
+    g1 = r * (dF_x * math.cos(psi) + dF_y * math.sin(psi))
+    g2 = dF_p
+    return xb1, xb2, xb1_dot, xb2_dot, g1, g2, F
+
+
+@njit
+def backstepping_input(x, p):  # noqa: ANN001, ANN201
+    """u_b of eq. 28: A^-1 (xi_bar_dot - ((dF/dP) B)^T - k_b (vartheta - xi_bar)).
+
+    A = D M^-1 D^-1 = diag(1/c3, 1/c4) (PAPER-NOTES item 13), vartheta = [varphi_dot, psi_dot].
+    """
+    xb1, xb2, xb1_dot, xb2_dot, g1, g2, _F = posture_terms(x, p)
+    kb = p[I_KB]
+    ub1 = p[I_C3] * (xb1_dot - g1 - kb * (x[6] - xb1))
+    ub2 = p[I_C4] * (xb2_dot - g2 - kb * (x[5] - xb2))
+    return ub1, ub2
+
+
+@njit
+def clip(u, umax):  # noqa: ANN001, ANN201
+    if u > umax:
+        return umax
+    if u < -umax:
+        return -umax
+    return u
+
+
+@njit
+def aware_inputs(x, p, us):  # noqa: ANN001, ANN201
+    """Placeholder-free hook for the saturation-aware layer: plain clipping.
+
+    Replaced by smr_viz.control.bounded when that layer is built; until then the
+    'aware' mode behaves exactly like 'clip' and says so in SimConfig's docs.
+    """
+    ub1, ub2 = backstepping_input(x, p)
+    return us + p[I_SIGN] * ub1, ub2
+
+
+@njit
+def control(x, p):  # noqa: ANN001, ANN201
+    """The total inputs (u1, u2) at state x (sec. 5.2), saturated if u_max is set.
+
+    READING (PAPER-NOTES "The posture controller"): u1 = u_s + sign * u_b1 with
+    sign = -1 by default (the working reading) or +1 (as printed), u2 = u_b2.
+    """
+    mode = p[I_MODE]
+    if mode == MODE_NONE:
+        return 0.0, 0.0
+    us = balance_input(x, p)
+    if mode == MODE_BALANCE:
+        u1 = us
+        u2 = 0.0
+    elif p[I_SAT] == SAT_AWARE:
+        u1, u2 = aware_inputs(x, p, us)
+    else:
+        ub1, ub2 = backstepping_input(x, p)
+        u1 = us + p[I_SIGN] * ub1
+        u2 = ub2
+    umax = p[I_UMAX]
+    if umax < math.inf:
+        u1 = clip(u1, umax)
+        u2 = clip(u2, umax)
+    return u1, u2
+
+
+@njit
+def closed_loop_rhs(x, p, out):  # noqa: ANN001, ANN201
+    """x_dot of the closed loop; returns the inputs used."""
+    u1, u2 = control(x, p)
+    forward_dynamics(x, u1, u2, p, out)
+    return u1, u2
+
+
+# ---- integration ---------------------------------------------------------------------
+@njit
+def rk4_step(x, p, dt, xn, k1, k2, k3, k4, tmp):  # noqa: ANN001, ANN201
+    """One classical Runge-Kutta step of the closed loop; writes x(t + dt) to xn."""
+    n = x.shape[0]
+    closed_loop_rhs(x, p, k1)
+    for i in range(n):
+        tmp[i] = x[i] + 0.5 * dt * k1[i]
+    closed_loop_rhs(tmp, p, k2)
+    for i in range(n):
+        tmp[i] = x[i] + 0.5 * dt * k2[i]
+    closed_loop_rhs(tmp, p, k3)
+    for i in range(n):
+        tmp[i] = x[i] + dt * k3[i]
+    closed_loop_rhs(tmp, p, k4)
+    for i in range(n):
+        xn[i] = x[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+
+
+@njit
+def check_status(x, theta_limit):  # noqa: ANN001, ANN201
+    for i in range(x.shape[0]):
+        if not math.isfinite(x[i]):
+            return STATUS_DIVERGED
+    if abs(x[4]) >= theta_limit:
+        return STATUS_FALLEN
+    return STATUS_OK
+
+
+@njit
+def record_row(x, p, t, row):  # noqa: ANN001, ANN201
+    """Fill one trace row [t, x(8), u1, u2, tau1, tau2, E, E_c] for state x."""
+    row[0] = t
+    for i in range(8):
+        row[1 + i] = x[i]
+    u1, u2 = control(x, p)
+    row[9] = u1
+    row[10] = u2
+    # wheel torques from Lemma 1: u1 = (tau1 + tau2)/2, u2 = (r/l)(tau1 - tau2)
+    half_diff = 0.5 * p[I_L] / p[I_R] * u2
+    row[11] = u1 + half_diff
+    row[12] = u1 - half_diff
+    E, Ec = energies(x, p)
+    row[13] = E
+    row[14] = Ec
+
+
+@njit
+def run_steps(x, p, dt, step0, n_steps, record_every, rec):  # noqa: ANN001, ANN201
+    """Advance x in place by up to n_steps RK4 steps; record every record_every-th step.
+
+    Step k (counted from the start of the run, so step0 + i + 1) is at t = k dt,
+    computed from the integer count so that time does not drift. Rows are written to
+    rec[0], rec[1], ... Stops early when the state is non-finite or |theta| reaches
+    the fall angle. Returns (status, steps_done, rows_written).
+    """
+    n = x.shape[0]
+    xn = np.empty(n)
+    k1 = np.empty(n)
+    k2 = np.empty(n)
+    k3 = np.empty(n)
+    k4 = np.empty(n)
+    tmp = np.empty(n)
+    theta_limit = p[I_THLIM]
+    rows = 0
+    for i in range(n_steps):
+        rk4_step(x, p, dt, xn, k1, k2, k3, k4, tmp)
+        for j in range(n):
+            x[j] = xn[j]
+        k = step0 + i + 1
+        status = check_status(x, theta_limit)
+        if record_every > 0 and (k % record_every == 0 or status != STATUS_OK):
+            if rows < rec.shape[0]:
+                record_row(x, p, k * dt, rec[rows])
+                rows += 1
+        if status != STATUS_OK:
+            return status, i + 1, rows
+    return STATUS_OK, n_steps, rows
+
+
+@njit_parallel
+def run_batch(X, p, dt, n_steps, status, max_abs_theta):  # noqa: ANN001, ANN201
+    """Advance N robots (rows of X, in place) by n_steps with the same parameters.
+
+    Each robot stops at its own fall or divergence; status[i] and max_abs_theta[i]
+    are written. Robots run in parallel threads (numba prange).
+    """
+    N = X.shape[0]
+    theta_limit = p[I_THLIM]
+    for i in prange(N):
+        x = X[i].copy()
+        xn = np.empty(8)
+        k1 = np.empty(8)
+        k2 = np.empty(8)
+        k3 = np.empty(8)
+        k4 = np.empty(8)
+        tmp = np.empty(8)
+        st = STATUS_OK
+        mt = abs(x[4])
+        for _ in range(n_steps):
+            rk4_step(x, p, dt, xn, k1, k2, k3, k4, tmp)
+            for j in range(8):
+                x[j] = xn[j]
+            st = check_status(x, theta_limit)
+            a = abs(x[4])
+            if a > mt:
+                mt = a
+            if st != STATUS_OK:
+                break
+        for j in range(8):
+            X[i, j] = x[j]
+        status[i] = st
+        max_abs_theta[i] = mt

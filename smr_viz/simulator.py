@@ -1,0 +1,251 @@
+"""A deterministic fixed-step simulator: a pure step function and a thin stateful wrapper.
+
+Integration is classical RK4 with a fixed step (default dt = 1 ms); the controller is
+evaluated inside the right-hand side, so the closed loop is integrated as one ODE.
+The same inputs give bit-identical traces. Parameter changes (gains, goal, input
+bound, controller options) take effect at the next step; nothing is reset.
+
+A run stops with a status instead of raising:
+  ``fallen``   |theta| reached ``SimConfig.theta_limit`` (default pi/2: body horizontal),
+  ``diverged`` the state became non-finite (inf or NaN),
+  ``converged`` (reported by :meth:`Simulator.status_text` only) the posture error is
+               below 0.02 m and 0.02 rad with the robot at rest and upright.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import kernels as K
+from .model import Posture, State, pack
+from .params import Gains, RobotParams, SimConfig
+from .trace import History, Trace
+
+__all__ = ["step", "Simulator", "RunResult", "posture_error", "STATUS_NAMES"]
+
+STATUS_NAMES = {K.STATUS_OK: "ok", K.STATUS_FALLEN: "fallen", K.STATUS_DIVERGED: "diverged"}
+
+CONVERGED_POSITION = 0.02  # m
+CONVERGED_HEADING = 0.02  # rad
+
+
+def step(x: np.ndarray, p: np.ndarray, dt: float) -> np.ndarray:
+    """The pure step: x(t + dt) from x(t) for the packed parameters p (one RK4 step)."""
+    x = np.asarray(x, dtype=np.float64)
+    out = np.empty(8)
+    work = [np.empty(8) for _ in range(5)]
+    K.rk4_step(x, p, dt, out, *work)
+    return out
+
+
+def posture_error(x: np.ndarray, goal: Posture) -> tuple[float, float]:
+    """(distance to the goal position in m, |heading error| in rad, wrapped to (-pi, pi])."""
+    dist = math.hypot(float(x[0]) - goal.x, float(x[1]) - goal.y)
+    return dist, abs(float(K.wrap_angle(float(x[2]) - goal.psi)))
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """What a finished run returns: its trace and how it ended."""
+
+    trace: Trace
+    status: str
+    message: str
+    final_state: np.ndarray
+
+
+class Simulator:
+    """The stateful wrapper: owns the state, the parameters and a bounded history.
+
+    ``record_every`` steps make one history row; ``capacity`` rows are kept (the
+    oldest are dropped), ``None`` keeps enough for ``config.duration``.
+    """
+
+    def __init__(
+        self,
+        robot: RobotParams | None = None,
+        gains: Gains | None = None,
+        config: SimConfig | None = None,
+        initial: State | None = None,
+        goal: Posture | None = None,
+        *,
+        record_every: int = 10,
+        capacity: int | None = None,
+    ) -> None:
+        self.robot = robot or RobotParams()
+        self.gains = gains or Gains()
+        self.config = config or SimConfig()
+        self.initial = initial or State()
+        self.goal = goal or Posture()
+        if record_every < 1:
+            raise ValueError(f"record_every must be a positive number of steps, got {record_every}")
+        self.record_every = int(record_every)
+        if capacity is None:
+            capacity = int(math.ceil(self.config.duration / self.config.dt / self.record_every)) + 2
+        self.history = History(capacity)
+        self._dt = self.config.dt
+        self._p = self._pack()
+        self.reset()
+
+    # ---- parameters (take effect at the next step) ------------------------------------
+    def _pack(self) -> np.ndarray:
+        from .control.bounded import aware_params
+
+        return pack(self.robot, self.gains, self.config, self.goal, aware_params(self.robot, self.gains, self.config))
+
+    @property
+    def params(self) -> np.ndarray:
+        """The packed parameter vector in force (a copy)."""
+        return self._p.copy()
+
+    def set_gains(self, gains: Gains) -> None:
+        self.gains = gains
+        self._p = self._pack()
+
+    def set_goal(self, goal: Posture) -> None:
+        self.goal = goal
+        self._p = self._pack()
+
+    def set_robot(self, robot: RobotParams) -> None:
+        self.robot = robot
+        self._p = self._pack()
+
+    def set_config(self, config: SimConfig) -> None:
+        """New options; a new dt applies from the next reset (the step count is kept)."""
+        self.config = config
+        self._p = self._pack()
+
+    # ---- state ---------------------------------------------------------------------
+    def reset(self, initial: State | None = None) -> None:
+        if initial is not None:
+            self.initial = initial
+        self._dt = self.config.dt
+        self._x = self.initial.to_array()
+        self._steps = 0
+        self._status = K.STATUS_OK
+        self._status_t = 0.0
+        self.history.clear()
+        self._append_row()
+
+    @property
+    def state(self) -> np.ndarray:
+        return self._x.copy()
+
+    @property
+    def t(self) -> float:
+        return self._steps * self._dt
+
+    @property
+    def dt(self) -> float:
+        return self._dt
+
+    @property
+    def steps(self) -> int:
+        return self._steps
+
+    @property
+    def status(self) -> str:
+        """``ok``, ``fallen`` or ``diverged``."""
+        return STATUS_NAMES[self._status]
+
+    @property
+    def stopped(self) -> bool:
+        return self._status != K.STATUS_OK
+
+    def inputs(self) -> tuple[float, float]:
+        """(u1, u2) that the controller applies at the current state."""
+        u1, u2 = K.control(self._x, self._p)
+        return float(u1), float(u2)
+
+    def converged(self) -> bool:
+        dist, head = posture_error(self._x, self.goal)
+        x = self._x
+        at_rest = abs(x[4]) < 0.02 and abs(x[5]) < 0.02 and abs(self.robot.r * x[6]) < 0.02 and abs(x[7]) < 0.05
+        return self._status == K.STATUS_OK and dist < CONVERGED_POSITION and head < CONVERGED_HEADING and at_rest
+
+    def message(self) -> str:
+        """A sentence saying how the run stands."""
+        if self._status == K.STATUS_FALLEN:
+            return (
+                f"the body fell: |theta| reached {self.config.theta_limit:.3g} rad at t = {self._status_t:.3f} s; "
+                "press Reset (or change the gains) to start again"
+            )
+        if self._status == K.STATUS_DIVERGED:
+            return (
+                f"the simulation diverged at t = {self._status_t:.3f} s (the state became non-finite); "
+                "press Reset (or change the gains) to start again"
+            )
+        dist, head = posture_error(self._x, self.goal)
+        return f"t = {self.t:.2f} s, posture error {dist:.3f} m / {head:.3f} rad"
+
+    def kick(self, theta_dot_delta: float) -> None:
+        """A push: add theta_dot_delta (rad/s) to the pitch rate, now."""
+        if not math.isfinite(theta_dot_delta):
+            raise ValueError(f"the kick must be a finite pitch-rate change in rad/s, got {theta_dot_delta!r}")
+        self._x[7] += theta_dot_delta
+
+    def set_state(self, x: np.ndarray) -> None:
+        x = np.asarray(x, dtype=np.float64)
+        if x.shape != (8,):
+            raise ValueError(f"a state has 8 entries, got shape {x.shape}")
+        self._x = x.copy()
+
+    # ---- stepping ------------------------------------------------------------------
+    def _append_row(self) -> None:
+        row = np.empty((1, K.N_COLS))
+        K.record_row(self._x, self._p, self.t, row[0])
+        self.history.extend(row)
+
+    def step(self, n: int = 1) -> str:
+        """Advance n steps (fewer if the run stops); returns the status."""
+        if n < 0:
+            raise ValueError(f"cannot step a negative number of steps ({n})")
+        if self._status != K.STATUS_OK or n == 0:
+            return self.status
+        rec = np.empty((n // self.record_every + 2, K.N_COLS))
+        status, done, rows = K.run_steps(self._x, self._p, self._dt, self._steps, n, self.record_every, rec)
+        self._steps += int(done)
+        self.history.extend(rec[:rows])
+        if status != K.STATUS_OK:
+            self._status = int(status)
+            self._status_t = self.t
+        return self.status
+
+    def run_until(self, t_end: float, chunk: int = 100_000) -> str:
+        """Advance until t >= t_end (to the nearest step) or the run stops."""
+        target = int(round(t_end / self._dt))
+        while self._steps < target and self._status == K.STATUS_OK:
+            self.step(min(chunk, target - self._steps))
+        last = self.history.last()
+        if last is not None and last[0] < self.t - 1e-12 * max(1.0, self.t):
+            self._append_row()  # always end the history at the final time
+        return self.status
+
+    def result(self) -> RunResult:
+        return RunResult(self.history.trace(), self.status, self.message(), self.state)
+
+    def trace(self, since_t: float | None = None) -> Trace:
+        return self.history.trace(since_t)
+
+
+def simulate(
+    robot: RobotParams | None = None,
+    gains: Gains | None = None,
+    config: SimConfig | None = None,
+    initial: State | None = None,
+    goal: Posture | None = None,
+    *,
+    record_every: int = 10,
+) -> RunResult:
+    """Run ``config.duration`` seconds from ``initial`` and return the result."""
+    sim = Simulator(robot, gains, config, initial, goal, record_every=record_every)
+    sim.run_until(sim.config.duration)
+    return sim.result()
+
+
+__all__ += ["simulate"]
+_ = dataclasses

@@ -1,0 +1,131 @@
+"""A run's history as frozen, named arrays; export to CSV and JSON."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["TRACE_FIELDS", "Trace", "History"]
+
+TRACE_FIELDS: tuple[str, ...] = (
+    "t", "x", "y", "psi", "varphi", "theta", "psi_dot", "varphi_dot", "theta_dot",
+    "u1", "u2", "tau1", "tau2", "E", "E_c",
+)  # fmt: skip
+UNITS: dict[str, str] = {
+    "t": "s", "x": "m", "y": "m", "psi": "rad", "varphi": "rad", "theta": "rad",
+    "psi_dot": "rad/s", "varphi_dot": "rad/s", "theta_dot": "rad/s",
+    "u1": "N m", "u2": "N m", "tau1": "N m", "tau2": "N m", "E": "J", "E_c": "J",
+}  # fmt: skip
+
+
+@dataclass(frozen=True)
+class Trace:
+    """Rows of [t, x, y, psi, varphi, theta, psi_dot, varphi_dot, theta_dot, u1, u2, tau1, tau2, E, E_c].
+
+    ``trace["theta"]`` (or ``trace.theta``) gives one column as a read-only array.
+    """
+
+    data: np.ndarray
+
+    def __post_init__(self) -> None:
+        data = np.array(self.data, dtype=np.float64, copy=True).reshape(-1, len(TRACE_FIELDS))
+        data.setflags(write=False)
+        object.__setattr__(self, "data", data)
+
+    def __len__(self) -> int:
+        return int(self.data.shape[0])
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        try:
+            return self.data[:, TRACE_FIELDS.index(name)]
+        except ValueError:
+            raise KeyError(f"no trace field {name!r}; fields are {', '.join(TRACE_FIELDS)}") from None
+
+    def __getattr__(self, name: str) -> np.ndarray:
+        if name in TRACE_FIELDS:
+            return self[name]
+        raise AttributeError(name)
+
+    def as_dict(self) -> dict[str, list[float]]:
+        return {n: self[n].tolist() for n in TRACE_FIELDS}
+
+    def to_csv(self) -> str:
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        w.writerow(TRACE_FIELDS)
+        for row in self.data:
+            w.writerow([repr(float(v)) for v in row])
+        return buf.getvalue()
+
+    def to_json(self, meta: dict[str, object] | None = None) -> str:
+        doc: dict[str, object] = {"units": UNITS, "columns": self.as_dict()}
+        if meta:
+            doc = {**meta, **doc}
+        return json.dumps(doc, allow_nan=False, indent=None)
+
+    def write(self, path: str | Path, meta: dict[str, object] | None = None) -> None:
+        """Write CSV (``.csv``) or JSON (``.json``), chosen by the file's suffix."""
+        path = Path(path)
+        suffix = path.suffix.lower()
+        if suffix == ".csv":
+            path.write_text(self.to_csv())
+        elif suffix == ".json":
+            path.write_text(self.to_json(meta))
+        else:
+            raise ValueError(f"cannot write {path.name!r}: the output file must end in .csv or .json")
+
+
+class History:
+    """A bounded ring buffer of trace rows; the oldest rows are dropped when it is full."""
+
+    def __init__(self, capacity: int) -> None:
+        if capacity < 1:
+            raise ValueError(f"history capacity must be at least 1, got {capacity}")
+        self._buf = np.empty((capacity, len(TRACE_FIELDS)))
+        self._start = 0
+        self._len = 0
+
+    @property
+    def capacity(self) -> int:
+        return int(self._buf.shape[0])
+
+    def __len__(self) -> int:
+        return self._len
+
+    def clear(self) -> None:
+        self._start = 0
+        self._len = 0
+
+    def extend(self, rows: np.ndarray) -> None:
+        cap = self.capacity
+        rows = rows[-cap:]
+        n = rows.shape[0]
+        if n == 0:
+            return
+        end = (self._start + self._len) % cap
+        first = min(n, cap - end)
+        self._buf[end : end + first] = rows[:first]
+        self._buf[: n - first] = rows[first:]
+        overflow = max(0, self._len + n - cap)
+        self._len = min(cap, self._len + n)
+        self._start = (self._start + overflow) % cap
+
+    def last(self) -> np.ndarray | None:
+        if self._len == 0:
+            return None
+        return self._buf[(self._start + self._len - 1) % self.capacity].copy()
+
+    def rows(self, since_t: float | None = None) -> np.ndarray:
+        idx = (self._start + np.arange(self._len)) % self.capacity
+        out = self._buf[idx]
+        if since_t is not None:
+            out = out[out[:, 0] >= since_t]
+        return out
+
+    def trace(self, since_t: float | None = None) -> Trace:
+        return Trace(self.rows(since_t))

@@ -1,0 +1,281 @@
+"""Analyses a control engineer asks for: stability in sigma and the paper's Table 2.
+
+Everything here reads the same compiled kernels as the simulator; nothing computes
+physics of its own except the closed-form linearization of the balance loop, which
+the tests check against a finite-difference Jacobian of the kernels.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from . import kernels as K
+from ._jit import njit
+from .model import State, pack
+from .params import Gains, RobotParams, SimConfig, sigma_interval_eq17
+
+__all__ = [
+    "balance_linearization",
+    "balance_eigenvalues",
+    "stable_sigma_interval",
+    "Table2Row",
+    "table2",
+    "holding_torque",
+    "PAPER_TABLE2",
+    "FALL_MARGIN",
+]
+
+
+# ---- stability of the balance loop in sigma -------------------------------------------
+def balance_linearization(robot: RobotParams, gains: Gains) -> np.ndarray:
+    """A of z_dot = A z for z = (theta, varphi_dot, theta_dot) under u1 = u_s (eq. 19), at the upright.
+
+    varphi itself is cyclic (no term depends on it) and is left out. Linearizing eq. 15
+    at theta = 0 gives u_c = K_c theta with K_c = h g (a + h r) / (sigma D0),
+    D0 = b + a (1 + h r / a)^2 / sigma - h^2 r^2 / a; eq. 18 is linear in the rates with
+    coefficients taken at theta = 0; eq. 31 lines 2-3 give
+    M0 [varphi_dd, theta_dd] = [u, -u + h g theta] with M0 = [[a, h r], [h r, b]].
+    """
+    a, b, h, r, g = robot.a, robot.b, robot.h, robot.r, robot.g
+    sigma, k_c, k_d = gains.sigma, gains.k_c, gains.k_d
+    hr = h * r
+    D0 = b + a * (1.0 + hr / a) ** 2 / sigma - hr * hr / a
+    Kc = h * g * (a + hr) / (sigma * D0)
+    det = a * b - hr * hr
+    w1, w2 = (b + hr) / det, -(a + hr) / det
+    rho = -(1.0 + hr / a) / sigma
+    mc12 = hr + a * rho
+    mc22 = b + (sigma + 1.0) * a * rho * rho + 2.0 * rho * hr
+    v1, v2 = a * w1 + mc12 * w2, mc12 * w1 + mc22 * w2
+    # u = du_th theta + du_pd varphi_dot + du_td theta_dot
+    du = np.array([k_c * Kc, -k_d * v1, -k_d * v2])
+    Minv = np.array([[b, -hr], [-hr, a]]) / det
+    # [varphi_dd, theta_dd] = Minv @ ([1, -1] u + [0, h g theta])
+    grav = np.array([h * g, 0.0, 0.0])  # d(-u + h g theta)/dz adds h g in the theta column
+    rows = Minv @ np.vstack([du, -du + grav])
+    return np.array([[0.0, 0.0, 1.0], rows[0], rows[1]])
+
+
+def balance_eigenvalues(robot: RobotParams, gains: Gains) -> np.ndarray:
+    """Eigenvalues of :func:`balance_linearization`, sorted by real part (largest first)."""
+    ev = np.linalg.eigvals(balance_linearization(robot, gains))
+    return ev[np.argsort(-ev.real)]
+
+
+def _hurwitz_stable(robot: RobotParams, gains: Gains, sigma: float) -> bool:
+    """Routh-Hurwitz test of the cubic det(sI - A) = s^3 + c2 s^2 + c1 s + c0.
+
+    All roots have negative real part iff c2 > 0, c0 > 0 and c2 c1 > c0. The last
+    and c0 > 0 tests are made with a relative margin of 1e-9 c2 c1 (dimensionally
+    consistent) so that a marginal loop (a zero or purely imaginary root), e.g. k_d = 0 or k_c = 1, counts as not asymptotically stable
+    despite rounding; this is better conditioned than eigenvalues when one root is stiff.
+    """
+    A = balance_linearization(robot, gains.replace(sigma=sigma))
+    c2 = -float(np.trace(A))
+    c1 = float(A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0] + A[0, 0] * A[2, 2] - A[0, 2] * A[2, 0])
+    c1 += float(A[1, 1] * A[2, 2] - A[1, 2] * A[2, 1])
+    c0 = -float(np.linalg.det(A))
+    margin = 1e-9 * abs(c2 * c1)
+    return c2 > 0 and c0 > margin and c2 * c1 - c0 > margin
+
+
+def stable_sigma_interval(robot: RobotParams, gains: Gains) -> tuple[float, float] | None:
+    """The interval of sigma in which the upright is asymptotically stable for these gains.
+
+    Found from the linearization (:func:`balance_linearization`) with the Routh-Hurwitz
+    test: a log-spaced scan of sigma in [-1e3, -1e-4] and bisection of its edges to
+    1e-10 relative. Returns the
+    stable interval that contains ``gains.sigma`` if sigma is stable, else the widest one;
+    ``None`` if no sigma gives asymptotic stability (e.g. k_d = 0: the CL law alone only
+    gives a bounded oscillation, inside eq. 17's interval). An edge that reaches the end of
+    the scan is reported as 0 or -inf.
+    """
+    grid = -np.logspace(3, -4, 701)  # from -1e3 up to -1e-4
+    stable = np.array([_hurwitz_stable(robot, gains, float(s)) for s in grid])
+    if not stable.any():
+        return None
+    runs: list[tuple[int, int]] = []
+    i = 0
+    while i < len(grid):
+        if stable[i]:
+            j = i
+            while j + 1 < len(grid) and stable[j + 1]:
+                j += 1
+            runs.append((i, j))
+            i = j + 1
+        else:
+            i += 1
+
+    def edge(inside: float, outside: float) -> float:
+        for _ in range(80):
+            mid = 0.5 * (inside + outside)
+            if _hurwitz_stable(robot, gains, mid):
+                inside = mid
+            else:
+                outside = mid
+            if abs(inside - outside) <= 1e-10 * abs(inside):
+                break
+        return inside
+
+    def bounds(run: tuple[int, int]) -> tuple[float, float]:
+        i, j = run
+        lo = -math.inf if i == 0 else edge(float(grid[i]), float(grid[i - 1]))
+        hi = 0.0 if j == len(grid) - 1 else edge(float(grid[j]), float(grid[j + 1]))
+        return lo, hi
+
+    intervals = [bounds(run) for run in runs]
+    for lo, hi in intervals:
+        if lo < gains.sigma < hi:
+            return lo, hi
+    return max(intervals, key=lambda iv: iv[1] - iv[0] if math.isfinite(iv[0]) else math.inf)
+
+
+# ---- Table 2 ---------------------------------------------------------------------------
+# The paper's Table 2 (sec. 5.2): theta0 -> (max input u1, divergence u1, max accel r varphi_dd).
+PAPER_TABLE2: dict[float, tuple[float, float, float]] = {
+    2.0: (309.8, 63.05, 53.31),
+    1.0: (29.37, 25.23, 6.07),
+    0.5: (12.94, 11.85, 2.73),
+    0.3: (7.58, 7.12, 1.61),
+    0.1: (2.50, 2.33, 0.53),
+}
+
+# The body "falls" under a saturation level when, starting at rest at theta0, |theta|
+# exceeds |theta0| + FALL_MARGIN within FALL_HORIZON seconds. Unsaturated, the undamped
+# CL loop oscillates between -theta0 and theta0, so any torque that cannot hold the
+# body at theta0 lets it run past at once.
+FALL_MARGIN = 0.1  # rad
+FALL_HORIZON = 5.0  # s
+TABLE2_DT = 1e-4  # s, fine enough for the sharp peak at theta0 = 2
+
+
+@dataclass(frozen=True)
+class Table2Row:
+    theta0: float
+    max_input: float
+    divergence_input: float
+    max_accel: float
+    holding_torque: float
+    paper_max_input: float | None = None
+    paper_divergence_input: float | None = None
+    paper_max_accel: float | None = None
+
+    def as_dict(self) -> dict[str, float | None]:
+        return asdict(self)
+
+
+def holding_torque(robot: RobotParams, theta0: float) -> float:
+    """u* = a h g sin th0 / (a + h r cos th0): the least |u1| that holds the body at rest at th0.
+
+    From eq. 31 lines 2-3 with theta_dd = 0 and the wheel free to accelerate
+    (PAPER-NOTES "Table 2").
+    """
+    a, h, r, g = robot.a, robot.h, robot.r, robot.g
+    return abs(a * h * g * math.sin(theta0) / (a + h * r * math.cos(theta0)))
+
+
+@njit
+def _rates(rows, p, out):  # noqa: ANN001, ANN201
+    """Closed-loop x_dot for each recorded row (columns 1..8 are the state)."""
+    x = np.empty(8)
+    xd = np.empty(8)
+    for i in range(rows.shape[0]):
+        for j in range(8):
+            x[j] = rows[i, 1 + j]
+        K.closed_loop_rhs(x, p, xd)
+        for j in range(8):
+            out[i, j] = xd[j]
+
+
+def _peak(values: np.ndarray) -> float:
+    """max |values| with parabolic refinement of an interior maximum."""
+    a = np.abs(values)
+    i = int(np.argmax(a))
+    if 0 < i < len(a) - 1:
+        y0, y1, y2 = a[i - 1], a[i], a[i + 1]
+        den = y0 - 2.0 * y1 + y2
+        if den < 0:
+            return float(y1 - 0.25 * (y0 - y2) ** 2 / den)
+    return float(a[i])
+
+
+def _free_oscillation(robot: RobotParams, sigma: float, theta0: float, duration: float, u_max: float | None, theta_limit: float, dt: float, record: bool):  # noqa: ANN202
+    gains = Gains(sigma=sigma, k_c=1.0, k_d=0.0)
+    config = SimConfig(dt=dt, duration=duration, controller="balance", u_max=u_max, theta_limit=theta_limit)
+    p = pack(robot, gains, config)
+    x = State(theta=theta0).to_array()
+    n = int(round(duration / dt))
+    rec = np.empty((n + 1 if record else 0, K.N_COLS))
+    if record:
+        K.record_row(x, p, 0.0, rec[0])
+    status, _done, rows = K.run_steps(x, p, dt, 0, n, 1 if record else 0, rec[1:] if record else rec)
+    return int(status), rec[: rows + 1] if record else rec, p
+
+
+def table2(
+    theta0s: tuple[float, ...] | list[float] = (2.0, 1.0, 0.5, 0.3, 0.1),
+    robot: RobotParams | None = None,
+    sigma: float = -0.2,
+    *,
+    duration: float = 10.0,
+) -> list[Table2Row]:
+    """The paper's Table 2 for u1 = u_c alone (k_c = 1, k_d = 0), undamped, as the paper made it.
+
+    For each theta0 (body at rest, all else zero): the peak |u1| and the peak |r varphi_dd|
+    over ``duration`` s of the free oscillation (RK4, dt = 1e-4 s, every step recorded,
+    parabolic refinement of the peak), and by bisection the saturation level below
+    which the body falls (see FALL_MARGIN), next to the closed-form holding torque u*.
+    """
+    robot = robot or RobotParams()
+    out: list[Table2Row] = []
+    for theta0 in theta0s:
+        theta0 = float(theta0)
+        if not (0.0 < abs(theta0) < math.pi):
+            raise ValueError(f"theta0 = {theta0!r} rad is not allowed: it must be in (-pi, pi) and non-zero")
+        status, rows, p = _free_oscillation(robot, sigma, theta0, duration, None, 10.0, TABLE2_DT, True)
+        if status != K.STATUS_OK:
+            raise ValueError(
+                f"the free oscillation from theta0 = {theta0} rad does not stay bounded for sigma = {sigma} "
+                f"(it {'fell' if status == K.STATUS_FALLEN else 'diverged'}); choose sigma inside eq. 17's interval"
+            )
+        rates = np.empty((rows.shape[0], 8))
+        _rates(rows, p, rates)
+        max_input = _peak(rows[:, 9])
+        max_accel = _peak(robot.r * rates[:, 6])
+        limit = abs(theta0) + FALL_MARGIN
+
+        def falls(u: float, theta0: float = theta0, limit: float = limit) -> bool:
+            st, _, _ = _free_oscillation(robot, sigma, theta0, FALL_HORIZON, u, limit, 1e-3, False)
+            return st != K.STATUS_OK
+
+        lo, hi = 0.0, max_input * 1.01  # falls(lo) is certain; hi holds (it never saturates)
+        if falls(hi):
+            div = math.nan
+        else:
+            while hi - lo > 1e-6 * hi:
+                mid = 0.5 * (lo + hi)
+                if falls(mid):
+                    lo = mid
+                else:
+                    hi = mid
+            div = 0.5 * (lo + hi)
+        paper = PAPER_TABLE2.get(round(abs(theta0), 6)) if sigma == -0.2 else None
+        out.append(
+            Table2Row(
+                theta0=theta0,
+                max_input=max_input,
+                divergence_input=div,
+                max_accel=max_accel,
+                holding_torque=holding_torque(robot, theta0),
+                paper_max_input=paper[0] if paper else None,
+                paper_divergence_input=paper[1] if paper else None,
+                paper_max_accel=paper[2] if paper else None,
+            )
+        )
+    return out
+
+
+__all__ += ["sigma_interval_eq17"]

@@ -86,14 +86,15 @@ def stable_sigma_interval(robot: RobotParams, gains: Gains) -> tuple[float, floa
     """The interval of sigma in which the upright is asymptotically stable for these gains.
 
     Found from the linearization (:func:`balance_linearization`) with the Routh-Hurwitz
-    test: a log-spaced scan of sigma in [-1e3, -1e-3] and bisection of its edges to
+    test: a log-spaced scan of sigma in [-1e3, -1e-2] (closer to 0 the linearization loses its digits
+    to cancellation against the stiff root) and bisection of its edges to
     1e-10 relative. Returns the
     stable interval that contains ``gains.sigma`` if sigma is stable, else the widest one;
     ``None`` if no sigma gives asymptotic stability (e.g. k_d = 0: the CL law alone only
     gives a bounded oscillation, inside eq. 17's interval). An edge that reaches the end of
     the scan is reported as 0 or -inf.
     """
-    grid = -np.logspace(3, -3, 601)  # from -1e3 up to -1e-3
+    grid = -np.logspace(3, -2, 501)  # from -1e3 up to -1e-2
     stable = np.array([_hurwitz_stable(robot, gains, float(s)) for s in grid])
     if not stable.any():
         return None

@@ -179,7 +179,7 @@ def holding_torque(robot: RobotParams, theta0: float) -> float:
 
 
 @njit
-def _rates(rows, p, out):  # noqa: ANN001, ANN201
+def _rates(rows, p, out):
     """Closed-loop x_dot for each recorded row (columns 1..8 are the state)."""
     x = np.empty(8)
     xd = np.empty(8)
@@ -203,12 +203,21 @@ def _peak(values: np.ndarray) -> float:
     return float(a[i])
 
 
-def _free_oscillation(robot: RobotParams, sigma: float, theta0: float, duration: float, u_max: float | None, theta_limit: float, dt: float, record: bool):  # noqa: ANN202
+def _free_oscillation(
+    robot: RobotParams,
+    sigma: float,
+    theta0: float,
+    duration: float,
+    u_max: float | None,
+    theta_limit: float,
+    dt: float,
+    record: bool,
+):
     gains = Gains(sigma=sigma, k_c=1.0, k_d=0.0)
     config = SimConfig(dt=dt, duration=duration, controller="balance", u_max=u_max, theta_limit=theta_limit)
     p = pack(robot, gains, config)
     x = State(theta=theta0).to_array()
-    n = int(round(duration / dt))
+    n = round(duration / dt)
     rec = np.empty((n + 1 if record else 0, K.N_COLS))
     if record:
         K.record_row(x, p, 0.0, rec[0])

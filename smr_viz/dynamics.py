@@ -68,7 +68,10 @@ def forward_dynamics(t: float, x: np.ndarray, u: np.ndarray, robot: RobotParams)
     psi, phid = x[2], x[6]
     r = robot.r
     return np.concatenate(
-        [[r * phid * math.cos(psi), r * phid * math.sin(psi), x[5], phid, x[7]], [zeta_dot[0], zeta_dot[1], zeta_dot[2]]]
+        [
+            [r * phid * math.cos(psi), r * phid * math.sin(psi), x[5], phid, x[7]],
+            [zeta_dot[0], zeta_dot[1], zeta_dot[2]],
+        ]
     )
 
 

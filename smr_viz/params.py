@@ -113,14 +113,9 @@ def _validate(obj: Any) -> None:
         value = getattr(obj, f.name)
         spec = field_spec(type(obj), f.name)
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ValueError(
-                f"{f.name} must be a number in {spec.allowed()}, got {value!r}"
-            )
+            raise ValueError(f"{f.name} must be a number in {spec.allowed()}, got {value!r}")
         if not spec.contains(float(value)):
-            raise ValueError(
-                f"{f.name} = {value!r} is not allowed: {spec.doc}; "
-                f"allowed range {spec.allowed()}"
-            )
+            raise ValueError(f"{f.name} = {value!r} is not allowed: {spec.doc}; allowed range {spec.allowed()}")
         object.__setattr__(obj, f.name, float(value))
 
 
@@ -133,14 +128,58 @@ class RobotParams:
 
     m_w: float = _f(3.5, "wheel mass m_w", "kg", **_POS, ui=(0.1, 20, 0.1), doc="mass of one wheel, must be positive")
     m_b: float = _f(15.0, "body mass m_b", "kg", **_POS, ui=(1, 100, 0.5), doc="mass of the body, must be positive")
-    J_w2: float = _f(0.15, "wheel inertia J_w2 (axle)", "kg m^2", **_POS, ui=(0.005, 2, 0.005), doc="wheel inertia about its axle, must be positive")
-    J_w3: float = _f(0.1, "wheel inertia J_w3 (yaw)", "kg m^2", **_POS, ui=(0.005, 2, 0.005), doc="wheel inertia about the vertical, must be positive")
-    J_b2: float = _f(0.45, "body inertia J_b2 (pitch)", "kg m^2", **_POS, ui=(0.01, 5, 0.01), doc="body inertia about the axle, must be positive")
-    J_b3: float = _f(0.3, "body inertia J_b3 (yaw)", "kg m^2", **_POS, ui=(0.01, 5, 0.01), doc="body inertia about the vertical, must be positive")
-    l: float = _f(0.2, "wheel distance l", "m", **_POS, ui=(0.05, 2, 0.01), doc="distance between the two wheels, must be positive")
-    ell: float = _f(0.3, "CoM height ell", "m", **_POS, ui=(0.02, 2, 0.01), doc="distance from the axle to the body's centre of mass, must be positive")
+    J_w2: float = _f(
+        0.15,
+        "wheel inertia J_w2 (axle)",
+        "kg m^2",
+        **_POS,
+        ui=(0.005, 2, 0.005),
+        doc="wheel inertia about its axle, must be positive",
+    )
+    J_w3: float = _f(
+        0.1,
+        "wheel inertia J_w3 (yaw)",
+        "kg m^2",
+        **_POS,
+        ui=(0.005, 2, 0.005),
+        doc="wheel inertia about the vertical, must be positive",
+    )
+    J_b2: float = _f(
+        0.45,
+        "body inertia J_b2 (pitch)",
+        "kg m^2",
+        **_POS,
+        ui=(0.01, 5, 0.01),
+        doc="body inertia about the axle, must be positive",
+    )
+    J_b3: float = _f(
+        0.3,
+        "body inertia J_b3 (yaw)",
+        "kg m^2",
+        **_POS,
+        ui=(0.01, 5, 0.01),
+        doc="body inertia about the vertical, must be positive",
+    )
+    l: float = _f(
+        0.2,
+        "wheel distance l",
+        "m",
+        **_POS,
+        ui=(0.05, 2, 0.01),
+        doc="distance between the two wheels, must be positive",
+    )
+    ell: float = _f(
+        0.3,
+        "CoM height ell",
+        "m",
+        **_POS,
+        ui=(0.02, 2, 0.01),
+        doc="distance from the axle to the body's centre of mass, must be positive",
+    )
     r: float = _f(0.2, "wheel radius r", "m", **_POS, ui=(0.02, 1, 0.01), doc="wheel radius, must be positive")
-    g: float = _f(9.81, "gravity g", "m/s^2", **_POS, ui=(1, 25, 0.01), doc="gravitational acceleration, must be positive")
+    g: float = _f(
+        9.81, "gravity g", "m/s^2", **_POS, ui=(1, 25, 0.01), doc="gravitational acceleration, must be positive"
+    )
 
     def __post_init__(self) -> None:
         _validate(self)
@@ -190,16 +229,34 @@ class Gains:
     """Controller gains (sec. 5.2): sigma, kappa (eq. 22), k_d, k_c (eq. 19), k_b (eq. 28), k_F (eq. 23)."""
 
     sigma: float = _f(
-        -0.2, "sigma (CL constant)", "", -math.inf, 0.0, lo_open=True, hi_open=True,
-        ui=(-5.0, -0.01, 0.01), doc="the controlled-Lagrangian constant of eq. 10, must be negative (eq. 17)",
+        -0.2,
+        "sigma (CL constant)",
+        "",
+        -math.inf,
+        0.0,
+        lo_open=True,
+        hi_open=True,
+        ui=(-5.0, -0.01, 0.01),
+        doc="the controlled-Lagrangian constant of eq. 10, must be negative (eq. 17)",
     )
     kappa: float = _f(
-        5.0, "kappa (heading gain)", "", 0.0, **{"lo_open": True}, ui=(0.5, 20, 0.1),
+        5.0,
+        "kappa (heading gain)",
+        "",
+        0.0,
+        **{"lo_open": True},
+        ui=(0.5, 20, 0.1),
         doc="the heading gain of eq. 22, must be positive (the paper asks kappa > 2)",
     )
-    k_d: float = _f(0.8, "k_d (dissipation)", "", 0.0, ui=(0, 10, 0.05), doc="the dissipation gain of eq. 19, must be >= 0")
-    k_c: float = _f(10.0, "k_c (CL gain)", "", 0.0, ui=(0, 50, 0.1), doc="the controlled-Lagrangian gain of eq. 19, must be >= 0")
-    k_b: float = _f(10.0, "k_b (backstepping)", "", 0.0, ui=(0, 50, 0.1), doc="the backstepping gain of eq. 28, must be >= 0")
+    k_d: float = _f(
+        0.8, "k_d (dissipation)", "", 0.0, ui=(0, 10, 0.05), doc="the dissipation gain of eq. 19, must be >= 0"
+    )
+    k_c: float = _f(
+        10.0, "k_c (CL gain)", "", 0.0, ui=(0, 50, 0.1), doc="the controlled-Lagrangian gain of eq. 19, must be >= 0"
+    )
+    k_b: float = _f(
+        10.0, "k_b (backstepping)", "", 0.0, ui=(0, 50, 0.1), doc="the backstepping gain of eq. 28, must be >= 0"
+    )
     k_F: float = _f(100.0, "k_F (Lyapunov weight)", "", 0.0, ui=(0, 500, 1), doc="the weight of eq. 23, must be >= 0")
 
     def __post_init__(self) -> None:
@@ -232,10 +289,37 @@ class SimConfig:
     ``fallen`` when |theta| reaches it (default pi/2: the body is horizontal).
     """
 
-    dt: float = _f(1e-3, "time step dt", "s", 0.0, 0.1, lo_open=True, hi_open=False, ui=(1e-4, 1e-2, 1e-4), doc="the fixed integration step, must be in (0, 0.1] s")
-    duration: float = _f(40.0, "duration", "s", 0.0, 1e6, lo_open=True, hi_open=False, ui=(1, 120, 1), doc="the simulated time, must be positive")
+    dt: float = _f(
+        1e-3,
+        "time step dt",
+        "s",
+        0.0,
+        0.1,
+        lo_open=True,
+        hi_open=False,
+        ui=(1e-4, 1e-2, 1e-4),
+        doc="the fixed integration step, must be in (0, 0.1] s",
+    )
+    duration: float = _f(
+        40.0,
+        "duration",
+        "s",
+        0.0,
+        1e6,
+        lo_open=True,
+        hi_open=False,
+        ui=(1, 120, 1),
+        doc="the simulated time, must be positive",
+    )
     theta_limit: float = _f(
-        math.pi / 2, "fall angle", "rad", 0.0, 10.0, lo_open=True, hi_open=False, ui=(0.2, 3.2, 0.01),
+        math.pi / 2,
+        "fall angle",
+        "rad",
+        0.0,
+        10.0,
+        lo_open=True,
+        hi_open=False,
+        ui=(0.2, 3.2, 0.01),
         doc="|theta| at which the body counts as fallen, in (0, 10] rad",
     )
     u_max: float | None = None
@@ -270,8 +354,16 @@ class SimConfig:
 PARAM_GROUPS: dict[str, type] = {"robot": RobotParams, "gains": Gains, "sim": SimConfig}
 
 U_MAX_SPEC = FieldSpec(
-    name="u_max", label="input bound u_max", unit="N m", lo=0.0, hi=math.inf, lo_open=True,
-    hi_open=True, ui_min=0.5, ui_max=300.0, step=0.5,
+    name="u_max",
+    label="input bound u_max",
+    unit="N m",
+    lo=0.0,
+    hi=math.inf,
+    lo_open=True,
+    hi_open=True,
+    ui_min=0.5,
+    ui_max=300.0,
+    step=0.5,
     doc="the bound on |u1| and |u2|, must be positive (or null for unbounded)",
 )
 

@@ -156,7 +156,9 @@ def load_scenario(name_or_path: str | os.PathLike[str]) -> Scenario:
         path = scenario_dir() / f"{text}.json"
         if not path.exists():
             names = ", ".join(bundled_scenarios()) or "(none found)"
-            raise ScenarioError(f"unknown scenario {text!r}; bundled scenarios are: {names} (or give a path to a .json file)")
+            raise ScenarioError(
+                f"unknown scenario {text!r}; bundled scenarios are: {names} (or give a path to a .json file)"
+            )
     if not path.is_file():
         raise ScenarioError(f"scenario file {text!r} does not exist")
     try:

@@ -14,7 +14,6 @@ A run stops with a status instead of raising:
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -25,7 +24,7 @@ from .model import Posture, State, pack
 from .params import Gains, RobotParams, SimConfig
 from .trace import History, Trace
 
-__all__ = ["step", "Simulator", "RunResult", "posture_error", "STATUS_NAMES"]
+__all__ = ["step", "Simulator", "RunResult", "posture_error", "simulate", "STATUS_NAMES"]
 
 STATUS_NAMES = {K.STATUS_OK: "ok", K.STATUS_FALLEN: "fallen", K.STATUS_DIVERGED: "diverged"}
 
@@ -85,7 +84,7 @@ class Simulator:
             raise ValueError(f"record_every must be a positive number of steps, got {record_every}")
         self.record_every = int(record_every)
         if capacity is None:
-            capacity = int(math.ceil(self.config.duration / self.config.dt / self.record_every)) + 2
+            capacity = math.ceil(self.config.duration / self.config.dt / self.record_every) + 2
         self.history = History(capacity)
         self._dt = self.config.dt
         self._p = self._pack()
@@ -217,7 +216,7 @@ class Simulator:
 
     def run_until(self, t_end: float, chunk: int = 100_000) -> str:
         """Advance until t >= t_end (to the nearest step) or the run stops."""
-        target = int(round(t_end / self._dt))
+        target = round(t_end / self._dt)
         while self._steps < target and self._status == K.STATUS_OK:
             self.step(min(chunk, target - self._steps))
         last = self.history.last()
@@ -245,7 +244,3 @@ def simulate(
     sim = Simulator(robot, gains, config, initial, goal, record_every=record_every)
     sim.run_until(sim.config.duration)
     return sim.result()
-
-
-__all__ += ["simulate"]
-_ = dataclasses

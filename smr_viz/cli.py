@@ -1,0 +1,310 @@
+"""The headless command line: ``smr-viz scenarios | simulate | table2 | stability ...``.
+
+Bad arguments exit with status 2 and one line naming the problem (no traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any, NoReturn
+
+from .analysis import FALL_HORIZON, FALL_MARGIN, balance_eigenvalues, stable_sigma_interval, table2
+from .model import Posture, State
+from .params import Gains, RobotParams, SimConfig, sigma_interval_eq17
+from .scenarios import Scenario, ScenarioError, bundled_scenarios, load_scenario
+from .simulator import posture_error
+
+__all__ = ["main", "apply_overrides", "UsageError"]
+
+
+class UsageError(Exception):
+    """A bad command-line argument; the message is printed as one line, exit status 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:
+        raise UsageError(f"{self.prog}: {message} (see {self.prog} --help)")
+
+
+_SIM_FLOATS = ("dt", "duration", "theta_limit")
+_SIM_CHOICES = ("controller", "posture_sign", "saturation")
+
+
+def settable_names() -> list[str]:
+    names = [f.name for f in dataclasses.fields(RobotParams)] + [f.name for f in dataclasses.fields(Gains)]
+    names += [*_SIM_FLOATS, "u_max", *_SIM_CHOICES]
+    names += [f"initial.{f.name}" for f in dataclasses.fields(State)]
+    names += [f"goal.{f.name}" for f in dataclasses.fields(Posture)]
+    return names
+
+
+def _parse_float(name: str, text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise UsageError(f"--set {name}={text}: {text!r} is not a number") from None
+    if not math.isfinite(value):
+        raise UsageError(f"--set {name}={text}: the value must be finite")
+    return value
+
+
+def apply_overrides(scenario: Scenario, assignments: Sequence[str]) -> Scenario:
+    """Apply ``NAME=VALUE`` overrides (robot parameters, gains, sim options, initial.*, goal.*)."""
+    groups: dict[str, dict[str, Any]] = {"robot": {}, "gains": {}, "config": {}, "initial": {}, "goal": {}}
+    robot_names = {f.name for f in dataclasses.fields(RobotParams)}
+    gain_names = {f.name for f in dataclasses.fields(Gains)}
+    state_names = {f.name for f in dataclasses.fields(State)}
+    goal_names = {f.name for f in dataclasses.fields(Posture)}
+    for item in assignments:
+        name, sep, text = item.partition("=")
+        name, text = name.strip(), text.strip()
+        if not sep or not name:
+            raise UsageError(f"--set expects NAME=VALUE, got {item!r}")
+        if name in robot_names:
+            groups["robot"][name] = _parse_float(name, text)
+        elif name in gain_names:
+            groups["gains"][name] = _parse_float(name, text)
+        elif name in _SIM_FLOATS:
+            groups["config"][name] = _parse_float(name, text)
+        elif name == "u_max":
+            groups["config"][name] = None if text.lower() in ("none", "null", "inf") else _parse_float(name, text)
+        elif name in _SIM_CHOICES:
+            groups["config"][name] = text
+        elif name.startswith("initial.") and name[8:] in state_names:
+            groups["initial"][name[8:]] = _parse_float(name, text)
+        elif name.startswith("goal.") and name[5:] in goal_names:
+            groups["goal"][name[5:]] = _parse_float(name, text)
+        else:
+            raise UsageError(f"--set: unknown parameter {name!r}; settable names are {', '.join(settable_names())}")
+    try:
+        return scenario.replace(
+            robot=dataclasses.replace(scenario.robot, **groups["robot"]),
+            gains=dataclasses.replace(scenario.gains, **groups["gains"]),
+            config=dataclasses.replace(scenario.config, **groups["config"]),
+            initial=dataclasses.replace(scenario.initial, **groups["initial"]),
+            goal=dataclasses.replace(scenario.goal, **groups["goal"]),
+        )
+    except ValueError as e:
+        raise UsageError(f"--set: {e}") from None
+
+
+def _positive(what: str) -> Callable[[str], float]:
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{what} must be a number of seconds, got {text!r}") from None
+        if not (math.isfinite(v) and v > 0):
+            raise argparse.ArgumentTypeError(f"{what} must be a positive number of seconds, got {text!r}")
+        return v
+
+    return parse
+
+
+def _load(name: str) -> Scenario:
+    try:
+        return load_scenario(name)
+    except ScenarioError as e:
+        raise UsageError(str(e)) from None
+
+
+# ---- subcommands -----------------------------------------------------------------------
+def cmd_scenarios(args: argparse.Namespace) -> int:
+    del args
+    names = bundled_scenarios()
+    width = max((len(n) for n in names), default=0)
+    for n in names:
+        s = load_scenario(n)
+        print(f"{n:<{width}}  {s.duration:>5g} s  {s.description}")
+    return 0
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    scenario = apply_overrides(_load(args.scenario), args.set or [])
+    cfg = scenario.config
+    if args.dt is not None:
+        cfg = cfg.replace(dt=args.dt)
+    if args.duration is not None:
+        cfg = cfg.replace(duration=args.duration)
+    try:
+        cfg = SimConfig(**dataclasses.asdict(cfg))
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    ratio = args.sample_dt / cfg.dt
+    record_every = round(ratio)
+    if record_every < 1 or abs(ratio - record_every) > 1e-9 * ratio:
+        raise UsageError(f"--sample-dt {args.sample_dt:g} must be a whole multiple of dt = {cfg.dt:g} s")
+    out: Path | None = Path(args.out) if args.out else None
+    if out is not None and out.suffix.lower() not in (".csv", ".json"):
+        raise UsageError(f"--out {args.out}: the output file must end in .csv or .json")
+    scenario = scenario.replace(config=cfg)
+    sim = scenario.simulator(record_every=record_every)
+    sim.run_until(cfg.duration)
+    result = sim.result()
+    tr = result.trace
+    dist, head = posture_error(result.final_state, scenario.goal)
+    status = "converged" if sim.converged() else result.status
+    if out is not None:
+        meta = {"scenario": scenario.to_dict(), "status": status, "message": result.message}
+        try:
+            tr.write(out, meta)
+        except OSError as e:
+            raise UsageError(f"--out {args.out}: cannot write: {e.strerror}") from None
+        print(f"wrote {len(tr)} samples to {out} ({status})")
+    else:
+        print(f"scenario        {scenario.name}")
+        print(f"status          {status}: {result.message}")
+        print(f"final error     {dist:.4g} m, {head:.4g} rad")
+        print(f"max |theta|     {abs(tr.theta).max():.4g} rad")
+        print(f"max |u1|, |u2|  {abs(tr.u1).max():.4g} N m, {abs(tr.u2).max():.4g} N m")
+    return 0 if result.status == "ok" else 1
+
+
+def cmd_table2(args: argparse.Namespace) -> int:
+    allowed = {f.name for f in dataclasses.fields(RobotParams)} | {"sigma"}
+    for item in args.set or []:
+        name = item.partition("=")[0].strip()
+        if name not in allowed:
+            raise UsageError(
+                f"--set {name}: table2 is made with u1 = u_c alone (k_c = 1, k_d = 0) as in the paper; "
+                f"it accepts the robot parameters and sigma: {', '.join(sorted(allowed))}"
+            )
+    scenario = apply_overrides(Scenario(name="table2"), args.set or [])
+    try:
+        rows = table2(args.theta0, scenario.robot, scenario.gains.sigma)
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    if args.json:
+        doc = [
+            {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in r.as_dict().items()}
+            for r in rows
+        ]
+        print(json.dumps(doc, indent=2, allow_nan=False))
+        return 0
+    print(f"Table 2: undamped CL oscillation, u1 = u_c (k_c = 1, k_d = 0), sigma = {scenario.gains.sigma:g}")
+    print(f"{'theta0':>7} {'max |u1|':>10} {'divergence u1':>14} {'u* (hold)':>10} {'max |r phi_dd|':>15}   paper")
+    for r in rows:
+        paper = (
+            f"{r.paper_max_input:g} / {r.paper_divergence_input:g} / {r.paper_max_accel:g}"
+            if r.paper_max_input is not None
+            else "-"
+        )
+        print(
+            f"{r.theta0:>7g} {r.max_input:>10.4g} {r.divergence_input:>14.4g} {r.holding_torque:>10.4g} "
+            f"{r.max_accel:>15.4g}   {paper}"
+        )
+    return 0
+
+
+def cmd_stability(args: argparse.Namespace) -> int:
+    scenario = apply_overrides(Scenario(name="stability"), args.set or [])
+    robot, gains = scenario.robot, scenario.gains
+    lo17, hi17 = sigma_interval_eq17(robot)
+    interval = stable_sigma_interval(robot, gains)
+    ev = balance_eigenvalues(robot, gains)
+    data = {
+        "sigma": gains.sigma,
+        "eq17_interval": [lo17, hi17],
+        "stable_interval": list(interval) if interval else None,
+        "eigenvalues": [[float(e.real), float(e.imag)] for e in ev],
+        "asymptotically_stable": bool(interval and interval[0] < gains.sigma < interval[1]),
+    }
+    if args.json:
+        print(json.dumps(data, indent=2))
+        return 0
+    print(f"eq. 17 (u1 = u_c alone):              {lo17:.4g} < sigma < 0")
+    if interval:
+        print(f"asymptotically stable for these gains: {interval[0]:.4g} < sigma < {interval[1]:.4g}")
+    else:
+        print("asymptotically stable for these gains: for no sigma (e.g. k_d = 0 gives at best an oscillation)")
+    ev_text = ", ".join(f"{e.real:.4g}{e.imag:+.4g}j" if abs(e.imag) > 0 else f"{e.real:.4g}" for e in ev)
+    print(f"eigenvalues at sigma = {gains.sigma:g}: {ev_text}")
+    return 0
+
+
+def build_parser() -> _Parser:
+    parser = _Parser(prog="smr-viz", description="Headless runs of the self-balancing mobile robot simulator.")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    p = sub.add_parser("scenarios", help="list the bundled scenarios")
+    p.set_defaults(func=cmd_scenarios)
+
+    set_help = (
+        "override a parameter: robot (m_w, m_b, J_w2, J_w3, J_b2, J_b3, l, ell, r, g), gains (sigma, kappa, k_d, "
+        "k_c, k_b, k_F), dt, duration, theta_limit, u_max (a number or none), controller (full|balance|none), "
+        "posture_sign (working|printed), saturation (clip|aware), initial.<state> (e.g. initial.theta), "
+        "goal.<psi|x|y>; repeatable"
+    )
+    p = sub.add_parser("simulate", help="run a scenario and print a summary or write a CSV/JSON trace")
+    p.add_argument("scenario", help="a bundled scenario name (see 'smr-viz scenarios') or a path to a .json file")
+    p.add_argument("--duration", type=_positive("--duration"), help="simulated time in s (default: the scenario's)")
+    p.add_argument("--dt", type=_positive("--dt"), help="integration step in s (default: the scenario's, 0.001)")
+    p.add_argument("--set", action="append", metavar="NAME=VALUE", help=set_help)
+    p.add_argument(
+        "--sample-dt", type=_positive("--sample-dt"), default=0.01,
+        help="output sample interval in s, a multiple of dt (default 0.01); samples start at t = 0 and end at the final time",
+    )  # fmt: skip
+    p.add_argument("--out", metavar="FILE", help="write the trace to FILE.csv or FILE.json instead of a summary")
+    p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser(
+        "table2",
+        help="the paper's Table 2 (actuator sizing) for the current robot and sigma",
+        description=(
+            "For each initial deviation theta0 (body at rest), simulate the undamped controlled-Lagrangian "
+            "oscillation with u1 = u_c alone (k_c = 1, k_d = 0, u2 = 0, as the paper's table was made) and report "
+            "the peak |u1|, the peak translational acceleration |r varphi_ddot|, and the divergence input: the "
+            "saturation level |u1| <= u_max below which the body falls. 'Falls' means: starting at rest at theta0, "
+            f"|theta| exceeds |theta0| + {FALL_MARGIN} rad within {FALL_HORIZON:g} s. The closed-form holding torque "
+            "u* = a h g sin(theta0) / (a + h r cos(theta0)) is shown beside it."
+        ),
+    )
+    p.add_argument("--theta0", type=float, nargs="+", default=[2.0, 1.0, 0.5, 0.3, 0.1], metavar="RAD",
+                   help="initial deviations in rad (default: 2 1 0.5 0.3 0.1, the paper's)")  # fmt: skip
+    p.add_argument("--set", action="append", metavar="NAME=VALUE", help="robot parameters or sigma; repeatable")
+    p.add_argument("--json", action="store_true", help="print a JSON list of rows")
+    p.set_defaults(func=cmd_table2)
+
+    p = sub.add_parser("stability", help="the sigma interval with a stable upright: eq. 17 and for the current gains")
+    p.add_argument("--set", action="append", metavar="NAME=VALUE", help="robot parameters or gains; repeatable")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(func=cmd_stability)
+
+    _register_extensions(sub)
+    return parser
+
+
+# Modules of this package that add their own subcommands through ``add_cli(subparsers)``.
+_EXTENSIONS: tuple[str, ...] = ()
+
+
+def _register_extensions(sub: Any) -> None:
+    import importlib
+
+    for name in _EXTENSIONS:
+        importlib.import_module(f"{__package__}.{name}").add_cli(sub)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+        return int(args.func(args))
+    except UsageError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    except BrokenPipeError:
+        return 0
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -245,7 +245,8 @@ def table2(
         theta0 = float(theta0)
         if not (0.0 < abs(theta0) < math.pi):
             raise ValueError(f"theta0 = {theta0!r} rad is not allowed: it must be in (-pi, pi) and non-zero")
-        status, rows, p = _free_oscillation(robot, sigma, theta0, duration, None, 10.0, TABLE2_DT, True)
+        limit = abs(theta0) + FALL_MARGIN
+        status, rows, p = _free_oscillation(robot, sigma, theta0, duration, None, limit, TABLE2_DT, True)
         if status != K.STATUS_OK:
             raise ValueError(
                 f"the free oscillation from theta0 = {theta0} rad does not stay bounded for sigma = {sigma} "
@@ -255,7 +256,6 @@ def table2(
         _rates(rows, p, rates)
         max_input = _peak(rows[:, 9])
         max_accel = _peak(robot.r * rates[:, 6])
-        limit = abs(theta0) + FALL_MARGIN
 
         def falls(u: float, theta0: float = theta0, limit: float = limit) -> bool:
             st, _, _ = _free_oscillation(robot, sigma, theta0, FALL_HORIZON, u, limit, 1e-3, False)

@@ -1,0 +1,107 @@
+"""Table 2 and the stability interval of sigma."""
+
+import math
+
+import numpy as np
+import pytest
+
+from smr_viz import kernels as K
+from smr_viz.analysis import PAPER_TABLE2, balance_linearization, holding_torque, stable_sigma_interval, table2
+from smr_viz.model import pack
+from smr_viz.params import Gains, RobotParams, SimConfig, sigma_interval_eq17
+
+
+@pytest.fixture(scope="module")
+def rows():
+    return {r.theta0: r for r in table2((2.0, 1.0, 0.5, 0.3, 0.1))}
+
+
+@pytest.mark.parametrize("theta0", [1.0, 0.5, 0.3, 0.1])
+def test_table2_max_input_reproduces_the_paper_within_1_percent(rows, theta0):
+    assert rows[theta0].max_input == pytest.approx(PAPER_TABLE2[theta0][0], rel=0.01)
+
+
+@pytest.mark.parametrize("theta0", [1.0, 0.5, 0.3, 0.1])
+def test_table2_max_accel_reproduces_the_paper(rows, theta0):
+    assert rows[theta0].max_accel == pytest.approx(PAPER_TABLE2[theta0][2], rel=0.01)
+
+
+def test_table2_at_theta0_2_is_within_a_percent_of_the_paper(rows):
+    r = rows[2.0]
+    assert r.max_input == pytest.approx(309.8, rel=0.01)
+    assert r.max_accel == pytest.approx(53.31, rel=0.01)
+
+
+@pytest.mark.parametrize("theta0", [2.0, 1.0, 0.5, 0.3, 0.1])
+def test_divergence_input_is_the_holding_torque(rows, theta0):
+    r = rows[theta0]
+    assert r.divergence_input == pytest.approx(r.holding_torque, rel=1e-5)
+    # three of the paper's five values agree with u* to 0.14 %; 11.85 and 2.33 are 1.1-1.2 % low
+    tol = 0.013 if theta0 in (0.5, 0.1) else 0.0015
+    assert r.divergence_input == pytest.approx(PAPER_TABLE2[theta0][1], rel=tol)
+
+
+def test_holding_torque_closed_form():
+    r = RobotParams()
+    assert holding_torque(r, 1.0) == pytest.approx(25.2337, abs=1e-3)
+
+
+def test_table2_rejects_a_bad_theta0():
+    with pytest.raises(ValueError, match="theta0 = 4.0 rad is not allowed"):
+        table2([4.0])
+
+
+def test_table2_rejects_an_unstable_sigma():
+    with pytest.raises(ValueError, match="does not stay bounded for sigma = -4"):
+        table2([0.5], sigma=-4.0)
+
+
+def fd_jacobian(gains):
+    p = pack(RobotParams(), gains, SimConfig(controller="balance"))
+
+    def f(z):
+        x = np.zeros(8)
+        x[4], x[6], x[7] = z
+        out = np.empty(8)
+        K.closed_loop_rhs(x, p, out)
+        return out[[4, 6, 7]]
+
+    h = 1e-6
+    return np.array([(f(h * e) - f(-h * e)) / (2 * h) for e in np.eye(3)]).T
+
+
+@pytest.mark.parametrize("gains", [Gains(), Gains(k_c=1, k_d=0), Gains(sigma=-0.6, k_c=3, k_d=2)])
+def test_linearization_equals_a_finite_difference_jacobian_of_the_kernels(gains):
+    A = balance_linearization(RobotParams(), gains)
+    assert np.allclose(A, fd_jacobian(gains), rtol=1e-6, atol=1e-6)
+
+
+def test_paper_gains_are_stable_only_for_sigma_above_minus_0_767():
+    lo, hi = stable_sigma_interval(RobotParams(), Gains())
+    assert lo == pytest.approx(-0.7668, abs=1e-4) and hi == 0.0
+    ev = np.linalg.eigvals(balance_linearization(RobotParams(), Gains()))
+    assert sorted(ev.real) == pytest.approx([-171.16, -1.2109, -1.2109], abs=0.01)
+
+
+def test_cl_law_alone_is_marginal_inside_eq17_and_unstable_outside():
+    lo17, _ = sigma_interval_eq17(RobotParams())
+    for sigma in (lo17 * 0.999, -0.2, -0.01):
+        ev = np.linalg.eigvals(balance_linearization(RobotParams(), Gains(sigma=sigma, k_c=1, k_d=0)))
+        assert np.max(ev.real) < 1e-6  # bounded oscillation: eigenvalues on the imaginary axis
+    ev = np.linalg.eigvals(balance_linearization(RobotParams(), Gains(sigma=lo17 * 1.001, k_c=1, k_d=0)))
+    assert np.max(ev.real) > 0.05
+    assert stable_sigma_interval(RobotParams(), Gains(k_c=1, k_d=0)) is None
+
+
+def test_cl_law_with_dissipation_and_k_c_1_is_never_asymptotically_stable():
+    assert stable_sigma_interval(RobotParams(), Gains(k_c=1, k_d=0.8)) is None
+
+
+def test_interval_follows_the_robot():
+    heavy = RobotParams(m_b=30.0)
+    lo, hi = stable_sigma_interval(heavy, Gains())
+    assert hi == 0.0 and not math.isclose(lo, -0.7668, abs_tol=1e-3)
+    inside = Gains(sigma=0.5 * lo)
+    outside = Gains(sigma=1.05 * lo)
+    assert np.max(np.linalg.eigvals(balance_linearization(heavy, inside)).real) < 0
+    assert np.max(np.linalg.eigvals(balance_linearization(heavy, outside)).real) > 0

@@ -1,0 +1,127 @@
+"""The command line, run as a user would (a subprocess for the exit-code paths)."""
+
+import csv
+import itertools
+import json
+import subprocess
+import sys
+
+import pytest
+
+from smr_viz.cli import main
+from smr_viz.trace import TRACE_FIELDS
+
+
+def cli(*args):
+    return subprocess.run([sys.executable, "-m", "smr_viz", *args], capture_output=True, text=True, timeout=120)
+
+
+def test_scenarios_lists_one_line_each(capsys):
+    assert main(["scenarios"]) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    names = [line.split()[0] for line in lines]
+    assert "switching-saturated" in names and len(lines) == len(names) >= 6
+
+
+def test_simulate_prints_a_summary(capsys):
+    assert main(["simulate", "parallel-parking", "--duration", "30"]) == 0
+    out = capsys.readouterr().out
+    assert "converged" in out and "max |theta|" in out and "max |u1|, |u2|" in out and "final error" in out
+
+
+def test_simulate_writes_csv_with_the_trace_header_and_sampling(tmp_path, capsys):
+    path = tmp_path / "run.csv"
+    assert main(["simulate", "attitude", "--duration", "2", "--sample-dt", "0.05", "--out", str(path)]) == 0
+    with path.open() as f:
+        rows = list(csv.reader(f))
+    assert tuple(rows[0]) == TRACE_FIELDS
+    t = [float(r[0]) for r in rows[1:]]
+    assert t[0] == 0.0 and t[-1] == pytest.approx(2.0) and len(t) == 41
+    assert all(b - a == pytest.approx(0.05) for a, b in itertools.pairwise(t))
+
+
+def test_simulate_writes_json_and_set_overrides_apply(tmp_path, capsys):
+    path = tmp_path / "run.json"
+    args = [
+        "simulate",
+        "switching",
+        "--duration",
+        "1",
+        "--set",
+        "u_max=5",
+        "--set",
+        "initial.theta=0.1",
+        "--out",
+        str(path),
+    ]
+    main(args)
+    doc = json.loads(path.read_text())
+    assert doc["scenario"]["u_max"] == 5.0
+    assert doc["columns"]["theta"][0] == 0.1
+    assert max(abs(u) for u in doc["columns"]["u1"]) <= 5.0
+    assert set(doc["columns"]) == set(TRACE_FIELDS)
+
+
+def test_simulate_the_final_sample_is_at_the_final_time_even_off_the_grid(tmp_path):
+    path = tmp_path / "run.csv"
+    main(["simulate", "attitude", "--duration", "0.125", "--sample-dt", "0.05", "--out", str(path)])
+    t = [float(r[0]) for r in list(csv.reader(path.open()))[1:]]
+    assert t == pytest.approx([0.0, 0.05, 0.1, 0.125])
+
+
+def test_simulate_a_scenario_file_by_path(tmp_path, capsys):
+    path = tmp_path / "mine.json"
+    path.write_text(json.dumps({"name": "mine", "duration": 1, "controller": "balance", "initial": {"theta": 0.1}}))
+    assert main(["simulate", str(path)]) == 0
+    assert "mine" in capsys.readouterr().out
+
+
+def test_table2_json_has_the_keys_and_matches_the_paper():
+    r = cli("table2", "--theta0", "1.0", "0.3", "--json")
+    assert r.returncode == 0, r.stderr
+    rows = json.loads(r.stdout)
+    assert [row["theta0"] for row in rows] == [1.0, 0.3]
+    for row in rows:
+        assert {"theta0", "max_input", "divergence_input", "max_accel"} <= set(row)
+        assert row["max_input"] == pytest.approx(row["paper_max_input"], rel=0.01)
+
+
+def test_stability_reports_both_intervals(capsys):
+    assert main(["stability"]) == 0
+    out = capsys.readouterr().out
+    assert "-3.568 < sigma < 0" in out and "-0.7668 < sigma < 0" in out
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["simulate", "no-such-scenario"], "unknown scenario 'no-such-scenario'"),
+        (["simulate", "switching", "--set", "zeta=1"], "unknown parameter 'zeta'"),
+        (["simulate", "switching", "--set", "sigma=abc"], "'abc' is not a number"),
+        (["simulate", "switching", "--set", "sigma=0.5"], "sigma = 0.5 is not allowed"),
+        (["simulate", "switching", "--set", "sigma"], "expects NAME=VALUE"),
+        (["simulate", "switching", "--dt", "-1"], "--dt must be a positive number"),
+        (["simulate", "switching", "--sample-dt", "0.0015"], "must be a whole multiple of dt"),
+        (["simulate", "switching", "--out", "run.txt"], "must end in .csv or .json"),
+        (["table2", "--theta0", "x"], "invalid float value"),
+        (["table2", "--set", "k_d=1"], "table2 is made with u1 = u_c alone"),
+        (["frobnicate"], "invalid choice"),
+        ([], "required: command"),
+    ],
+)
+def test_bad_arguments_exit_2_with_one_line_and_no_traceback(args, needle):
+    r = cli(*args)
+    assert r.returncode == 2
+    assert needle in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert "Traceback" not in r.stderr and r.stdout == ""
+
+
+def test_the_console_script_is_installed():
+    import shutil
+
+    exe = shutil.which("smr-viz")
+    if exe is None:
+        pytest.skip("smr-viz console script not on PATH (package not installed with pip)")
+    r = subprocess.run([exe, "scenarios"], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0 and "parallel-parking" in r.stdout

@@ -1,0 +1,131 @@
+"""The simulator wrapper: determinism, history, live parameter changes, stop statuses."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from smr_viz import kernels as K
+from smr_viz.model import Posture, State
+from smr_viz.params import Gains, SimConfig
+from smr_viz.scenarios import load_scenario
+from smr_viz.simulator import Simulator, simulate, step
+from smr_viz.trace import TRACE_FIELDS, History, Trace
+
+
+def test_same_inputs_give_bit_identical_traces():
+    a = load_scenario("switching").simulator(record_every=1)
+    b = load_scenario("switching").simulator(record_every=1)
+    a.run_until(3.0)
+    for _ in range(30):  # different chunking, same steps
+        b.step(100)
+    assert np.array_equal(a.trace().data, b.trace().data)
+
+
+def test_pure_step_equals_the_wrapper():
+    sim = load_scenario("parallel-parking").simulator()
+    x0 = sim.state
+    x1 = step(x0, sim.params, sim.dt)
+    sim.step(1)
+    assert np.array_equal(x1, sim.state)
+    assert np.array_equal(x0, load_scenario("parallel-parking").initial.to_array())  # input untouched
+
+
+def test_history_is_bounded_and_keeps_the_latest_rows():
+    sim = Simulator(initial=State(theta=0.1), config=SimConfig(controller="balance"), record_every=1, capacity=50)
+    sim.step(500)
+    tr = sim.trace()
+    assert len(tr) == 50
+    assert tr.t[-1] == pytest.approx(0.5) and np.all(np.diff(tr.t) > 0)
+    assert np.allclose(np.diff(tr.t), 1e-3)
+
+
+def test_ring_buffer_wraps_in_order():
+    h = History(4)
+    for k in range(7):
+        row = np.full((1, len(TRACE_FIELDS)), float(k))
+        h.extend(row)
+    assert h.rows()[:, 0].tolist() == [3.0, 4.0, 5.0, 6.0]
+    h.extend(np.arange(10 * len(TRACE_FIELDS), dtype=float).reshape(10, -1))
+    assert len(h) == 4 and h.rows()[-1, 0] == 9 * len(TRACE_FIELDS)
+
+
+def test_gain_and_goal_changes_take_effect_at_the_next_step_without_reset():
+    sim = load_scenario("parallel-parking").simulator(record_every=1)
+    sim.step(100)
+    x_before, t_before = sim.state, sim.t
+    sim.set_gains(Gains(sigma=-0.5))
+    sim.set_goal(Posture(x=1.0))
+    expected = step(x_before, sim.params, sim.dt)
+    sim.step(1)
+    assert sim.t == pytest.approx(t_before + sim.dt)
+    assert np.array_equal(sim.state, expected)
+    assert sim.params[K.I_SIGMA] == -0.5 and sim.params[K.I_GX] == 1.0
+
+
+def test_kick_changes_the_pitch_rate_now():
+    sim = Simulator(config=SimConfig(controller="balance"))
+    sim.kick(1.5)
+    assert sim.state[7] == 1.5
+    with pytest.raises(ValueError, match="finite pitch-rate"):
+        sim.kick(float("nan"))
+
+
+def test_a_fall_stops_the_run_with_a_status_not_an_exception():
+    sim = Simulator(config=SimConfig(controller="none"), initial=State(theta=0.1))
+    assert sim.step(10_000) == "fallen"
+    assert sim.stopped and "the body fell" in sim.message()
+    t = sim.t
+    assert sim.step(10) == "fallen" and sim.t == t  # stays stopped until reset
+    sim.reset()
+    assert sim.status == "ok" and sim.t == 0.0
+
+
+def test_a_non_finite_state_is_reported_as_diverged():
+    sim = Simulator(config=SimConfig(controller="balance"))
+    sim.set_state(np.array([0, 0, 0, 0, 0.1, 0, np.inf, 0.0]))
+    assert sim.step(5) == "diverged"
+    assert "diverged" in sim.message()
+
+
+def test_outside_the_eq17_interval_the_cl_oscillation_falls():
+    res = simulate(gains=Gains(sigma=-4.0, k_c=1, k_d=0), config=SimConfig(controller="balance", duration=10),
+                   initial=State(theta=0.3))  # fmt: skip
+    assert res.status == "fallen"
+
+
+def test_trace_export_round_trip(tmp_path):
+    res = simulate(config=SimConfig(duration=0.5), initial=State(y=1.0))
+    tr = res.trace
+    assert isinstance(tr, Trace) and tr["t"][0] == 0.0 and tr.t[-1] == pytest.approx(0.5)
+    csv_path, json_path = tmp_path / "a.csv", tmp_path / "a.json"
+    tr.write(csv_path)
+    tr.write(json_path, {"status": res.status})
+    back = np.loadtxt(csv_path, delimiter=",", skiprows=1)
+    assert np.array_equal(back, tr.data)  # repr() of floats round-trips exactly
+    doc = json.loads(json_path.read_text())
+    assert doc["status"] == "ok" and doc["columns"]["y"][0] == 1.0
+    with pytest.raises(ValueError, match="must end in .csv or .json"):
+        tr.write(tmp_path / "a.txt")
+    with pytest.raises(KeyError, match="no trace field 'zeta'"):
+        tr["zeta"]
+
+
+def test_trace_rows_record_the_applied_inputs_and_wheel_torques():
+    sim = load_scenario("switching").simulator(record_every=1)
+    sim.step(10)
+    tr = sim.trace()
+    u1, u2 = K.control(sim.state, sim.params)
+    assert tr.u1[-1] == u1 and tr.u2[-1] == u2
+    # Lemma 1: u1 = (tau1 + tau2) / 2, u2 = (r / l)(tau1 - tau2)
+    assert np.allclose((tr.tau1 + tr.tau2) / 2, tr.u1)
+    assert np.allclose(0.2 / 0.2 * (tr.tau1 - tr.tau2), tr.u2)
+
+
+def test_importing_the_core_does_not_import_viser():
+    code = "import sys, smr_viz, smr_viz.simulator, smr_viz.cli, smr_viz.analysis; print('viser' in sys.modules)"
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == "False"

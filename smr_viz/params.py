@@ -119,7 +119,7 @@ def _validate(obj: Any) -> None:
         object.__setattr__(obj, f.name, float(value))
 
 
-_POS = dict(lo=0.0, lo_open=True)
+_POS: dict[str, Any] = {"lo": 0.0, "lo_open": True}
 
 
 @dataclass(frozen=True)

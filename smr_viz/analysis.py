@@ -289,3 +289,94 @@ def table2(
 
 
 __all__ += ["sigma_interval_eq17"]
+
+
+# ---- region of attraction ------------------------------------------------------------------
+ROA_FELL, ROA_UP, ROA_SETTLED = 0, 1, 2
+ROA_SETTLED_THETA = 0.02  # rad
+ROA_SETTLED_RATE = 0.05  # rad/s
+
+
+@dataclass(frozen=True)
+class RoaMap:
+    """Outcome of a grid of initial pitch deviations (theta0, theta_dot0), all else at rest.
+
+    ``code[j, i]`` for theta_dot0[j], theta0[i]: 0 = the body fell (|theta| reached the
+    fall angle) or the run diverged, 1 = it stayed up for the whole horizon but did not
+    settle, 2 = it settled (|theta| < 0.02 rad and |theta_dot| < 0.05 rad/s at the end).
+    """
+
+    theta0: np.ndarray
+    theta_dot0: np.ndarray
+    code: np.ndarray
+    max_abs_theta: np.ndarray
+    duration: float
+    controller: str
+
+    def fraction(self, at_least: int = ROA_SETTLED) -> float:
+        return float(np.mean(self.code >= at_least))
+
+    def as_dict(self) -> dict[str, object]:
+        return {
+            "theta0": self.theta0.tolist(),
+            "theta_dot0": self.theta_dot0.tolist(),
+            "code": self.code.tolist(),
+            "max_abs_theta": self.max_abs_theta.tolist(),
+            "duration": self.duration,
+            "controller": self.controller,
+            "legend": {"0": "fell or diverged", "1": "stayed up, not settled", "2": "settled"},
+        }
+
+    def to_csv(self) -> str:
+        lines = ["theta0,theta_dot0,code,max_abs_theta"]
+        for j, td in enumerate(self.theta_dot0):
+            for i, th in enumerate(self.theta0):
+                lines.append(f"{th!r},{td!r},{int(self.code[j, i])},{self.max_abs_theta[j, i]!r}")
+        return "\n".join(lines) + "\n"
+
+    def render(self) -> str:
+        """A text picture: rows theta_dot0 (top = largest), columns theta0; '#' settled, '+' up, '.' fell."""
+        glyph = {ROA_FELL: ".", ROA_UP: "+", ROA_SETTLED: "#"}
+        rows = ["".join(glyph[int(c)] for c in self.code[j]) for j in range(len(self.theta_dot0) - 1, -1, -1)]
+        head = f"theta_dot0 {self.theta_dot0[-1]:+.3g} .. {self.theta_dot0[0]:+.3g} rad/s (top to bottom), "
+        head += f"theta0 {self.theta0[0]:+.3g} .. {self.theta0[-1]:+.3g} rad (left to right)"
+        return head + "\n" + "\n".join(rows)
+
+
+def roa_map(
+    theta0: np.ndarray,
+    theta_dot0: np.ndarray,
+    robot: RobotParams | None = None,
+    gains: Gains | None = None,
+    config: SimConfig | None = None,
+    *,
+    duration: float = 5.0,
+) -> RoaMap:
+    """Region of attraction of the upright from batched simulation (kernels.run_batch).
+
+    Every grid point is one robot, all run in parallel with the same parameters; the
+    controller and fall angle come from ``config`` (default: the balance law u_s alone).
+    """
+    robot = robot or RobotParams()
+    gains = gains or Gains()
+    config = config or SimConfig(controller="balance")
+    th = np.asarray(theta0, dtype=np.float64).ravel()
+    td = np.asarray(theta_dot0, dtype=np.float64).ravel()
+    if th.size == 0 or td.size == 0:
+        raise ValueError("the region-of-attraction grid needs at least one theta0 and one theta_dot0")
+    if not (math.isfinite(duration) and duration > 0):
+        raise ValueError(f"duration = {duration!r} s is not allowed: it must be positive")
+    TD, TH = np.meshgrid(td, th, indexing="ij")
+    X = np.zeros((TH.size, 8))
+    X[:, 4] = TH.ravel()
+    X[:, 7] = TD.ravel()
+    p = pack(robot, gains, config)
+    status = np.zeros(TH.size, dtype=np.int64)
+    max_abs = np.zeros(TH.size)
+    K.run_batch(X, p, config.dt, round(duration / config.dt), status, max_abs)
+    settled = (np.abs(X[:, 4]) < ROA_SETTLED_THETA) & (np.abs(X[:, 7]) < ROA_SETTLED_RATE)
+    code = np.where(status != K.STATUS_OK, ROA_FELL, np.where(settled, ROA_SETTLED, ROA_UP))
+    return RoaMap(th, td, code.reshape(TH.shape), max_abs.reshape(TH.shape), duration, config.controller)
+
+
+__all__ += ["RoaMap", "roa_map"]

@@ -14,7 +14,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
-from .analysis import FALL_HORIZON, FALL_MARGIN, balance_eigenvalues, stable_sigma_interval, table2
+from .analysis import FALL_HORIZON, FALL_MARGIN, balance_eigenvalues, roa_map, stable_sigma_interval, table2
 from .model import Posture, State
 from .params import Gains, RobotParams, SimConfig, sigma_interval_eq17
 from .scenarios import Scenario, ScenarioError, bundled_scenarios, load_scenario
@@ -228,6 +228,47 @@ def cmd_stability(args: argparse.Namespace) -> int:
     return 0
 
 
+def _grid(flag: str, values: Sequence[float]) -> Any:
+    import numpy as np
+
+    lo, hi, n = values
+    if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
+        raise UsageError(f"{flag} {lo:g} {hi:g} {n:g}: MIN and MAX must be finite with MIN <= MAX")
+    if n != int(n) or not (1 <= n <= 1001):
+        raise UsageError(f"{flag} ... {n:g}: N must be a whole number of grid points from 1 to 1001")
+    return np.linspace(lo, hi, int(n))
+
+
+def cmd_roa(args: argparse.Namespace) -> int:
+    scenario = apply_overrides(Scenario(name="roa", config=SimConfig(controller="balance")), args.set or [])
+    th = _grid("--theta0", args.theta0)
+    td = _grid("--theta-dot0", args.theta_dot0)
+    try:
+        m = roa_map(th, td, scenario.robot, scenario.gains, scenario.config, duration=args.duration)
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    if args.out:
+        out = Path(args.out)
+        if out.suffix.lower() == ".csv":
+            out.write_text(m.to_csv())
+        elif out.suffix.lower() == ".json":
+            out.write_text(json.dumps(m.as_dict()))
+        else:
+            raise UsageError(f"--out {args.out}: the output file must end in .csv or .json")
+        print(f"wrote {m.code.size} grid points to {out}")
+    elif args.json:
+        print(json.dumps(m.as_dict()))
+    else:
+        g = scenario.gains
+        print(
+            f"region of attraction, controller {m.controller}, sigma = {g.sigma:g}, k_c = {g.k_c:g}, k_d = {g.k_d:g}, "
+            f"{m.duration:g} s horizon: {100 * m.fraction():.1f} % settled, {100 * m.fraction(1):.1f} % stayed up"
+        )
+        print("'#' settled, '+' stayed up (not settled), '.' fell")
+        print(m.render())
+    return 0
+
+
 def build_parser() -> _Parser:
     parser = _Parser(prog="smr-viz", description="Headless runs of the self-balancing mobile robot simulator.")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -275,6 +316,26 @@ def build_parser() -> _Parser:
     p.add_argument("--set", action="append", metavar="NAME=VALUE", help="robot parameters or gains; repeatable")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=cmd_stability)
+
+    p = sub.add_parser(
+        "roa",
+        help="region of attraction of the upright over a (theta0, theta_dot0) grid, from batched simulation",
+        description=(
+            "Simulate one robot per grid point (initial pitch theta0 and pitch rate theta_dot0, all else at rest) "
+            "in parallel and report which settle (|theta| < 0.02 rad, |theta_dot| < 0.05 rad/s at the end), which "
+            "stay up without settling, and which fall (|theta| reaches theta_limit). The controller defaults to "
+            "the balance law u_s alone; --set controller=full adds the posture law."
+        ),
+    )
+    p.add_argument("--theta0", type=float, nargs=3, default=[-1.5, 1.5, 31], metavar=("MIN", "MAX", "N"),
+                   help="grid of initial pitch angles in rad (default -1.5 1.5 31)")  # fmt: skip
+    p.add_argument("--theta-dot0", type=float, nargs=3, default=[-6.0, 6.0, 25], metavar=("MIN", "MAX", "N"),
+                   help="grid of initial pitch rates in rad/s (default -6 6 25)")  # fmt: skip
+    p.add_argument("--duration", type=_positive("--duration"), default=5.0, help="horizon in s (default 5)")
+    p.add_argument("--set", action="append", metavar="NAME=VALUE", help="robot parameters, gains, options")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.add_argument("--out", metavar="FILE", help="write FILE.csv (one row per grid point) or FILE.json")
+    p.set_defaults(func=cmd_roa)
 
     _register_extensions(sub)
     return parser

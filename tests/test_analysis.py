@@ -105,3 +105,45 @@ def test_interval_follows_the_robot():
     outside = Gains(sigma=1.05 * lo)
     assert np.max(np.linalg.eigvals(balance_linearization(heavy, inside)).real) < 0
     assert np.max(np.linalg.eigvals(balance_linearization(heavy, outside)).real) > 0
+
+
+# ---- region of attraction -----------------------------------------------------------------
+from smr_viz.analysis import ROA_FELL, ROA_SETTLED, ROA_UP, roa_map  # noqa: E402
+from smr_viz.model import State  # noqa: E402
+from smr_viz.simulator import Simulator  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def paper_roa():
+    return roa_map(np.linspace(-1.5, 1.5, 13), np.linspace(-8, 8, 9), duration=4.0)
+
+
+def test_roa_is_point_symmetric(paper_roa):
+    # the closed loop is odd in (theta, varphi_dot, theta_dot): the map must be symmetric under (th, td) -> (-th, -td)
+    assert np.array_equal(paper_roa.code, paper_roa.code[::-1, ::-1])
+
+
+def test_roa_of_the_paper_gains_settles_near_upright_and_loses_large_same_sign_pushes(paper_roa):
+    c = paper_roa.code
+    assert c[4, 6] == ROA_SETTLED  # the origin
+    assert c[-1, -1] == ROA_FELL and c[0, 0] == ROA_FELL  # leaning and falling further, fast
+    assert 0.5 < paper_roa.fraction() < 1.0
+
+
+def test_roa_matches_single_simulations(paper_roa):
+    for j, i in [(0, 0), (4, 6), (8, 3), (2, 11)]:
+        sim = Simulator(config=SimConfig(controller="balance", duration=4.0), record_every=1000,
+                        initial=State(theta=paper_roa.theta0[i], theta_dot=paper_roa.theta_dot0[j]))  # fmt: skip
+        sim.run_until(4.0)
+        fell = sim.status != "ok"
+        assert fell == (paper_roa.code[j, i] == ROA_FELL), (j, i)
+
+
+def test_cl_law_alone_stays_up_but_never_settles():
+    m = roa_map(np.linspace(-1.0, 1.0, 5), np.array([0.0]), gains=Gains(k_c=1, k_d=0), duration=3.0)
+    assert m.code.tolist() == [[ROA_UP, ROA_UP, ROA_SETTLED, ROA_UP, ROA_UP]]  # only the origin itself is at rest
+
+
+def test_roa_rejects_an_empty_grid():
+    with pytest.raises(ValueError, match="at least one theta0"):
+        roa_map(np.array([]), np.array([0.0]))

@@ -125,3 +125,18 @@ def test_the_console_script_is_installed():
         pytest.skip("smr-viz console script not on PATH (package not installed with pip)")
     r = subprocess.run([exe, "scenarios"], capture_output=True, text=True, timeout=60)
     assert r.returncode == 0 and "parallel-parking" in r.stdout
+
+
+def test_roa_prints_a_map_and_writes_csv(tmp_path, capsys):
+    assert main(["roa", "--theta0", "-1", "1", "5", "--theta-dot0", "-2", "2", "3", "--duration", "6"]) == 0
+    out = capsys.readouterr().out
+    assert "% settled" in out and out.strip().splitlines()[-1] == "#####"
+    path = tmp_path / "roa.csv"
+    assert main(["roa", "--theta0", "-1", "1", "5", "--theta-dot0", "0", "0", "1", "--out", str(path)]) == 0
+    assert path.read_text().splitlines()[0] == "theta0,theta_dot0,code,max_abs_theta"
+    assert len(path.read_text().splitlines()) == 6
+
+
+def test_roa_bad_grid_exits_2():
+    r = cli("roa", "--theta0", "-1", "1", "2.5")
+    assert r.returncode == 2 and "N must be a whole number" in r.stderr

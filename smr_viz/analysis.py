@@ -312,6 +312,7 @@ class RoaMap:
     max_abs_theta: np.ndarray
     duration: float
     controller: str
+    balance: str = "cl"
 
     def fraction(self, at_least: int = ROA_SETTLED) -> float:
         return float(np.mean(self.code >= at_least))
@@ -324,6 +325,7 @@ class RoaMap:
             "max_abs_theta": self.max_abs_theta.tolist(),
             "duration": self.duration,
             "controller": self.controller,
+            "balance": self.balance,
             "legend": {"0": "fell or diverged", "1": "stayed up, not settled", "2": "settled"},
         }
 
@@ -376,7 +378,9 @@ def roa_map(
     K.run_batch(X, p, config.dt, round(duration / config.dt), status, max_abs)
     settled = (np.abs(X[:, 4]) < ROA_SETTLED_THETA) & (np.abs(X[:, 7]) < ROA_SETTLED_RATE)
     code = np.where(status != K.STATUS_OK, ROA_FELL, np.where(settled, ROA_SETTLED, ROA_UP))
-    return RoaMap(th, td, code.reshape(TH.shape), max_abs.reshape(TH.shape), duration, config.controller)
+    return RoaMap(
+        th, td, code.reshape(TH.shape), max_abs.reshape(TH.shape), duration, config.controller, config.balance
+    )
 
 
 __all__ += ["RoaMap", "roa_map"]

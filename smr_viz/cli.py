@@ -33,7 +33,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 _SIM_FLOATS = ("dt", "duration", "theta_limit")
-_SIM_CHOICES = ("controller", "posture_sign", "saturation")
+_SIM_CHOICES = ("controller", "posture_sign", "saturation", "balance")
 
 
 def settable_names() -> list[str]:
@@ -260,9 +260,10 @@ def cmd_roa(args: argparse.Namespace) -> int:
         print(json.dumps(m.as_dict()))
     else:
         g = scenario.gains
+        law = "LQR baseline" if m.balance == "lqr" else f"CL law sigma = {g.sigma:g}, k_c = {g.k_c:g}, k_d = {g.k_d:g}"
         print(
-            f"region of attraction, controller {m.controller}, sigma = {g.sigma:g}, k_c = {g.k_c:g}, k_d = {g.k_d:g}, "
-            f"{m.duration:g} s horizon: {100 * m.fraction():.1f} % settled, {100 * m.fraction(1):.1f} % stayed up"
+            f"region of attraction, controller {m.controller}, {law}, {m.duration:g} s horizon: "
+            f"{100 * m.fraction():.1f} % settled, {100 * m.fraction(1):.1f} % stayed up"
         )
         print("'#' settled, '+' stayed up (not settled), '.' fell")
         print(m.render())
@@ -279,7 +280,7 @@ def build_parser() -> _Parser:
     set_help = (
         "override a parameter: robot (m_w, m_b, J_w2, J_w3, J_b2, J_b3, l, ell, r, g), gains (sigma, kappa, k_d, "
         "k_c, k_b, k_F), dt, duration, theta_limit, u_max (a number or none), controller (full|balance|none), "
-        "posture_sign (working|printed), saturation (clip|aware), initial.<state> (e.g. initial.theta), "
+        "posture_sign (working|printed), saturation (clip|aware), balance (cl|lqr), initial.<state> (e.g. initial.theta), "
         "goal.<psi|x|y>; repeatable"
     )
     p = sub.add_parser("simulate", help="run a scenario and print a summary or write a CSV/JSON trace")

@@ -26,7 +26,10 @@ I_SIGMA, I_KAPPA, I_KD, I_KC, I_KB, I_KF = range(10, 16)
 I_UMAX, I_GPSI, I_GX, I_GY, I_MODE, I_SIGN, I_EPS, I_SAT, I_THLIM = range(16, 25)
 # Parameters of the saturation-aware motion layer (smr_viz.control.bounded).
 I_AW0 = 25
+# The baseline balance law (smr_viz.control.baseline): a flag and an LQR gain row.
+I_BAL, I_LQR0 = 35, 36
 N_PARAMS = 40
+BAL_CL, BAL_LQR = 0.0, 1.0
 
 MODE_NONE, MODE_BALANCE, MODE_FULL = 0.0, 1.0, 2.0
 SAT_CLIP, SAT_AWARE = 0.0, 1.0
@@ -153,8 +156,10 @@ def dissipation_input(theta, varphi_dot, theta_dot, p):  # noqa: ANN001, ANN201
 
 @njit
 def balance_input(x, p):  # noqa: ANN001, ANN201
-    """u_s = k_c u_c + k_d u_d, eq. 19."""
+    """u_s = k_c u_c + k_d u_d, eq. 19; or the baseline u = -K [theta, varphi_dot, theta_dot]."""
     th = x[4]
+    if p[I_BAL] == BAL_LQR:
+        return -(p[I_LQR0] * th + p[I_LQR0 + 1] * x[6] + p[I_LQR0 + 2] * x[7])
     return p[I_KC] * cl_input(th, x[7], p) + p[I_KD] * dissipation_input(th, x[6], x[7], p)
 
 
@@ -285,17 +290,6 @@ def clip(u, umax):  # noqa: ANN001, ANN201
     if u < -umax:
         return -umax
     return u
-
-
-@njit
-def aware_inputs(x, p, us):  # noqa: ANN001, ANN201
-    """Placeholder-free hook for the saturation-aware layer: plain clipping.
-
-    Replaced by smr_viz.control.bounded when that layer is built; until then the
-    'aware' mode behaves exactly like 'clip' and says so in SimConfig's docs.
-    """
-    ub1, ub2 = backstepping_input(x, p)
-    return us + p[I_SIGN] * ub1, ub2
 
 
 @njit
@@ -446,3 +440,8 @@ def run_batch(X, p, dt, n_steps, status, max_abs_theta):  # noqa: ANN001, ANN201
             X[i, j] = x[j]
         status[i] = st
         max_abs_theta[i] = mt
+
+
+# The saturation-aware layer lives in smr_viz.control.bounded (it calls the kernels above);
+# numba resolves this global when control() is first compiled.
+from .control.bounded import aware_inputs  # noqa: E402

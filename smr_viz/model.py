@@ -104,6 +104,11 @@ def pack(
     p[K.I_EPS] = POSTURE_EPS
     p[K.I_SAT] = K.SAT_AWARE if config.saturation == "aware" else K.SAT_CLIP
     p[K.I_THLIM] = config.theta_limit
+    if config.balance == "lqr":
+        from .control.baseline import lqr_gain
+
+        p[K.I_BAL] = K.BAL_LQR
+        p[K.I_LQR0 : K.I_LQR0 + 3] = lqr_gain(robot)
     if aware is not None:
         p[K.I_AW0 : K.I_AW0 + len(aware)] = aware
     return p

@@ -269,10 +269,12 @@ class Gains:
 ControllerMode = Literal["full", "balance", "none"]
 PostureSign = Literal["working", "printed"]
 Saturation = Literal["clip", "aware"]
+BalanceLaw = Literal["cl", "lqr"]
 
 CONTROLLER_MODES: tuple[str, ...] = ("full", "balance", "none")
 POSTURE_SIGNS: tuple[str, ...] = ("working", "printed")
 SATURATIONS: tuple[str, ...] = ("clip", "aware")
+BALANCE_LAWS: tuple[str, ...] = ("cl", "lqr")
 
 
 @dataclass(frozen=True)
@@ -285,7 +287,8 @@ class SimConfig:
     u1 = u_s + u_b1 exactly as in sec. 5.2, which drives the robot away.
     ``u_max``: bound on |u1| and |u2| in N m, ``None`` = unbounded. ``saturation``:
     ``clip`` clips the total inputs (as the paper does); ``aware`` is the
-    saturation-aware motion layer. ``theta_limit``: the run stops with status
+    saturation-aware motion layer. ``balance``: ``cl`` is the paper's u_s (eq. 19),
+    ``lqr`` the linear baseline of smr_viz.control.baseline in its place. ``theta_limit``: the run stops with status
     ``fallen`` when |theta| reaches it (default pi/2: the body is horizontal).
     """
 
@@ -326,6 +329,7 @@ class SimConfig:
     controller: ControllerMode = "full"
     posture_sign: PostureSign = "working"
     saturation: Saturation = "clip"
+    balance: BalanceLaw = "cl"
 
     def __post_init__(self) -> None:
         _validate(self)
@@ -342,6 +346,7 @@ class SimConfig:
             ("controller", CONTROLLER_MODES),
             ("posture_sign", POSTURE_SIGNS),
             ("saturation", SATURATIONS),
+            ("balance", BALANCE_LAWS),
         ):
             value = getattr(self, name)
             if value not in allowed:

@@ -11,7 +11,7 @@ missing entries take the paper's defaults (sec. 5.2), unknown keys are refused::
      "gains": {"sigma", "kappa", "k_d", "k_c", "k_b", "k_F"},
      "u_max": number | null, "dt": s,
      "posture_sign": "working" | "printed", "saturation": "clip" | "aware",
-     "theta_limit": rad}
+     "theta_limit": rad, "balance": "cl" | "lqr"}
 """
 
 from __future__ import annotations
@@ -80,12 +80,13 @@ class Scenario:
             "posture_sign": c.posture_sign,
             "saturation": c.saturation,
             "theta_limit": c.theta_limit,
+            "balance": c.balance,
         }
 
 
 _TOP_KEYS = {
     "name", "description", "duration", "controller", "initial", "goal", "robot", "gains",
-    "u_max", "dt", "posture_sign", "saturation", "theta_limit",
+    "u_max", "dt", "posture_sign", "saturation", "theta_limit", "balance",
 }  # fmt: skip
 _SECTIONS: dict[str, type] = {"initial": State, "goal": Posture, "robot": RobotParams, "gains": Gains}
 
@@ -136,7 +137,7 @@ def parse_scenario(doc: Any, source: str = "scenario") -> Scenario:
             cfg[key] = _number(f"{source}: {key}", doc[key])
     if "u_max" in doc:
         cfg["u_max"] = None if doc["u_max"] is None else _number(f"{source}: u_max", doc["u_max"])
-    for key in ("controller", "posture_sign", "saturation"):
+    for key in ("controller", "posture_sign", "saturation", "balance"):
         if key in doc:
             if not isinstance(doc[key], str):
                 raise ScenarioError(f"{source}: {key} must be a string, got {json.dumps(doc[key])}")

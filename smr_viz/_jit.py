@@ -9,6 +9,7 @@ for debugging and for checking that the compiled and interpreted paths agree).
 
 from __future__ import annotations
 
+import hashlib
 import os
 from collections.abc import Callable
 from typing import Any, TypeVar
@@ -26,6 +27,52 @@ try:
 except ImportError:  # pragma: no cover - exercised with SMR_VIZ_NO_JIT=1
     _numba = None
     HAVE_NUMBA = False
+
+
+# numba's on-disk cache stamps a function with the hash of its own source file only, so a
+# cached caller (kernels.control) keeps running an old callee from another file
+# (control/bounded.py) after that file is edited. Stamp every kernel of this package with
+# a hash over all of the core's source files instead.
+_PKG_DIR = os.path.dirname(os.path.abspath(__file__))
+
+
+def _package_stamp() -> str:
+    h = hashlib.sha256()
+    for root, dirs, files in os.walk(_PKG_DIR):
+        dirs[:] = sorted(d for d in dirs if d not in ("app", "__pycache__"))
+        for name in sorted(files):
+            if name.endswith(".py"):
+                with open(os.path.join(root, name), "rb") as f:
+                    h.update(name.encode() + b"\0" + f.read())
+    return h.hexdigest()
+
+
+def _install_package_stamp() -> None:
+    from numba.core import caching
+
+    impl = getattr(caching, "CacheImpl", None) or getattr(caching, "_CacheImpl", None)
+    if impl is None or not hasattr(impl, "_locator_classes"):  # pragma: no cover - other numba layouts
+        return
+    stamp = _package_stamp()
+
+    def stamped(base: type) -> type:
+        class Locator(base):  # type: ignore[misc, valid-type]
+            def get_source_stamp(self) -> object:
+                return (super().get_source_stamp(), stamp)
+
+            @classmethod
+            def from_function(cls, py_func: Any, py_file: str) -> Any:
+                if not os.path.abspath(py_file).startswith(_PKG_DIR + os.sep):
+                    return None
+                return super().from_function(py_func, py_file)
+
+        return Locator
+
+    impl._locator_classes[:0] = [stamped(caching.UserProvidedCacheLocator), stamped(caching.InTreeCacheLocator)]
+
+
+if _numba is not None:
+    _install_package_stamp()
 
 
 def njit(fn: F) -> F:

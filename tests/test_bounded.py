@@ -1,0 +1,196 @@
+"""The saturation-aware motion layer (smr_viz.control.bounded): bounds, balance, goal."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from smr_viz import kernels as K
+from smr_viz.control import bounded as B
+from smr_viz.model import Posture, pack
+from smr_viz.params import Gains, RobotParams, SimConfig
+from smr_viz.scenarios import load_scenario
+
+U_MAX = 5.0
+
+
+def _wrapped(a: float) -> float:
+    return abs(math.remainder(a, 2.0 * math.pi))
+
+
+def _run(name: str, saturation: str, u_max: float | str | None = "keep", record_every: int = 10, scale_v: float = 1.0):
+    sc = load_scenario(name)
+    cfg = sc.config.replace(saturation=saturation)
+    if u_max != "keep":
+        cfg = cfg.replace(u_max=u_max)
+    sim = sc.replace(config=cfg).simulator(record_every=record_every)
+    if scale_v != 1.0:
+        p = sim.params
+        p[B.I_VMAX] *= scale_v
+        sim._p = p  # a deliberately mis-sized budget, for the test that the budget matters
+    sim.run_until(cfg.duration)
+    return sc, sim
+
+
+def test_switching_saturated_reaches_goal_within_bound_at_every_step():
+    sc, sim = _run("switching-saturated", "aware", record_every=1)
+    assert sc.config.u_max == U_MAX
+    assert sim.status == "ok", sim.message()
+    tr = sim.trace()
+    assert len(tr) == round(sc.config.duration / sc.config.dt) + 1  # every step recorded
+    assert np.max(np.abs(tr["u1"])) <= U_MAX
+    assert np.max(np.abs(tr["u2"])) <= U_MAX
+    assert np.max(np.abs(tr["theta"])) < math.pi / 2
+    x = sim.state
+    assert math.hypot(x[0] - sc.goal.x, x[1] - sc.goal.y) < 0.05
+    assert _wrapped(x[2] - sc.goal.psi) < 0.05
+    # the bound is actually used: this is a saturated run, not a lucky unsaturated one
+    assert np.max(np.abs(tr["u1"])) == pytest.approx(U_MAX)
+
+
+def test_switching_saturated_with_plain_clipping_falls():
+    _sc, sim = _run("switching-saturated", "clip")
+    assert sim.status == "fallen"
+    assert sim.t < 2.0
+
+
+@pytest.mark.parametrize("name", ["parallel-parking", "switching", "attitude", "attitude-tilted"])
+def test_unbounded_scenarios_still_converge_with_the_layer(name):
+    sc, sim = _run(name, "aware")
+    assert sc.config.u_max is None
+    assert sim.status == "ok", sim.message()
+    x = sim.state
+    assert math.hypot(x[0] - sc.goal.x, x[1] - sc.goal.y) < 0.02
+    assert _wrapped(x[2] - sc.goal.psi) < 0.02
+
+
+@pytest.mark.parametrize("u_max", [5.0, 3.0])
+def test_budget_is_within_a_factor_two_of_the_boundary_the_runs_show(u_max):
+    """The same layer with v_max twice the budget (beta = 1.6) lets the body fall."""
+    _sc, sim = _run("switching-saturated", "aware", u_max=u_max, scale_v=2.0)
+    assert sim.status == "fallen"
+    _sc, sim = _run("switching-saturated", "aware", u_max=u_max)
+    assert sim.status == "ok"
+
+
+def test_motion_budget_numbers_and_scaling():
+    robot, gains = RobotParams(), Gains()
+    b5 = B.motion_budget(robot, gains, 5.0)
+    assert b5.stable
+    # slow-mode torque and lean per m/s of reference step (linearized loop, eqs. 15, 18, 19, 31)
+    assert b5.torque_per_speed == pytest.approx(4.80, rel=0.01)
+    assert b5.lean_per_speed == pytest.approx(0.188, rel=0.01)
+    assert b5.v_max == pytest.approx(robot.r * B.MOTION_SHARE * 5.0 / (2.0 * b5.torque_per_speed * robot.r))
+    assert b5.omega_max == pytest.approx(math.sqrt(B.YAW_CENTRIFUGAL_SHARE * robot.g / robot.ell))
+    # proportional to u_max while the torque budget binds, capped by the lean budget above
+    assert B.motion_budget(robot, gains, 2.5).v_max == pytest.approx(0.5 * b5.v_max)
+    unbounded = B.motion_budget(robot, gains, None)
+    assert unbounded.v_max == pytest.approx(B.LEAN_BUDGET / (2.0 * b5.lean_per_speed))
+    assert B.motion_budget(robot, gains, 1e6).v_max == pytest.approx(unbounded.v_max)
+
+
+def test_motion_budget_without_a_stable_balance_loop_only_balances():
+    b = B.motion_budget(RobotParams(), Gains(k_d=0.0), 5.0)
+    assert not b.stable
+    assert b.v_max == 0.0 and b.omega_max == 0.0
+    cfg = SimConfig(u_max=5.0, saturation="aware")
+    p = pack(RobotParams(), Gains(k_d=0.0), cfg, Posture(), B.aware_params(RobotParams(), Gains(k_d=0.0), cfg))
+    x = np.array([-5.0, 4.0, 2.5, 0.0, 0.0, 0.0, 0.0, 0.0])
+    ref = B.governed_reference(x, p)
+    assert ref[:5] == (0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+def test_motion_budget_refuses_bad_bound():
+    with pytest.raises(ValueError, match="u_max"):
+        B.motion_budget(RobotParams(), Gains(), -1.0)
+
+
+def _packed(u_max: float | None = U_MAX) -> np.ndarray:
+    robot, gains = RobotParams(), Gains()
+    cfg = SimConfig(u_max=u_max, saturation="aware")
+    return pack(robot, gains, cfg, Posture(), B.aware_params(robot, gains, cfg))
+
+
+_states = st.tuples(
+    st.floats(-8, 8),
+    st.floats(-8, 8),
+    st.floats(-math.pi, math.pi),
+    st.floats(-0.3, 0.3),
+    st.floats(-3, 3),
+    st.floats(-5, 5),
+    st.floats(-2, 2),
+)
+
+
+@settings(max_examples=200, deadline=None)
+@given(_states)
+def test_governed_reference_is_bounded_and_keeps_the_direction_of_eq_22(s):
+    x_, y_, psi, th, psid, phid, thd = s
+    p = _packed()
+    x = np.array([x_, y_, psi, 0.0, th, psid, phid, thd])
+    ref1, ref2, _r1d, _r2d, lam, _g2 = B.governed_reference(x, p)
+    xb1, xb2, *_ = K.posture_terms(x, p)
+    r = p[K.I_R]
+    assert abs(r * ref1) < p[B.I_VMAX]
+    assert abs(ref2) < p[B.I_WMAX]
+    assert 0.0 < lam <= 1.0
+    assert ref1 == pytest.approx(lam * xb1, abs=1e-12) and ref2 == pytest.approx(lam * xb2, abs=1e-12)
+
+
+@settings(max_examples=100, deadline=None)
+@given(_states)
+def test_reference_rate_matches_finite_difference_along_the_motion(s):
+    x_, y_, psi, th, psid, phid, thd = s
+    p = _packed()
+    x = np.array([x_, y_, psi, 0.0, th, psid, phid, thd])
+    r = p[K.I_R]
+    # the posture moves by eq. 20 / eq. 27 with the current rates
+    h = 1e-6
+
+    def moved(sign: float) -> np.ndarray:
+        y = x.copy()
+        y[0] += sign * h * r * phid * math.cos(psi)
+        y[1] += sign * h * r * phid * math.sin(psi)
+        y[2] += sign * h * psid
+        return y
+
+    # the reference jumps on the switching surfaces psi = +-pi and s_x = 0 (sign of xi_bar_1)
+    if abs(abs(psi) - math.pi) < 1e-3 or math.hypot(x_, y_) < 0.1:
+        return
+    if np.sign(K.posture_terms(moved(1.0), p)[0]) != np.sign(K.posture_terms(moved(-1.0), p)[0]):
+        return
+    ref_p = B.governed_reference(moved(1.0), p)
+    ref_m = B.governed_reference(moved(-1.0), p)
+    ref = B.governed_reference(x, p)
+    for k in (0, 1):
+        fd = (ref_p[k] - ref_m[k]) / (2 * h)
+        assert ref[2 + k] == pytest.approx(fd, rel=1e-4, abs=1e-4)
+
+
+@settings(max_examples=100, deadline=None)
+@given(_states)
+def test_torque_split_adds_up_to_the_inputs(s):
+    x_, y_, psi, th, psid, phid, thd = s
+    x = np.array([x_, y_, psi, 0.0, th, psid, phid, thd])
+    for u_max in (None, U_MAX):
+        p = _packed(u_max)
+        ub, um, uy = B.torque_split(x, p)
+        u1, u2 = K.control(x, p)
+        assert ub == pytest.approx(K.balance_input(x, p))
+        assert um == pytest.approx(B.motion_input(x, B.governed_reference(x, p)[0], p))
+        if u_max is None:
+            assert u1 == pytest.approx(ub + um) and u2 == pytest.approx(uy)
+        else:
+            assert u1 == pytest.approx(max(-u_max, min(u_max, ub + um)))
+            assert u2 == pytest.approx(max(-u_max, min(u_max, uy)))
+    # plain clipping splits into u_s and the signed u_b1 of eq. 28
+    robot, gains = RobotParams(), Gains()
+    cfg = SimConfig(saturation="clip")
+    p = pack(robot, gains, cfg, Posture(), B.aware_params(robot, gains, cfg))
+    ub, um, uy = B.torque_split(x, p)
+    ub1, ub2 = K.backstepping_input(x, p)
+    assert (ub, um, uy) == pytest.approx((K.balance_input(x, p), -ub1, ub2))

@@ -169,15 +169,9 @@ class Simulator:
     def message(self) -> str:
         """A sentence saying how the run stands."""
         if self._status == K.STATUS_FALLEN:
-            return (
-                f"the body fell: |theta| reached {self.config.theta_limit:.3g} rad at t = {self._status_t:.3f} s; "
-                "press Reset (or change the gains) to start again"
-            )
+            return f"the body fell: |theta| reached {self.config.theta_limit:.3g} rad at t = {self._status_t:.3f} s"
         if self._status == K.STATUS_DIVERGED:
-            return (
-                f"the simulation diverged at t = {self._status_t:.3f} s (the state became non-finite); "
-                "press Reset (or change the gains) to start again"
-            )
+            return f"the simulation diverged at t = {self._status_t:.3f} s (the state became non-finite)"
         dist, head = posture_error(self._x, self.goal)
         return f"t = {self.t:.2f} s, posture error {dist:.3f} m / {head:.3f} rad"
 

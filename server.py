@@ -1,0 +1,85 @@
+"""Serve the live smr-viz app: ``python server.py [--host H] [--port P] [--scenario NAME|PATH] [--cheap-lighting] [--shared]``.
+
+Prints the URL to open and runs until interrupted (Ctrl-C stops every simulation
+loop, frees the port and exits with status 0). Bad flags or a bad scenario print
+one line saying what is wrong and exit with status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import threading
+from typing import NoReturn
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:
+        sys.stderr.write(f"server.py: error: {message} (see --help)\n")
+        raise SystemExit(2)
+
+
+def _port(text: str) -> int:
+    try:
+        port = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer in 1..65535, got {text!r}") from None
+    if not 1 <= port <= 65535:
+        raise argparse.ArgumentTypeError(f"must be an integer in 1..65535, got {port}")
+    return port
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    from smr_viz.app.app import DEFAULT_SCENARIO
+    from smr_viz.scenarios import bundled_scenarios
+
+    p = _Parser(description="The live smr-viz app: a self-balancing robot in the browser.")
+    p.add_argument(
+        "--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1; 0.0.0.0 for a classroom)"
+    )
+    p.add_argument("--port", type=_port, default=8080, help="port (default 8080; the next free one if taken)")
+    p.add_argument(
+        "--scenario", default=DEFAULT_SCENARIO,
+        help=f"bundled scenario ({', '.join(bundled_scenarios())}) or a path to a .json file (default {DEFAULT_SCENARIO})",
+    )  # fmt: skip
+    p.add_argument("--cheap-lighting", action="store_true", help="no shadows, no environment map (software WebGL)")
+    p.add_argument(
+        "--shared", action="store_true", help="one robot for every client (a lecturer's demo) instead of one per tab"
+    )
+    return p.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    from smr_viz.app.app import App
+    from smr_viz.scenarios import ScenarioError, load_scenario
+
+    try:
+        scenario = load_scenario(args.scenario)
+    except ScenarioError as e:
+        sys.stderr.write(f"server.py: error: --scenario: {e}\n")
+        return 2
+    app = App(args.host, args.port, scenario, cheap_lighting=args.cheap_lighting, shared=args.shared)
+    try:
+        app.start()
+    except OSError as e:
+        sys.stderr.write(f"server.py: error: cannot listen on {args.host}:{args.port}: {e}\n")
+        return 2
+    mode = "one robot for all clients" if args.shared else "one robot per browser tab"
+    print(f"smr-viz: scenario {scenario.name!r}, {mode}. Open {app.url}  (Ctrl-C to stop)", flush=True)
+    done = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: done.set())
+    try:
+        while not done.wait(0.5):
+            pass
+    except KeyboardInterrupt:
+        pass
+    finally:
+        app.stop()
+    print("smr-viz: stopped", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

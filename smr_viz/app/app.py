@@ -1,0 +1,189 @@
+"""The viser application: one robot per browser tab, or one for everybody (``shared``).
+
+A :class:`Session` is one robot: its :class:`~smr_viz.app.loop.SimLoop`, its scene
+nodes, its panel and plots. Per-tab sessions live in ``client.scene`` /
+``client.gui`` (visible to that tab only) and are made and dropped in ``async``
+connect/disconnect callbacks, which viser runs in order on its event loop (plain
+callbacks run in a thread pool, where a short-lived client's disconnect can
+overtake its connect). A shared session lives in ``server.scene`` / ``server.gui``,
+whose GUI state viser synchronises between all clients.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import threading
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import viser
+
+from ..scenarios import Scenario, load_scenario
+from .loop import Frame, SimLoop
+from .panel import Panel
+from .scene import RobotScene, setup_world
+
+__all__ = ["App", "Session", "DEFAULT_SCENARIO"]
+
+DEFAULT_SCENARIO = "parallel-parking"
+STATUS_EVERY = 6  # frames per status-line refresh (10 Hz at 60 fps)
+
+
+class Session:
+    """One robot with its loop, scene, panel and plots."""
+
+    def __init__(
+        self,
+        scene: Any,
+        gui: Any,
+        scenario: Scenario,
+        notify: Callable[[str, str], None],
+        *,
+        atomic: Callable[[], Any] | None = None,
+        fps: float = 60.0,
+    ) -> None:
+        self._notify = notify
+        self._count = 0
+        self._closed = threading.Event()
+        self.scene = RobotScene(scene, scenario.robot, atomic=atomic)
+        self.loop = SimLoop(scenario, render=self._render, fps=fps)
+        self.panel = Panel(gui, self.loop.post, scenario, self.scene)
+
+    def _render(self, frame: Frame) -> None:
+        if self._closed.is_set():
+            return
+        self.scene.update(frame)
+        if frame.trace is not None:
+            self.panel.plots.update(frame)
+        if self._count % STATUS_EVERY == 0 or frame.events:
+            self.panel.show(frame)
+        self._count += 1
+        for title, body in frame.events:
+            self._notify(title, body)
+
+    def start(self) -> None:
+        self.loop.start()
+
+    def close(self) -> None:
+        self._closed.set()
+        self.loop.stop()
+
+
+def _camera_for(scn: Scenario) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+    """A camera (position, look-at) that shows the start and the goal."""
+    p0 = np.array([scn.initial.x, scn.initial.y])
+    p1 = np.array([scn.goal.x, scn.goal.y])
+    mid = 0.5 * (p0 + p1)
+    span = max(float(np.linalg.norm(p0 - p1)), 1.5)
+    d = 1.1 * span + 1.2
+    pos = (float(mid[0]) + 0.45 * d, float(mid[1]) - 0.9 * d, 0.55 * d)
+    return pos, (float(mid[0]), float(mid[1]), 0.3)
+
+
+class App:
+    """The live app. ``start()`` serves; ``stop()`` stops every loop and frees the port."""
+
+    def __init__(
+        self,
+        host: str = "127.0.0.1",
+        port: int = 8080,
+        scenario: str | Scenario = DEFAULT_SCENARIO,
+        *,
+        cheap_lighting: bool = False,
+        shared: bool = False,
+        fps: float = 60.0,
+    ) -> None:
+        self.scenario = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+        self.host = host
+        self.requested_port = port
+        self.cheap_lighting = cheap_lighting
+        self.shared = shared
+        self.fps = fps
+        self.server: viser.ViserServer | None = None
+        self.sessions: dict[int, Session] = {}
+        self.shared_session: Session | None = None
+        self._lock = threading.Lock()
+
+    @property
+    def port(self) -> int:
+        if self.server is None:
+            raise RuntimeError("the app is not running")
+        return self.server.get_port()
+
+    @property
+    def url(self) -> str:
+        host = self.host
+        if host in ("0.0.0.0", "::", ""):
+            host = "127.0.0.1"
+        if ":" in host:
+            host = f"[{host}]"
+        return f"http://{host}:{self.port}"
+
+    def session_of(self, client_id: int) -> Session:
+        """The session a client sees (the shared one with ``shared``)."""
+        if self.shared_session is not None:
+            return self.shared_session
+        return self.sessions[client_id]
+
+    def start(self) -> None:
+        _warm_up(self.scenario)
+        server = viser.ViserServer(host=self.host, port=self.requested_port, verbose=False)
+        self.server = server
+        server.gui.configure_theme(control_width="large", dark_mode=False, show_logo=False)
+        setup_world(server.scene, cheap_lighting=self.cheap_lighting)
+        pos, look = _camera_for(self.scenario)
+        server.initial_camera.position = pos
+        server.initial_camera.look_at = look
+        server.initial_camera.up = (0.0, 0.0, 1.0)
+
+        if self.shared:
+
+            def notify_all(title: str, body: str) -> None:
+                for client in server.get_clients().values():
+                    client.add_notification(title, body, color="red", auto_close_seconds=20.0)
+
+            self.shared_session = Session(
+                server.scene, server.gui, self.scenario, notify_all, atomic=server.atomic, fps=self.fps
+            )
+            self.shared_session.start()
+            return
+
+        @server.on_client_connect
+        async def _(client: viser.ClientHandle) -> None:
+            def notify(title: str, body: str) -> None:
+                client.add_notification(title, body, color="red", auto_close_seconds=20.0)
+
+            session = Session(client.scene, client.gui, self.scenario, notify, atomic=client.atomic, fps=self.fps)
+            with self._lock:
+                self.sessions[client.client_id] = session
+            session.start()
+
+        @server.on_client_disconnect
+        async def _(client: viser.ClientHandle) -> None:
+            with self._lock:
+                session = self.sessions.pop(client.client_id, None)
+            if session is not None:
+                await asyncio.to_thread(session.close)
+
+    def stop(self) -> None:
+        with self._lock:
+            sessions = list(self.sessions.values())
+            self.sessions.clear()
+        if self.shared_session is not None:
+            sessions.append(self.shared_session)
+            self.shared_session = None
+        for s in sessions:
+            s.close()
+        if self.server is not None:
+            self.server.stop()
+            self.server = None
+
+
+def _warm_up(scn: Scenario) -> None:
+    """Compile (or load from the cache) the kernels before serving, so no callback waits for numba."""
+    sim = scn.simulator(record_every=10, capacity=16)
+    sim.step(20)
+    if not math.isfinite(sim.t):  # pragma: no cover - defensive
+        raise RuntimeError("the simulator did not start")

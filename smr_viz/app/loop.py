@@ -1,0 +1,477 @@
+"""One simulation loop per robot: it owns the simulator and reads a mailbox.
+
+GUI callbacks never touch the simulator. They :meth:`SimLoop.post` small command
+objects; the loop thread drains the mailbox at a step boundary, advances the
+simulator in real time (fixed physics step, wall-clock pacing times the chosen
+speed) and hands an immutable :class:`Frame` to its ``render`` callback. If the
+machine cannot keep up, the loop drops the backlog (the simulation slows down and
+the achieved real-time factor in the frame says so); it never blocks the server.
+
+This module does not import viser: the loop can be driven and tested headless.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+import traceback
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from queue import Empty, SimpleQueue
+
+import numpy as np
+
+from .. import kernels as K
+from ..analysis import stable_sigma_interval
+from ..model import Posture, State
+from ..params import Gains, RobotParams, SimConfig, sigma_interval_eq17
+from ..scenarios import Scenario
+from ..simulator import Simulator, posture_error
+from ..trace import Trace
+
+__all__ = [
+    "Frame",
+    "SimLoop",
+    "SetGains",
+    "SetConfig",
+    "SetGoal",
+    "SetRobot",
+    "SetInitial",
+    "SetPaused",
+    "Step",
+    "Reset",
+    "SetSpeed",
+    "Kick",
+    "LoadScenario",
+    "SPEED_RANGE",
+    "PLOT_WINDOW",
+]
+
+SPEED_RANGE = (0.1, 10.0)  # simulated seconds per wall-clock second
+PLOT_WINDOW = 20.0  # s of history the plots show
+TRAIL_WINDOW = 30.0  # s of path the trail shows
+
+
+# ---- commands (the mailbox's vocabulary) ------------------------------------------------
+@dataclass(frozen=True)
+class SetGains:
+    gains: Gains
+
+
+@dataclass(frozen=True)
+class SetConfig:
+    config: SimConfig
+
+
+@dataclass(frozen=True)
+class SetGoal:
+    goal: Posture
+
+
+@dataclass(frozen=True)
+class SetRobot:
+    """New robot parameters; they take effect at the next reset."""
+
+    robot: RobotParams
+
+
+@dataclass(frozen=True)
+class SetInitial:
+    """New initial conditions; they take effect at the next reset."""
+
+    initial: State
+
+
+@dataclass(frozen=True)
+class SetPaused:
+    paused: bool
+
+
+@dataclass(frozen=True)
+class Step:
+    """Advance ``steps`` physics steps (meant for a paused run)."""
+
+    steps: int
+
+
+@dataclass(frozen=True)
+class Reset:
+    """Back to the initial state (with pending robot parameters and initial conditions)."""
+
+
+@dataclass(frozen=True)
+class SetSpeed:
+    speed: float
+
+
+@dataclass(frozen=True)
+class Kick:
+    """A push: add ``theta_dot`` rad/s to the pitch rate."""
+
+    theta_dot: float
+
+
+@dataclass(frozen=True)
+class LoadScenario:
+    scenario: Scenario
+
+
+Command = (
+    SetGains | SetConfig | SetGoal | SetRobot | SetInitial | SetPaused | Step | Reset | SetSpeed | Kick | LoadScenario
+)
+
+
+# ---- what the loop publishes ----------------------------------------------------------------
+@dataclass(frozen=True)
+class Frame:
+    """A snapshot of one robot for the scene, the plots and the status line.
+
+    ``status``: running / paused / converged / fallen / diverged / error.
+    ``epoch`` changes whenever the run restarts (reset or scenario), so a view can
+    drop its trail and ghosts. ``trace`` is the recent history (the last
+    :data:`TRAIL_WINDOW` s); it is set only on frames meant to refresh the plots.
+    """
+
+    t: float
+    state: np.ndarray
+    status: str
+    message: str
+    paused: bool
+    speed: float
+    rtf: float
+    robot: RobotParams
+    gains: Gains
+    config: SimConfig
+    goal: Posture
+    inputs: tuple[float, float]
+    u_s: float
+    error: tuple[float, float]
+    stable: tuple[float, float] | None
+    eq17: tuple[float, float]
+    pending: tuple[str, ...]
+    epoch: int
+    scenario: str
+    trace: Trace | None = None
+    events: tuple[tuple[str, str], ...] = field(default=())
+
+    @property
+    def sigma_stable(self) -> bool:
+        """Whether sigma lies in the interval with an asymptotically stable upright."""
+        return self.stable is not None and self.stable[0] < self.gains.sigma < self.stable[1]
+
+
+Render = Callable[[Frame], None]
+
+
+class SimLoop:
+    """The loop of one robot. Start it with :meth:`start`, stop it with :meth:`stop`.
+
+    ``render(frame)`` is called from the loop thread at ``fps`` (poses) with a trace
+    every ``fps / plot_hz`` frames (plots). Exceptions raised by the simulator or by
+    ``render`` are caught: the loop pauses and reports the error in the next
+    frame's ``events`` (title, body), then carries on serving commands.
+    """
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        render: Render | None = None,
+        *,
+        fps: float = 60.0,
+        plot_hz: float = 10.0,
+        compute_share: float = 0.6,
+        name: str = "sim-loop",
+    ) -> None:
+        self._mailbox: SimpleQueue[Command] = SimpleQueue()
+        self._render = render
+        self._fps = float(fps)
+        self._plot_every = max(1, round(fps / plot_hz))
+        self._compute_share = float(compute_share)
+        self._name = name
+        self._thread: threading.Thread | None = None
+        self._stop = threading.Event()
+        self._lock = threading.Lock()
+        self._frame: Frame | None = None
+        self._speed = 1.0
+        self._paused = False
+        self._auto_paused = False
+        self._epoch = 0
+        self._tick = 0
+        self._rtf = 0.0
+        self._events: list[tuple[str, str]] = []
+        self._error: str | None = None
+        self._stable_cache: dict[tuple[RobotParams, Gains], tuple[float, float] | None] = {}
+        self._load(scenario)
+
+    # ---- public API (any thread) ----------------------------------------------------------
+    def post(self, command: Command) -> None:
+        """Hand a command to the loop; it takes effect at the next step boundary."""
+        self._mailbox.put(command)
+
+    @property
+    def sim(self) -> Simulator:
+        """The simulator (read it for tests and diagnostics; only the loop thread writes it)."""
+        return self._sim
+
+    @property
+    def scenario(self) -> Scenario:
+        return self._scenario
+
+    @property
+    def pending_robot(self) -> RobotParams | None:
+        return self._pending_robot
+
+    @property
+    def pending_initial(self) -> State | None:
+        return self._pending_initial
+
+    def frame(self) -> Frame:
+        """The latest published frame."""
+        with self._lock:
+            if self._frame is None:
+                self._frame = self._make_frame(None)
+            return self._frame
+
+    def start(self) -> None:
+        if self._thread is not None:
+            raise RuntimeError("the simulation loop is already running")
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._run, name=self._name, daemon=True)
+        self._thread.start()
+
+    def stop(self, timeout: float = 5.0) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout)
+            self._thread = None
+
+    @property
+    def running(self) -> bool:
+        return self._thread is not None and self._thread.is_alive()
+
+    # ---- the loop -------------------------------------------------------------------------
+    def _load(self, scenario: Scenario) -> None:
+        self._scenario = scenario
+        self._sim = scenario.simulator(record_every=10, capacity=int(TRAIL_WINDOW / (10 * scenario.config.dt)) + 8)
+        self._pending_robot: RobotParams | None = None
+        self._pending_initial: State | None = None
+        self._error = None
+        self._reported = False
+        self._epoch += 1
+
+    def _run(self) -> None:
+        period = 1.0 / self._fps
+        last = time.perf_counter()
+        carry = 0.0
+        next_tick = last
+        while not self._stop.is_set():
+            now = time.perf_counter()
+            wall = now - last
+            last = now
+            try:
+                self._drain()
+                advanced = 0.0
+                if not self._paused and not self._sim.stopped:
+                    advanced, carry = self._advance(wall, carry, period)
+                else:
+                    carry = 0.0
+                if wall > 0:
+                    inst = advanced / wall
+                    self._rtf = inst if self._rtf == 0.0 else 0.9 * self._rtf + 0.1 * inst
+                if self._paused:
+                    self._rtf = 0.0
+                self._check_stopped()
+                self._publish()
+            except Exception as e:  # never let the loop die: report and pause
+                self._fail(e)
+            self._tick += 1
+            next_tick += period
+            delay = next_tick - time.perf_counter()
+            if delay < -period:  # far behind: do not try to catch up
+                next_tick = time.perf_counter()
+                delay = 0.0
+            self._stop.wait(max(0.0, delay))
+
+    def _advance(self, wall: float, carry: float, period: float) -> tuple[float, float]:
+        """Step the simulator by wall * speed seconds within a compute budget; returns (advanced, carry)."""
+        sim = self._sim
+        dt = sim.dt
+        budget = min(wall, 4 * period) * self._speed + carry
+        n = int(budget / dt)
+        carry = budget - n * dt
+        deadline = time.perf_counter() + self._compute_share * period
+        t0 = sim.t
+        chunk = 100
+        while n > 0 and not sim.stopped:
+            k = min(chunk, n)
+            sim.step(k)
+            n -= k
+            if time.perf_counter() > deadline:
+                carry = 0.0  # cannot keep up: drop the backlog, the run slows down
+                break
+        return sim.t - t0, carry
+
+    def _drain(self) -> None:
+        while True:
+            try:
+                cmd = self._mailbox.get_nowait()
+            except Empty:
+                break
+            self._apply(cmd)
+
+    def _apply(self, cmd: Command) -> None:
+        sim = self._sim
+        if isinstance(cmd, SetGains):
+            sim.set_gains(cmd.gains)
+        elif isinstance(cmd, SetConfig):
+            sim.set_config(cmd.config)
+        elif isinstance(cmd, SetGoal):
+            sim.set_goal(cmd.goal)
+        elif isinstance(cmd, SetRobot):
+            self._pending_robot = None if cmd.robot == sim.robot else cmd.robot
+        elif isinstance(cmd, SetInitial):
+            self._pending_initial = None if cmd.initial == sim.initial else cmd.initial
+        elif isinstance(cmd, SetPaused):
+            self._paused = bool(cmd.paused)
+            self._auto_paused = False
+        elif isinstance(cmd, Step):
+            if not sim.stopped:
+                sim.step(max(0, int(cmd.steps)))
+        elif isinstance(cmd, Reset):
+            self._reset()
+        elif isinstance(cmd, SetSpeed):
+            lo, hi = SPEED_RANGE
+            if not (math.isfinite(cmd.speed) and lo <= cmd.speed <= hi):
+                raise ValueError(f"speed = {cmd.speed!r} is not allowed; choose a factor in [{lo:g}, {hi:g}]")
+            self._speed = float(cmd.speed)
+        elif isinstance(cmd, Kick):
+            sim.kick(cmd.theta_dot)
+        elif isinstance(cmd, LoadScenario):
+            self._load(cmd.scenario)
+            if self._auto_paused:
+                self._paused = False
+                self._auto_paused = False
+        else:  # pragma: no cover - a programming error
+            raise TypeError(f"unknown command {cmd!r}")
+
+    def _reset(self) -> None:
+        sim = self._sim
+        if self._pending_robot is not None:
+            sim.set_robot(self._pending_robot)
+            self._pending_robot = None
+        sim.reset(self._pending_initial)
+        self._pending_initial = None
+        self._error = None
+        self._reported = False
+        self._epoch += 1
+        if self._auto_paused:  # paused by a fall or an error: Reset resumes
+            self._paused = False
+            self._auto_paused = False
+
+    def _check_stopped(self) -> None:
+        sim = self._sim
+        if sim.stopped and not self._reported:
+            self._reported = True
+            title = "The body fell" if sim.status == "fallen" else "The simulation diverged"
+            self._pause_with(title, sim.message())
+
+    def _pause_with(self, title: str, body: str) -> None:
+        if not self._paused:
+            self._paused = True
+            self._auto_paused = True
+        self._events.append((title, body))
+
+    def _fail(self, e: Exception) -> None:
+        self._error = f"{type(e).__name__}: {e}"
+        traceback.print_exc()
+        self._pause_with("Simulation error", f"{self._error} (the run is paused; press Reset)")
+        try:
+            self._publish()
+        except Exception:  # the view itself failed: keep the loop alive
+            traceback.print_exc()
+
+    # ---- frames ---------------------------------------------------------------------------
+    def _stable(self, robot: RobotParams, gains: Gains) -> tuple[float, float] | None:
+        key = (robot, gains)
+        if key not in self._stable_cache:
+            if len(self._stable_cache) > 64:
+                self._stable_cache.clear()
+            self._stable_cache[key] = stable_sigma_interval(robot, gains)
+        return self._stable_cache[key]
+
+    def _status(self) -> str:
+        sim = self._sim
+        if self._error is not None:
+            return "error"
+        if sim.stopped:
+            return sim.status
+        if self._paused:
+            return "paused"
+        return "converged" if sim.converged() else "running"
+
+    def _make_frame(self, trace: Trace | None) -> Frame:
+        sim = self._sim
+        x = sim.state
+        p = sim.params
+        pending = tuple(
+            name
+            for name, v in (("robot parameters", self._pending_robot), ("initial conditions", self._pending_initial))
+            if v is not None
+        )
+        message = self._error if self._error is not None else sim.message()
+        events, self._events = tuple(self._events), []
+        finite = bool(np.all(np.isfinite(x)))
+        return Frame(
+            t=sim.t,
+            state=x,
+            status=self._status(),
+            message=message,
+            paused=self._paused,
+            speed=self._speed,
+            rtf=self._rtf,
+            robot=sim.robot,
+            gains=sim.gains,
+            config=sim.config,
+            goal=sim.goal,
+            inputs=sim.inputs() if finite else (math.nan, math.nan),
+            u_s=float(K.balance_input(x, p)) if finite else math.nan,
+            error=posture_error(x, sim.goal) if finite else (math.nan, math.nan),
+            stable=self._stable(sim.robot, sim.gains),
+            eq17=sigma_interval_eq17(sim.robot),
+            pending=pending,
+            epoch=self._epoch,
+            scenario=self._scenario.name,
+            trace=trace,
+            events=events,
+        )
+
+    def _publish(self) -> None:
+        trace = None
+        if self._tick % self._plot_every == 0:
+            trace = self._sim.trace(since_t=self._sim.t - TRAIL_WINDOW)
+        frame = self._make_frame(trace)
+        with self._lock:
+            self._frame = frame
+        if self._render is not None:
+            self._render(frame)
+
+    # ---- headless driving (tests, benchmarks) -------------------------------------------
+    def run_ticks(self, n: int, wall_per_tick: float | None = None) -> Frame:
+        """Run n loop iterations synchronously in this thread, as if ``wall_per_tick`` s passed each."""
+        if self.running:
+            raise RuntimeError("run_ticks drives a stopped loop; this one runs in its thread")
+        period = 1.0 / self._fps
+        wall = period if wall_per_tick is None else wall_per_tick
+        carry = 0.0
+        for _ in range(n):
+            try:
+                self._drain()
+                if not self._paused and not self._sim.stopped:
+                    _, carry = self._advance(wall, carry, math.inf)
+                self._check_stopped()
+                self._publish()
+            except Exception as e:
+                self._fail(e)
+            self._tick += 1
+        return self.frame()

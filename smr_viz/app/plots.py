@@ -1,0 +1,167 @@
+"""Live uPlot charts of one robot: they read the trace, never compute physics.
+
+Time plots show the last :data:`~smr_viz.app.loop.PLOT_WINDOW` seconds with the x
+axis in seconds (``time: False``); the data are thinned to at most ``MAX_POINTS``
+rows, because viser re-sends whole arrays on each update (~10 Hz).
+
+The x-y plot draws the path, the goal (a dot and a short heading stroke) and the
+robot in one aligned uPlot: the extra rows carry NaN in the other series (the
+canvas skips NaN points) and both scales have explicit ranges, so uPlot never
+assumes the x data are sorted.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from ..model import Posture
+from ..trace import TRACE_FIELDS, Trace
+from .loop import PLOT_WINDOW, Frame
+
+__all__ = ["Plots", "xy_ranges", "window"]
+
+MAX_POINTS = 400
+_X_SECONDS = {"time": False, "auto": True}
+
+
+def window(trace: Trace, t_end: float, span: float = PLOT_WINDOW, max_points: int = MAX_POINTS) -> np.ndarray:
+    """Rows of ``trace`` in [t_end - span, t_end], thinned to at most max_points (the last row kept)."""
+    rows = trace.data
+    rows = rows[rows[:, 0] >= t_end - span - 1e-9]
+    if len(rows) > max_points:
+        idx = np.linspace(0, len(rows) - 1, max_points).round().astype(int)
+        rows = rows[idx]
+    return rows
+
+
+def xy_ranges(
+    xs: np.ndarray, ys: np.ndarray, goal: Posture, margin: float = 0.5
+) -> tuple[tuple[float, float], tuple[float, float]]:
+    """Square plot ranges (rounded out to 0.5 m) that hold the path and the goal."""
+    xa = np.concatenate([xs, [goal.x]])
+    ya = np.concatenate([ys, [goal.y]])
+    x0, x1 = float(np.min(xa)) - margin, float(np.max(xa)) + margin
+    y0, y1 = float(np.min(ya)) - margin, float(np.max(ya)) + margin
+    half = max(x1 - x0, y1 - y0, 2.0) / 2
+    cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
+
+    def rounded(c: float) -> tuple[float, float]:
+        return math.floor(2 * (c - half)) / 2, math.ceil(2 * (c + half)) / 2
+
+    return rounded(cx), rounded(cy)
+
+
+def _series(label: str, stroke: str, **kw: Any) -> dict[str, Any]:
+    return {"label": label, "stroke": stroke, "width": 1.5, **kw}
+
+
+class Plots:
+    """The four charts, created once in a GUI container; :meth:`update` refreshes their data."""
+
+    def __init__(self, gui: Any) -> None:
+        empty = np.zeros(1)
+        self.show_tau = False
+        self._key: tuple[Any, ...] | None = None
+        self._xy_scales: tuple[Any, ...] | None = None
+        self.theta = gui.add_uplot(
+            (empty, empty, empty),
+            (
+                {"label": "t [s]"},
+                _series("theta [rad]", "#1f77b4"),
+                _series("theta_dot [rad/s]", "#ff7f0e"),
+            ),
+            title="pitch theta, theta_dot",
+            scales={"x": _X_SECONDS},
+            legend={"show": True},
+            aspect=1.6,
+        )
+        self.inputs = gui.add_uplot(
+            (empty,) * 5,
+            self._input_series(),
+            title="inputs u1, u2 [N m]",
+            scales={"x": _X_SECONDS},
+            legend={"show": True},
+            aspect=1.6,
+        )
+        self.xy = gui.add_uplot(
+            (empty, empty, empty, empty),
+            self._xy_series(),
+            title="path in the x-y plane [m]",
+            scales=self._xy_scale_props(((-1.0, 1.0), (-1.0, 1.0))),
+            legend={"show": True},
+            aspect=1.0,
+        )
+        self.energy = gui.add_uplot(
+            (empty, empty),
+            ({"label": "t [s]"}, _series("E_c [J]", "#9467bd")),
+            title="shaped energy E_c (eq. 10)",
+            scales={"x": _X_SECONDS},
+            legend={"show": True},
+            aspect=1.6,
+        )
+
+    def _input_series(self) -> tuple[dict[str, Any], ...]:
+        return (
+            {"label": "t [s]"},
+            _series("u1", "#2ca02c"),
+            _series("u2", "#d62728"),
+            _series("tau1", "#17becf", show=self.show_tau, dash=(4, 3)),
+            _series("tau2", "#bcbd22", show=self.show_tau, dash=(4, 3)),
+        )
+
+    @staticmethod
+    def _xy_series() -> tuple[dict[str, Any], ...]:
+        return (
+            {"label": "x [m]"},
+            _series("path y", "#1f77b4"),
+            _series("goal", "#2ca02c", width=2.5, points={"show": True, "size": 9, "fill": "#2ca02c"}),
+            _series("robot", "#d62728", width=0, points={"show": True, "size": 10, "fill": "#d62728"}),
+        )
+
+    @staticmethod
+    def _xy_scale_props(ranges: tuple[tuple[float, float], tuple[float, float]]) -> dict[str, Any]:
+        (x0, x1), (y0, y1) = ranges
+        return {"x": {"time": False, "auto": False, "range": (x0, x1)}, "y": {"auto": False, "range": (y0, y1)}}
+
+    def set_show_tau(self, show: bool) -> None:
+        self.show_tau = bool(show)
+        self.inputs.series = self._input_series()
+
+    def update(self, frame: Frame) -> None:
+        """New data from the frame's trace (frames without a trace are ignored)."""
+        trace = frame.trace
+        if trace is None or len(trace) == 0:
+            return
+        key = (frame.epoch, float(trace.data[-1, 0]), len(trace), frame.goal)
+        if key == self._key:
+            return  # paused: nothing new to send
+        self._key = key
+        rows = window(trace, float(trace.data[-1, 0]))
+        col = {name: rows[:, i] for i, name in enumerate(TRACE_FIELDS)}
+        t = col["t"]
+        self.theta.data = (t, col["theta"], col["theta_dot"])
+        self.inputs.data = (t, col["u1"], col["u2"], col["tau1"], col["tau2"])
+        self.energy.data = (t, col["E_c"])
+        self._update_xy(trace, frame.goal)
+
+    def _update_xy(self, trace: Trace, goal: Posture) -> None:
+        rows = window(trace, float(trace.data[-1, 0]), span=math.inf)
+        xs, ys = rows[:, 1], rows[:, 2]
+        ranges = xy_ranges(xs, ys, goal)
+        if ranges != self._xy_scales:
+            self._xy_scales = ranges
+            self.xy.scales = self._xy_scale_props(ranges)
+        stroke = 0.08 * (ranges[0][1] - ranges[0][0])
+        nan3 = np.full(3, np.nan)
+        nan_n = np.full(len(xs), np.nan)
+        gx = [goal.x, goal.x + stroke * math.cos(goal.psi), xs[-1]]
+        gy = [goal.y, goal.y + stroke * math.sin(goal.psi), np.nan]
+        self.xy.data = (
+            np.concatenate([xs, gx]),
+            np.concatenate([ys, nan3]),
+            np.concatenate([nan_n, gy]),
+            np.concatenate([nan_n, [np.nan, np.nan, ys[-1]]]),
+        )

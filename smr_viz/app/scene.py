@@ -1,0 +1,387 @@
+"""The 3D scene of one robot: meshes built with trimesh, poses from the live state.
+
+Scene nodes are created once; per frame only their poses change, grouped in one
+atomic update. The hierarchy follows the kinematics, so one parent pose moves the
+whole robot::
+
+    /robot            position (x, y, r), yaw psi about the vertical
+    /robot/body       pitch theta about the axle (CoM at ell above the axle)
+    /robot/wheel_1    the right wheel (at -l/2 along the axle), rolling angle phi1
+    /robot/wheel_2    the left wheel (at +l/2), rolling angle phi2
+
+with phi1,2 = varphi +- (l / (2 r)) psi (Lemma 1, eq. 2: varphi_dot = (phi1_dot +
+phi2_dot) / 2, psi_dot = (r / l)(phi1_dot - phi2_dot)), so turning on the spot shows
+the wheels counter-rotating. Sign of theta: R_b = R_z(psi) R_y(theta) and the CoM is
+at p_w + ell R_b e3 (PAPER-NOTES item 1), so theta > 0 tilts the body forwards.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import trimesh
+
+from ..params import RobotParams
+from ..trace import Trace
+from .loop import Frame
+
+__all__ = [
+    "RobotScene",
+    "wheel_angles",
+    "quat_yaw",
+    "quat_pitch",
+    "quat_mul",
+    "robot_meshes",
+    "ghost_mesh",
+    "setup_world",
+]
+
+TRAIL_SEGMENTS = 600
+MAX_GHOSTS = 60
+GHOST_COLOR = (70, 90, 170)
+TIRE = (45, 45, 48, 255)
+SPOKE = (245, 165, 35, 255)
+BODY = (70, 130, 200, 255)
+FRONT = (60, 185, 90, 255)
+COM = (20, 20, 20, 255)
+GOAL = (40, 170, 80)
+
+
+# ---- rotations (unit quaternions w, x, y, z) -------------------------------------------------
+def quat_yaw(psi: float) -> np.ndarray:
+    """Rotation by psi about +z."""
+    return np.array([math.cos(0.5 * psi), 0.0, 0.0, math.sin(0.5 * psi)])
+
+
+def quat_pitch(a: float) -> np.ndarray:
+    """Rotation by a about +y (the axle)."""
+    return np.array([math.cos(0.5 * a), 0.0, math.sin(0.5 * a), 0.0])
+
+
+def quat_mul(q: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Hamilton product q p (rotate by p, then by q)."""
+    w1, x1, y1, z1 = q
+    w2, x2, y2, z2 = p
+    return np.array(
+        [
+            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+        ]
+    )
+
+
+def wheel_angles(varphi: float, psi: float, robot: RobotParams) -> tuple[float, float]:
+    """(phi1, phi2) = varphi +- (l / (2 r)) psi: the rolling angles of the right and left wheel (Lemma 1, eq. 2)."""
+    d = 0.5 * robot.l / robot.r * psi
+    return varphi + d, varphi - d
+
+
+# ---- meshes ------------------------------------------------------------------------------------
+def _colored(mesh: trimesh.Trimesh, rgba: tuple[int, int, int, int]) -> trimesh.Trimesh:
+    """Give a mesh one colour as a non-metallic PBR material (glTF defaults to metallic = 1, which renders black
+    without an environment map)."""
+    material = trimesh.visual.material.PBRMaterial(baseColorFactor=rgba, metallicFactor=0.0, roughnessFactor=0.65)
+    mesh.visual = trimesh.visual.TextureVisuals(material=material)
+    return mesh
+
+
+def _merge(parts: list[trimesh.Trimesh], rgba: tuple[int, int, int, int]) -> trimesh.Trimesh:
+    return _colored(trimesh.util.concatenate(parts), rgba)
+
+
+def _y_axis(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
+    """Turn a mesh built along +z so that its axis lies along +y (the axle)."""
+    mesh.apply_transform(trimesh.transformations.rotation_matrix(-math.pi / 2, [1, 0, 0]))
+    return mesh
+
+
+def _dims(robot: RobotParams) -> dict[str, float]:
+    r, l, ell = robot.r, robot.l, robot.ell
+    wheel_w = min(0.3 * l, 0.35 * r, 0.08)
+    body_w = max(l - wheel_w - 0.02 * l, 0.3 * l)
+    return {
+        "wheel_w": wheel_w,
+        "body_w": body_w,
+        "body_d": max(0.45 * r, 0.25 * body_w),
+        "body_h": 2.0 * ell,
+        "axle_r": 0.06 * r,
+    }
+
+
+def wheel_mesh(robot: RobotParams) -> dict[str, trimesh.Trimesh]:
+    """A wheel of radius r centred at the origin, axis +y: the tyre, and a hub with five spokes."""
+    r = robot.r
+    w = _dims(robot)["wheel_w"]
+    tyre = _colored(_y_axis(trimesh.creation.annulus(r_min=0.78 * r, r_max=r, height=w, sections=48)), TIRE)
+    spokes = [_y_axis(trimesh.creation.cylinder(radius=0.16 * r, height=1.1 * w, sections=24))]
+    for k in range(5):
+        spoke = trimesh.creation.box(extents=(0.8 * r, 0.7 * w, 0.09 * r))
+        spoke.apply_translation((0.4 * r, 0.0, 0.0))
+        spoke.apply_transform(trimesh.transformations.rotation_matrix(2 * math.pi * k / 5, [0, 1, 0]))
+        spokes.append(spoke)
+    return {"tyre": tyre, "spokes": _merge(spokes, SPOKE)}
+
+
+def body_mesh(robot: RobotParams) -> dict[str, trimesh.Trimesh]:
+    """The body in its own frame (origin on the axle): a box whose centre, the CoM, is ell above the axle.
+
+    A green panel marks the front (+x, the driving direction) and a black disc the CoM.
+    """
+    d = _dims(robot)
+    ell = robot.ell
+    box = _colored(trimesh.creation.box(extents=(d["body_d"], d["body_w"], d["body_h"])), BODY)
+    box.apply_translation((0.0, 0.0, ell))
+    front = _colored(
+        trimesh.creation.box(extents=(0.02 * d["body_d"] + 0.004, 0.8 * d["body_w"], 0.5 * d["body_h"])), FRONT
+    )
+    front.apply_translation((0.5 * d["body_d"], 0.0, 1.25 * ell))
+    com = _colored(
+        _y_axis(trimesh.creation.cylinder(radius=0.3 * d["body_d"], height=d["body_w"] * 1.04, sections=24)), COM
+    )
+    com.apply_translation((0.0, 0.0, ell))
+    return {"shell": box, "front": front, "com": com}
+
+
+def axle_mesh(robot: RobotParams) -> trimesh.Trimesh:
+    d = _dims(robot)
+    return _colored(
+        _y_axis(trimesh.creation.cylinder(radius=d["axle_r"], height=robot.l + d["wheel_w"], sections=16)),
+        (90, 90, 95, 255),
+    )
+
+
+def robot_meshes(robot: RobotParams) -> dict[str, Any]:
+    """{"body": {part: mesh}, "wheel": {part: mesh}, "axle": mesh}, each part one colour."""
+    return {"body": body_mesh(robot), "wheel": wheel_mesh(robot), "axle": axle_mesh(robot)}
+
+
+def ghost_mesh(robot: RobotParams) -> trimesh.Trimesh:
+    """One rigid mesh for a "robot-like marker": body and both wheels (plain discs), origin on the axle."""
+    d = _dims(robot)
+    parts = [trimesh.creation.box(extents=(d["body_d"], d["body_w"], d["body_h"]))]
+    parts[0].apply_translation((0.0, 0.0, robot.ell))
+    for side in (-1, 1):
+        disc = _y_axis(trimesh.creation.cylinder(radius=robot.r, height=d["wheel_w"], sections=32))
+        disc.apply_translation((0.0, side * 0.5 * robot.l, 0.0))
+        parts.append(disc)
+    return trimesh.util.concatenate(parts)
+
+
+def goal_mesh(robot: RobotParams) -> tuple[np.ndarray, np.ndarray]:
+    """A flat arrow on the ground pointing along +x, about one robot long (draw it double-sided)."""
+    s = max(2.0 * robot.r, robot.l, 0.3)
+    v = np.array(
+        [
+            [0.9 * s, 0.0], [0.0, 0.45 * s], [0.0, -0.45 * s],  # head
+            [0.0, 0.15 * s], [-0.6 * s, 0.15 * s], [-0.6 * s, -0.15 * s], [0.0, -0.15 * s],  # stem
+        ]
+    )  # fmt: skip
+    vertices = np.column_stack([v, np.full(len(v), 0.01)]).astype(np.float32)
+    faces = np.array([[0, 1, 2], [3, 4, 5], [3, 5, 6]], dtype=np.uint32)
+    return vertices, faces
+
+
+# ---- the world (shared by every robot) -----------------------------------------------------------
+def setup_world(scene: Any, *, cheap_lighting: bool, extent: int = 8) -> None:
+    """Ground grid with metre marks and the lighting."""
+    scene.set_up_direction("+z")
+    scene.world_axes.visible = False
+    scene.add_grid(
+        "/ground/grid", width=2 * extent, height=2 * extent, cell_size=0.5, section_size=1.0,
+        cell_color=(215, 215, 215), section_color=(150, 150, 150), section_thickness=1.4,
+        plane_color=(250, 250, 250), plane_opacity=0.6, shadow_opacity=0.0 if cheap_lighting else 0.2,
+    )  # fmt: skip
+    for k in range(-extent, extent + 1):
+        if k == 0:
+            continue
+        scene.add_label(
+            f"/ground/mark_x{k}", f"{k} m", position=(float(k), 0.0, 0.0), font_screen_scale=0.6, anchor="top-center"
+        )
+        scene.add_label(
+            f"/ground/mark_y{k}", f"{k} m", position=(0.0, float(k), 0.0), font_screen_scale=0.6, anchor="center-left"
+        )
+    axes = np.array(
+        [[[-extent, 0, 0.002], [extent, 0, 0.002]], [[0, -extent, 0.002], [0, extent, 0.002]]], dtype=np.float32
+    )
+    scene.add_line_segments(
+        "/ground/axes", axes, np.array([[[200, 70, 70]] * 2, [[70, 160, 70]] * 2], dtype=np.uint8), thickness=0.012
+    )
+    if cheap_lighting:
+        scene.configure_default_lights(enabled=True, cast_shadow=False)
+        scene.configure_environment_map(None)
+        # Without the environment map only the directional lights remain; an ambient light keeps the
+        # sides facing away from them readable.
+        scene.add_light_ambient("/lights/ambient", intensity=1.2)
+    else:
+        scene.configure_default_lights(enabled=True, cast_shadow=True)
+
+
+class RobotScene:
+    """The nodes of one robot in a viser scene (``server.scene`` or a client's ``client.scene``)."""
+
+    def __init__(self, scene: Any, robot: RobotParams, *, prefix: str = "", atomic: Any = None) -> None:
+        self._scene = scene
+        self._prefix = prefix
+        self._atomic = atomic
+        self._robot: RobotParams | None = None
+        self._nodes: dict[str, Any] = {}
+        self._last_pose: tuple[float, ...] | None = None
+        self._epoch = -1
+        self.show_ghosts = True
+        self.show_trail = True
+        self.ghost_interval = 1.0
+        self._ghost_key: tuple[Any, ...] | None = None
+        colors = np.linspace(0.0, 1.0, TRAIL_SEGMENTS)[:, None]
+        rgb = (1.0 - colors) * np.array([235.0, 235.0, 240.0]) + colors * np.array([30.0, 90.0, 220.0])
+        self._trail_colors = np.repeat(rgb[:, None, :], 2, axis=1).astype(np.uint8)
+        self._build(robot)
+
+    def _name(self, path: str) -> str:
+        return f"{self._prefix}{path}"
+
+    def _build(self, robot: RobotParams) -> None:
+        for handle in self._nodes.values():
+            handle.remove()
+        self._nodes = {}
+        sc = self._scene
+        meshes = robot_meshes(robot)
+        n = self._nodes
+        n["robot"] = sc.add_frame(self._name("/robot"), show_axes=False, position=(0.0, 0.0, robot.r))
+        n["body"] = sc.add_frame(self._name("/robot/body"), show_axes=False)
+        for part, mesh in meshes["body"].items():
+            n[f"body_{part}"] = sc.add_mesh_trimesh(self._name(f"/robot/body/{part}"), mesh)
+        n["axle"] = sc.add_mesh_trimesh(self._name("/robot/axle"), meshes["axle"])
+        for i, side in ((1, -1.0), (2, 1.0)):
+            n[f"wheel_{i}"] = sc.add_frame(
+                self._name(f"/robot/wheel_{i}"), show_axes=False, position=(0.0, side * 0.5 * robot.l, 0.0)
+            )
+            for part, mesh in meshes["wheel"].items():
+                n[f"wheel_{i}_{part}"] = sc.add_mesh_trimesh(self._name(f"/robot/wheel_{i}/{part}"), mesh)
+        g = ghost_mesh(robot)
+        self._ghost_vf = (np.asarray(g.vertices, dtype=np.float32), np.asarray(g.faces, dtype=np.uint32))
+        n["trail"] = sc.add_line_segments(
+            self._name("/trail"),
+            np.zeros((TRAIL_SEGMENTS, 2, 3), dtype=np.float32),
+            self._trail_colors,
+            thickness=0.025,
+        )
+        n["ghosts"] = None
+        gv, gf = goal_mesh(robot)
+        n["goal"] = sc.add_transform_controls(
+            self._name("/goal"), scale=max(0.6, 3 * robot.r), active_axes=(True, True, False), depth_test=False,
+            translation_limits=((-1000.0, 1000.0), (-1000.0, 1000.0), (0.0, 0.0)),
+            line_width=3.0,
+        )  # fmt: skip
+        n["goal_mesh"] = sc.add_mesh_simple(
+            self._name("/goal/marker"),
+            gv,
+            gf,
+            color=GOAL,
+            opacity=0.8,
+            side="double",
+            cast_shadow=False,
+            receive_shadow=False,
+        )
+        self._robot = robot
+        self._last_pose = None
+        self._ghost_key = None
+
+    @property
+    def goal_handle(self) -> Any:
+        """The transform-controls gizmo of the goal (drag: planar translation and yaw)."""
+        return self._nodes["goal"]
+
+    def set_goal_pose(self, psi: float, x: float, y: float) -> None:
+        g = self._nodes["goal"]
+        g.position = (x, y, 0.0)
+        g.wxyz = tuple(quat_yaw(psi))
+
+    def update(self, frame: Frame) -> None:
+        """Pose the robot (every frame); trail and ghosts when the frame carries a trace."""
+        if frame.robot != self._robot:
+            self._build(frame.robot)
+        robot = frame.robot
+        x = frame.state
+        if not np.all(np.isfinite(x)):
+            return
+        px, py, psi, varphi, theta = (float(v) for v in x[:5])
+        pose = (px, py, psi, varphi, theta)
+        n = self._nodes
+        ctx = self._atomic() if self._atomic is not None else _Null()
+        with ctx:
+            if pose != self._last_pose:
+                phi1, phi2 = wheel_angles(varphi, psi, robot)
+                n["robot"].position = (px, py, robot.r)
+                n["robot"].wxyz = tuple(quat_yaw(psi))
+                n["body"].wxyz = tuple(quat_pitch(theta))
+                n["wheel_1"].wxyz = tuple(quat_pitch(phi1))
+                n["wheel_2"].wxyz = tuple(quat_pitch(phi2))
+                self._last_pose = pose
+            if frame.trace is not None:
+                self._update_trail(frame.trace)
+                self._update_ghosts(frame.trace, robot, frame.epoch)
+
+    def _update_trail(self, trace: Trace) -> None:
+        n = self._nodes
+        n["trail"].visible = self.show_trail
+        if not self.show_trail or len(trace) == 0:
+            return
+        xs, ys = trace["x"], trace["y"]
+        idx = np.linspace(0, len(xs) - 1, min(len(xs), TRAIL_SEGMENTS + 1)).round().astype(int)
+        p = np.stack([xs[idx], ys[idx], np.full(len(idx), 0.004)], axis=1).astype(np.float32)
+        seg = np.empty((TRAIL_SEGMENTS, 2, 3), dtype=np.float32)
+        k = len(p) - 1
+        seg[:] = p[0]  # degenerate (invisible) segments fill the old end
+        if k > 0:
+            seg[TRAIL_SEGMENTS - k :, 0] = p[:-1]
+            seg[TRAIL_SEGMENTS - k :, 1] = p[1:]
+        n["trail"].points = seg
+
+    def _update_ghosts(self, trace: Trace, robot: RobotParams, epoch: int) -> None:
+        """Robot-like markers: the pose at every multiple of ``ghost_interval`` s, older ones fainter."""
+        n = self._nodes
+        if not self.show_ghosts or len(trace) == 0:
+            if n["ghosts"] is not None:
+                n["ghosts"].visible = False
+            return
+        t = trace["t"]
+        k = np.floor(t / self.ghost_interval + 1e-9).astype(np.int64)
+        _, first = np.unique(k, return_index=True)
+        first = first[t[first] - k[first] * self.ghost_interval < 0.5 * self.ghost_interval][-MAX_GHOSTS:]
+        key = (epoch, self.ghost_interval, tuple(float(v) for v in t[first[[0, -1]]]) if len(first) else (), len(first))
+        if key == self._ghost_key and n["ghosts"] is not None:
+            n["ghosts"].visible = True
+            return
+        self._ghost_key = key
+        if len(first) == 0:
+            if n["ghosts"] is not None:
+                n["ghosts"].visible = False
+            return
+        xs, ys, psis, ths = trace["x"][first], trace["y"][first], trace["psi"][first], trace["theta"][first]
+        wxyz = np.array(
+            [quat_mul(quat_yaw(a), quat_pitch(b)) for a, b in zip(psis, ths, strict=True)], dtype=np.float32
+        )
+        pos = np.stack([xs, ys, np.full(len(xs), robot.r)], axis=1).astype(np.float32)
+        v, f = self._ghost_vf
+        n["ghosts"] = self._scene.add_batched_meshes_simple(
+            self._name("/ghosts"), v, f, wxyz, pos, batched_colors=GHOST_COLOR, opacity=0.4,
+            cast_shadow=False, receive_shadow=False, lod="off",
+        )  # fmt: skip
+
+    def remove(self) -> None:
+        for handle in self._nodes.values():
+            if handle is not None:
+                handle.remove()
+        self._nodes = {}
+
+
+class _Null:
+    def __enter__(self) -> None:
+        return None
+
+    def __exit__(self, *exc: object) -> None:
+        return None

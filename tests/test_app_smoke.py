@@ -1,0 +1,253 @@
+"""Headless tests of the live app: the simulation loop and its mailbox, the server's start/stop, server.py's flags."""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from smr_viz.app.app import App
+from smr_viz.app.loop import Frame, Kick, LoadScenario, Reset, SetGains, SetInitial, SetPaused, SetRobot, SimLoop, Step
+from smr_viz.app.scene import quat_mul, quat_pitch, quat_yaw, wheel_angles
+from smr_viz.params import RobotParams
+from smr_viz.scenarios import load_scenario
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def port_is_free(port: int) -> bool:
+    with socket.socket() as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError:
+            return False
+        return True
+
+
+def wait_for(pred, timeout: float = 30.0, what: str = "condition"):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = pred()
+        if value:
+            return value
+        time.sleep(0.02)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+# ---- the loop, driven synchronously -------------------------------------------------------------
+def test_commands_take_effect_at_the_next_step_without_a_reset() -> None:
+    scn = load_scenario("parallel-parking")
+    loop = SimLoop(scn)
+    loop.run_ticks(30)
+    t = loop.sim.t
+    assert t > 0.4
+    loop.post(SetGains(scn.gains.replace(sigma=-0.5, kappa=3.0)))
+    frame = loop.run_ticks(1)
+    assert loop.sim.gains.sigma == -0.5 and loop.sim.gains.kappa == 3.0
+    assert frame.t > t  # the run went on, nothing was reset
+    assert frame.gains.sigma == -0.5
+
+
+def test_pause_step_kick_and_reset() -> None:
+    scn = load_scenario("parallel-parking")
+    loop = SimLoop(scn)
+    loop.run_ticks(10)
+    loop.post(SetPaused(True))
+    frame = loop.run_ticks(5)
+    assert frame.status == "paused" and frame.paused
+    t_paused = loop.sim.t
+    loop.run_ticks(5)
+    assert loop.sim.t == t_paused
+    loop.post(Step(10))
+    loop.run_ticks(1)
+    assert loop.sim.steps == round(t_paused / loop.sim.dt) + 10
+    before = loop.sim.state[7]
+    loop.post(Kick(1.5))
+    loop.run_ticks(1)
+    assert loop.sim.state[7] == pytest.approx(before + 1.5, abs=1e-12)
+    loop.post(Reset())
+    frame = loop.run_ticks(1)
+    assert frame.t == 0.0
+    np.testing.assert_array_equal(loop.sim.state, scn.initial.to_array())
+
+
+def test_robot_and_initial_conditions_wait_for_reset() -> None:
+    scn = load_scenario("parallel-parking")
+    loop = SimLoop(scn)
+    loop.run_ticks(3)
+    heavier = scn.robot.replace(m_b=20.0)
+    loop.post(SetRobot(heavier))
+    loop.post(SetInitial(scn.initial.replace(theta=0.1)))
+    frame = loop.run_ticks(1)
+    assert loop.sim.robot == scn.robot
+    assert frame.pending == ("robot parameters", "initial conditions")
+    loop.post(Reset())
+    frame = loop.run_ticks(1)
+    assert loop.sim.robot == heavier and loop.sim.initial.theta == 0.1 and frame.pending == ()
+    assert loop.sim.state[4] == pytest.approx(0.1, abs=0.01)
+
+
+def test_a_fall_pauses_with_a_message_and_reset_recovers() -> None:
+    scn = load_scenario("parallel-parking")
+    loop = SimLoop(scn)
+    loop.post(SetInitial(scn.initial.replace(theta=0.6)))
+    loop.post(Reset())
+    loop.post(SetGains(scn.gains.replace(sigma=-5.0)))
+    events: list[tuple[str, str]] = []
+    for _ in range(600):
+        frame = loop.run_ticks(1)
+        events += frame.events
+        if frame.status == "fallen":
+            break
+    assert frame.status == "fallen" and frame.paused
+    assert events and events[0][0] == "The body fell" and "theta" in events[0][1]
+    assert not frame.sigma_stable
+    loop.post(SetGains(scn.gains))
+    loop.post(Reset())
+    frame = loop.run_ticks(3)
+    assert frame.status == "running" and not frame.paused and 0 < frame.t < 0.2
+
+
+def test_an_exception_in_the_view_pauses_and_reports() -> None:
+    calls = {"n": 0}
+
+    def render(frame: Frame) -> None:
+        calls["n"] += 1
+        if calls["n"] == 3:
+            raise RuntimeError("view broke")
+
+    loop = SimLoop(load_scenario("parallel-parking"), render=render)
+    frame = loop.run_ticks(6)
+    assert frame.status == "error" and frame.paused
+    assert "view broke" in frame.message
+    loop.post(Reset())
+    frame = loop.run_ticks(2)
+    assert frame.status == "running"
+
+
+def test_loading_a_scenario_starts_it() -> None:
+    loop = SimLoop(load_scenario("parallel-parking"))
+    loop.run_ticks(5)
+    tilted = load_scenario("attitude-tilted")
+    loop.post(LoadScenario(tilted))
+    frame = loop.run_ticks(1)
+    assert frame.scenario == "attitude-tilted" and frame.t < 0.05
+    assert loop.sim.initial == tilted.initial and loop.sim.gains == tilted.gains
+
+
+# ---- the scene's kinematics -------------------------------------------------------------------------
+def test_wheel_angles_follow_lemma_1() -> None:
+    robot = RobotParams()
+    # straight rolling: both wheels turn with varphi
+    assert wheel_angles(1.0, 0.0, robot) == (1.0, 1.0)
+    # turning on the spot: equal and opposite, psi_dot = (r / l)(phi1_dot - phi2_dot) (eq. 2)
+    phi1, phi2 = wheel_angles(0.0, 0.3, robot)
+    assert phi1 == -phi2
+    assert robot.r / robot.l * (phi1 - phi2) == pytest.approx(0.3)
+
+
+def test_pose_quaternions_tilt_the_body_forward() -> None:
+    def rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        qv = np.concatenate([[0.0], v])
+        conj = q * np.array([1, -1, -1, -1])
+        return quat_mul(quat_mul(q, qv), conj)[1:]
+
+    # R_b = R_z(psi) R_y(theta): the CoM direction R_b e3 leans towards the heading for theta > 0
+    q = quat_mul(quat_yaw(math.pi / 2), quat_pitch(0.3))
+    np.testing.assert_allclose(rotate(q, np.array([0.0, 0.0, 1.0])), [0.0, math.sin(0.3), math.cos(0.3)], atol=1e-12)
+
+
+# ---- the server ------------------------------------------------------------------------------------------
+def test_server_runs_a_few_hundred_steps_stops_and_frees_the_port() -> None:
+    port = free_port()
+    app = App("127.0.0.1", port, "parallel-parking", cheap_lighting=True, shared=True)
+    app.start()
+    try:
+        assert app.url == f"http://127.0.0.1:{app.port}"
+        with socket.create_connection(("127.0.0.1", app.port), timeout=5):
+            pass
+        session = app.shared_session
+        assert session is not None
+        wait_for(lambda: session.loop.sim.steps >= 300, what="300 simulation steps")
+        assert session.loop.frame().status in ("running", "converged")
+    finally:
+        app.stop()
+    assert not session.loop.running
+    wait_for(lambda: port_is_free(port), timeout=10, what="the port to be freed")
+
+
+def _server(*args: str) -> subprocess.Popen[str]:
+    return subprocess.Popen(
+        [sys.executable, str(ROOT / "server.py"), *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=ROOT,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
+
+
+def _load_server_module():
+    spec = importlib.util.spec_from_file_location("smr_viz_server_script", ROOT / "server.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["--port", "http"], "argument --port: must be an integer in 1..65535, got 'http'"),
+        (["--port", "70000"], "argument --port: must be an integer in 1..65535, got 70000"),
+        (["--scenario", "no-such-scenario"], "unknown scenario 'no-such-scenario'; bundled scenarios are: attitude"),
+        (["--colour"], "unrecognized arguments: --colour"),
+    ],
+)
+def test_bad_flags_give_one_line_and_exit_2(args: list[str], needle: str, capsys: pytest.CaptureFixture[str]) -> None:
+    server = _load_server_module()
+    try:
+        code = server.main(args)
+    except SystemExit as e:
+        code = e.code
+    assert code == 2
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1 and needle in lines[0], err
+
+
+def test_server_py_prints_the_url_and_ctrl_c_exits_cleanly() -> None:
+    port = free_port()
+    proc = _server("--port", str(port), "--cheap-lighting")
+    try:
+        assert proc.stdout is not None
+        line = ""
+        deadline = time.monotonic() + 90
+        while "Open http" not in line and time.monotonic() < deadline:
+            line = proc.stdout.readline()
+            assert line or proc.poll() is None, proc.stderr.read() if proc.stderr else ""
+        assert f"http://127.0.0.1:{port}" in line
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0
+    assert "stopped" in out
+    wait_for(lambda: port_is_free(port), timeout=10, what="the port to be freed")

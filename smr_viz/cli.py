@@ -343,7 +343,7 @@ def build_parser() -> _Parser:
 
 
 # Modules of this package that add their own subcommands through ``add_cli(subparsers)``.
-_EXTENSIONS: tuple[str, ...] = ()
+_EXTENSIONS: tuple[str, ...] = ("sweep",)
 
 
 def _register_extensions(sub: Any) -> None:

@@ -1,0 +1,236 @@
+"""Actuator sizing: how each saturation mode fares for a range of input bounds u_max.
+
+For every bound and for both ways of meeting it ("clip": the paper's controller with
+its total inputs clipped; "aware": the saturation-aware motion layer of
+:mod:`smr_viz.control.bounded`) the scenario is run for its own duration and reported:
+
+``reached``        the run ends upright (status ``ok``) within ``REACH_POSITION`` = 0.05 m
+                   and ``REACH_HEADING`` = 0.05 rad of the goal posture (the issue's criterion);
+``settling_time``  the last recorded time at which the posture error was outside that
+                   band (position > 0.05 m or heading > 0.05 rad), in s; ``None`` when the
+                   goal is not reached;
+``peak_theta``     max |theta| (rad); ``peak_u1``, ``peak_u2``: max |u1|, |u2| (N m);
+``effort``         the integral of u1^2 + u2^2 over the run (N^2 m^2 s, trapezoidal rule
+                   on the samples);
+``status``         ``ok``, ``fallen`` or ``diverged``, and ``t_end`` when the run stopped.
+
+:func:`smallest_bound` finds, by bisection, the smallest u_max at which a mode reaches
+the goal. Reaching is not guaranteed to be monotonic in u_max; the bisection returns a
+bound that reaches with one that does not just below it (within the tolerance).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from collections.abc import Iterable, Sequence
+from typing import Any
+
+import numpy as np
+
+from .scenarios import Scenario, ScenarioError, load_scenario
+
+__all__ = [
+    "REACH_POSITION",
+    "REACH_HEADING",
+    "MODES",
+    "run_bounded",
+    "saturation_sweep",
+    "smallest_bound",
+    "sizing_table",
+    "add_cli",
+]
+
+REACH_POSITION = 0.05  # m
+REACH_HEADING = 0.05  # rad
+MODES: tuple[str, ...] = ("clip", "aware")
+
+
+def _scenario(scenario: Scenario | str) -> Scenario:
+    return load_scenario(scenario) if isinstance(scenario, str) else scenario
+
+
+def _check_bound(u_max: float) -> float:
+    if isinstance(u_max, bool) or not isinstance(u_max, (int, float)) or not (math.isfinite(u_max) and u_max > 0):
+        raise ValueError(f"u_max = {u_max!r} is not allowed: an input bound must be a positive finite number in N m")
+    return float(u_max)
+
+
+def _check_mode(mode: str) -> str:
+    if mode not in MODES:
+        raise ValueError(f"mode = {mode!r} is not allowed; choose one of {', '.join(MODES)}")
+    return mode
+
+
+def run_bounded(scenario: Scenario | str, u_max: float, mode: str, record_every: int = 10) -> dict[str, Any]:
+    """Run ``scenario`` with |u_i| <= u_max in saturation mode ``mode`` and summarise it (module docstring)."""
+    sc = _scenario(scenario)
+    u_max = _check_bound(u_max)
+    mode = _check_mode(mode)
+    cfg = sc.config.replace(u_max=u_max, saturation=mode)
+    sim = sc.replace(config=cfg).simulator(record_every=record_every)
+    sim.run_until(cfg.duration)
+    tr = sim.trace()
+    t = tr["t"]
+    dist = np.hypot(tr["x"] - sc.goal.x, tr["y"] - sc.goal.y)
+    head = np.abs(np.remainder(tr["psi"] - sc.goal.psi + math.pi, 2.0 * math.pi) - math.pi)
+    outside = (dist > REACH_POSITION) | (head > REACH_HEADING)
+    reached = sim.status == "ok" and not bool(outside[-1])
+    settling = (float(t[outside].max()) if outside.any() else 0.0) if reached else None
+    power = tr["u1"] ** 2 + tr["u2"] ** 2
+    effort = float(np.sum(0.5 * (power[1:] + power[:-1]) * np.diff(t))) if len(t) > 1 else 0.0
+    return {
+        "scenario": sc.name,
+        "u_max": u_max,
+        "mode": mode,
+        "reached": reached,
+        "settling_time": settling,
+        "peak_theta": float(np.max(np.abs(tr["theta"]))),
+        "peak_u1": float(np.max(np.abs(tr["u1"]))),
+        "peak_u2": float(np.max(np.abs(tr["u2"]))),
+        "effort": effort,
+        "status": sim.status,
+        "t_end": sim.t,
+        "final_position_error": float(dist[-1]),
+        "final_heading_error": float(head[-1]),
+    }
+
+
+def saturation_sweep(
+    scenario: Scenario | str, u_max_values: Iterable[float], modes: Sequence[str] = MODES
+) -> list[dict[str, Any]]:
+    """One row per (u_max, mode): see the module docstring for the fields."""
+    sc = _scenario(scenario)
+    values = [_check_bound(u) for u in u_max_values]
+    if not values:
+        raise ValueError("u_max_values is empty: give at least one input bound in N m")
+    for m in modes:
+        _check_mode(m)
+    return [run_bounded(sc, u, m) for u in values for m in modes]
+
+
+def smallest_bound(
+    scenario: Scenario | str, mode: str, lo: float = 0.25, hi: float = 1024.0, rel_tol: float = 0.02
+) -> float | None:
+    """The smallest u_max (N m) in [lo, hi] at which ``mode`` reaches the goal, by bisection.
+
+    Doubles from ``lo`` until a bound reaches (None if even ``hi`` does not), then bisects
+    between the last failing and the first reaching bound until they are within ``rel_tol``;
+    returns the reaching end.
+    """
+    sc = _scenario(scenario)
+    mode = _check_mode(mode)
+    lo, hi = _check_bound(lo), _check_bound(hi)
+    if not (lo < hi and 0.0 < rel_tol < 1.0):
+        raise ValueError(f"need lo < hi and 0 < rel_tol < 1, got lo = {lo!r}, hi = {hi!r}, rel_tol = {rel_tol!r}")
+
+    def reaches(u: float) -> bool:
+        return bool(run_bounded(sc, u, mode)["reached"])
+
+    if reaches(lo):
+        return lo
+    bad = lo
+    good = None
+    u = lo
+    while u < hi:
+        u = min(2.0 * u, hi)
+        if reaches(u):
+            good = u
+            break
+        bad = u
+    if good is None:
+        return None
+    while good - bad > rel_tol * good:
+        mid = 0.5 * (bad + good)
+        if reaches(mid):
+            good = mid
+        else:
+            bad = mid
+    return good
+
+
+def sizing_table(scenarios: Sequence[Scenario | str], rel_tol: float = 0.02) -> list[dict[str, Any]]:
+    """For each scenario: the smallest bound for each mode and the unbounded controller's peak inputs."""
+    rows = []
+    for s in scenarios:
+        sc = _scenario(s)
+        sim = sc.replace(config=sc.config.replace(u_max=None, saturation="clip")).simulator()
+        sim.run_until(sc.config.duration)
+        tr = sim.trace()
+        row: dict[str, Any] = {
+            "scenario": sc.name,
+            "unbounded_peak_u1": float(np.max(np.abs(tr["u1"]))),
+            "unbounded_peak_u2": float(np.max(np.abs(tr["u2"]))),
+        }
+        for m in MODES:
+            row[f"smallest_{m}"] = smallest_bound(sc, m, rel_tol=rel_tol)
+        rows.append(row)
+    return rows
+
+
+# ---- command line (registered by smr_viz.cli) --------------------------------------------
+def _bound(text: str) -> float:
+    try:
+        return _check_bound(float(text))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--umax takes positive numbers in N m, got {text!r}") from None
+
+
+def _fmt(v: float | None, spec: str) -> str:
+    return "-" if v is None else format(v, spec)
+
+
+def cmd_saturation_sweep(args: argparse.Namespace) -> int:
+    from .cli import UsageError
+
+    try:
+        sc = load_scenario(args.scenario)
+    except ScenarioError as e:
+        raise UsageError(str(e)) from None
+    rows = saturation_sweep(sc, args.umax)
+    smallest = {m: smallest_bound(sc, m) for m in MODES} if args.smallest else None
+    if args.json:
+        doc: dict[str, Any] = {"scenario": sc.name, "duration": sc.config.duration, "rows": rows}
+        if smallest is not None:
+            doc["smallest_bound"] = smallest
+        print(json.dumps(doc, indent=2, allow_nan=False))
+        return 0
+    print(
+        f"{sc.name}: |u1|, |u2| <= u_max for {sc.config.duration:g} s; reached = within {REACH_POSITION} m and "
+        f"{REACH_HEADING} rad at the end; settling = last time outside that band"
+    )
+    print(
+        f"{'u_max':>7} {'mode':>5} {'reached':>8} {'settling s':>11} {'peak |th|':>10} {'peak |u|':>9} {'effort':>10}  status"
+    )
+    for r in rows:
+        status = r["status"] if r["status"] == "ok" else f"{r['status']} at {r['t_end']:.2f} s"
+        print(
+            f"{r['u_max']:>7g} {r['mode']:>5} {'yes' if r['reached'] else 'no':>8} "
+            f"{_fmt(r['settling_time'], '.1f'):>11} {r['peak_theta']:>10.3f} {max(r['peak_u1'], r['peak_u2']):>9.3g} {r['effort']:>10.4g}  {status}"
+        )
+    if smallest is not None:
+        for m, v in smallest.items():
+            print(f"smallest u_max that reaches the goal with {m}: {_fmt(v, '.3g')} N m")
+    return 0
+
+
+def add_cli(sub: Any) -> None:
+    """Register ``smr-viz saturation-sweep SCENARIO --umax ... [--json] [--smallest]``."""
+    p = sub.add_parser(
+        "saturation-sweep",
+        help="for each input bound u_max: does plain clipping / the saturation-aware layer reach the goal?",
+        description=(
+            "Run SCENARIO with |u1|, |u2| <= u_max for each bound, once with the paper's inputs clipped (clip) "
+            "and once with the saturation-aware motion layer (aware), and report whether the goal is reached "
+            f"(within {REACH_POSITION} m and {REACH_HEADING} rad at the end of the scenario's duration, upright), "
+            "the settling time (the last time the posture error is outside that band), the peak |theta|, the "
+            "control effort (integral of u1^2 + u2^2) and the status."
+        ),
+    )
+    p.add_argument("scenario", help="a bundled scenario name (see 'smr-viz scenarios') or a path to a .json file")
+    p.add_argument("--umax", type=_bound, nargs="+", default=[2.0, 3.0, 5.0, 10.0, 20.0], metavar="N_M",
+                   help="input bounds in N m (default: 2 3 5 10 20)")  # fmt: skip
+    p.add_argument("--smallest", action="store_true", help="also bisect for the smallest bound of each mode")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(func=cmd_saturation_sweep)

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from smr_viz import dynamics, kernels
+from smr_viz import analysis, dynamics, kernels
 from smr_viz.model import State, pack
 from smr_viz.params import Gains, RobotParams, SimConfig, sigma_interval_eq17
 from smr_viz.scenarios import load_scenario
@@ -263,7 +263,6 @@ def test_paper_gains_simulation_settles_upright() -> None:
 
 def test_analysis_module_agrees_with_the_kernel_jacobian() -> None:
     """smr_viz.analysis (the lead's closed-form linearization) against the finite-difference Jacobian."""
-    analysis = pytest.importorskip("smr_viz.analysis")
     for gains in (PAPER, CL_ONLY, PAPER.replace(sigma=-0.5), CL_ONLY.replace(sigma=-2.0, k_d=0.3)):
         np.testing.assert_allclose(analysis.balance_linearization(ROBOT, gains), _jacobian(gains), rtol=1e-6, atol=1e-5)
     interval = analysis.stable_sigma_interval(ROBOT, PAPER)

@@ -16,8 +16,8 @@ cascade  posture law -> governed velocity reference -> balance loop in the movin
 2. Reference governor (a positive scalar speed factor):
    lambda = (1 + (r xi_bar_1 / v_max)^2 + (xi_bar_2 / omega_max)^2)^(-1/2) in (0, 1],
    vartheta_ref = lambda xi_bar, so |r varphi_dot_ref| < v_max and |psi_dot_ref| < omega_max.
-   A positive scalar factor only re-times the kinematic flow: the robot follows the
-   very paths of the paper's law (eq. 22), F of eq. 23 still decreases along it
+   A positive scalar factor only re-times the kinematic flow: the governed kinematic law
+   has the very paths of the paper's law (eq. 22), F of eq. 23 still decreases along it
    (dF/dt = lambda (dF/dP) B xi_bar), and lambda -> 1 near the goal, so the local
    convergence of eq. 22 is untouched.
 
@@ -56,13 +56,14 @@ gives motion at most the share beta of u_max (the rest is reserved for balance),
 the lean below theta_b (the region where the linear budget holds), and keeps the
 centrifugal pitch torque h ell psi_dot^2 sin(theta) cos(theta) (eq. 31 line 3) below the
 share gamma of gravity's h g sin(theta). For the paper's robot S_u = 0.96 N m and
-S_theta = 0.038 rad per rad/s, so u_max = 5 N m gives v_max = 0.42 m/s; the runs
-confirm the budget: beta <= 1 reaches the goal, beta = 1.2 makes the switching case
-fall at the reversal (docs/bounded.md).
+S_theta = 0.038 rad per rad/s, so u_max = 5 N m gives v_max = 0.42 m/s. The runs confirm
+the budget: with v_max scaled up, the switching case first falls at the reversal at
+beta = 1.1 (u_max = 2.5 and 3 N m) to 1.4 (5 N m) (docs/bounded.md).
 
-Where it can fail: a lean beyond what u_max can hold (u* = a h g sin th / (a + h r cos th),
-0.21 rad at 5 N m) cannot be recovered by any law; disturbances larger than the reserve
-(1 - beta) u_max; gains for which the balance loop is not asymptotically stable (k_d = 0
+Where it can fail: a lean beyond what u_max can hold (u* = a h g sin th / (a + h r cos th)
+= u_max at 0.21 rad for 5 N m) cannot be recovered by any law; disturbances larger than
+the reserve (1 - beta) u_max (at 5 N m a pitch-rate kick of 1.2 rad/s while driving is
+absorbed, 1.5 rad/s is not; the balance law alone at rest falls from 1.4 rad/s); gains for which the balance loop is not asymptotically stable (k_d = 0
 or sigma outside the interval of ``analysis.stable_sigma_interval``): then v_max = 0 and
 the layer only balances; and small u_max makes the motion slow (v_max is proportional
 to u_max), so the goal is reached later than a fixed duration may allow.

@@ -39,6 +39,7 @@ __all__ = [
     "saturation_sweep",
     "smallest_bound",
     "sizing_table",
+    "sweep_markdown",
     "add_cli",
 ]
 
@@ -167,6 +168,26 @@ def sizing_table(scenarios: Sequence[Scenario | str], rel_tol: float = 0.02) -> 
             row[f"smallest_{m}"] = smallest_bound(sc, m, rel_tol=rel_tol)
         rows.append(row)
     return rows
+
+
+def sweep_markdown(rows: Sequence[dict[str, Any]]) -> str:
+    """The rows of :func:`saturation_sweep` as a compact Markdown table (for the app)."""
+    lines = [
+        "| u_max | mode | goal | settle s | max θ rad | max u | effort |",
+        "|---:|:---|:---|---:|---:|---:|---:|",
+    ]
+    for r in rows:
+        if r["reached"]:
+            goal = "yes"
+        elif r["status"] == "ok":
+            goal = "no"
+        else:
+            goal = f"{'fell' if r['status'] == 'fallen' else r['status']} {r['t_end']:.2f} s"
+        lines.append(
+            f"| {r['u_max']:g} | {r['mode']} | {goal} | {_fmt(r['settling_time'], '.1f')} "
+            f"| {r['peak_theta']:.2f} | {max(r['peak_u1'], r['peak_u2']):.3g} | {r['effort']:.3g} |"
+        )
+    return "\n".join(lines)
 
 
 # ---- command line (registered by smr_viz.cli) --------------------------------------------

@@ -95,3 +95,15 @@ def test_cli_saturation_sweep_bad_input(capsys):
     assert "--umax" in capsys.readouterr().err
     assert main(["saturation-sweep", "no-such-scenario"]) == 2
     assert "unknown scenario" in capsys.readouterr().err
+
+
+def test_markdown_table_has_one_line_per_row(grid):
+    from smr_viz.sweep import sweep_markdown
+
+    lines = sweep_markdown(grid).splitlines()
+    assert len(lines) == 2 + len(grid)
+    assert lines[0].startswith("| u_max | mode | goal")
+    cells = [[c.strip() for c in line.strip("|").split("|")] for line in lines[2:]]
+    assert [c[:2] for c in cells] == [["3", "clip"], ["3", "aware"], ["5", "clip"], ["5", "aware"]]
+    assert cells[0][2].startswith("fell ") and cells[1][2] == "yes" and cells[0][3] == "-"
+    assert float(cells[3][3]) == pytest.approx(grid[3]["settling_time"], abs=0.05)

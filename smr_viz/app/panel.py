@@ -165,9 +165,13 @@ class Panel:
             self.aware = gui.add_checkbox(
                 "saturation-aware",
                 cfg.saturation == "aware",
-                hint="SimConfig.saturation = aware: share the torque budget, balance first",
+                hint="SimConfig.saturation = aware: governed velocity reference, balance in the moving frame (docs/bounded.md)",
             )
             self.budget = gui.add_markdown("")
+            self.sweep = gui.add_button(
+                "sweep u_max 2 3 5 10 20", hint="run this setup with clip and aware for each bound (smr_viz.sweep)"
+            )
+            self.sweep_table = gui.add_markdown("")
         with gui.add_folder("Goal posture"):
             self.goal = {
                 "psi": gui.add_number("goal psi [rad]", scn.goal.psi, step=0.01),
@@ -317,6 +321,28 @@ class Panel:
         @self.reset.on_click
         async def _(event: Any) -> None:
             self._post(Reset())
+
+        @self.sweep.on_click
+        async def _(event: Any) -> None:
+            import asyncio
+
+            from ..sweep import saturation_sweep, sweep_markdown
+
+            try:
+                scn = self._scenario.replace(
+                    robot=self.read_robot(), gains=self.read_gains(), config=self.read_config(),
+                    initial=self.read_initial(), goal=self.read_goal(),
+                )  # fmt: skip
+            except ValueError as e:
+                self.sweep_table.content = f"cannot sweep: {e}"
+                return
+            self.sweep.disabled = True
+            self.sweep_table.content = "running the sweep ..."
+            try:  # off the event loop: ten full runs take a few seconds
+                rows = await asyncio.to_thread(saturation_sweep, scn, (2.0, 3.0, 5.0, 10.0, 20.0))
+                self.sweep_table.content = f"**{scn.name}**, {scn.config.duration:g} s\n\n" + sweep_markdown(rows)
+            finally:
+                self.sweep.disabled = False
 
         @self.speed.on_update
         async def _(event: Any) -> None:

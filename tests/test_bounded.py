@@ -194,3 +194,19 @@ def test_torque_split_adds_up_to_the_inputs(s):
     ub, um, uy = B.torque_split(x, p)
     ub1, ub2 = K.backstepping_input(x, p)
     assert (ub, um, uy) == pytest.approx((K.balance_input(x, p), -ub1, ub2))
+
+
+@settings(max_examples=100, deadline=None)
+@given(_states, st.floats(-3, 3))
+def test_motion_input_is_the_balance_law_in_the_moving_frame(s, ref1):
+    """u_s(theta, varphi_dot - ref, theta_dot) - u_s(x), for the paper's law (eq. 19) and the LQR baseline."""
+    x_, y_, psi, th, psid, phid, thd = s
+    x = np.array([x_, y_, psi, 0.0, th, psid, phid, thd])
+    shifted = x.copy()
+    shifted[6] -= ref1
+    robot, gains = RobotParams(), Gains()
+    for law in ("cl", "lqr"):
+        cfg = SimConfig(u_max=U_MAX, saturation="aware", balance=law)
+        p = pack(robot, gains, cfg, Posture(), B.aware_params(robot, gains, cfg))
+        expected = K.balance_input(shifted, p) - K.balance_input(x, p)
+        assert B.motion_input(x, ref1, p) == pytest.approx(expected, rel=1e-9, abs=1e-9)

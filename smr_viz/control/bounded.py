@@ -169,13 +169,14 @@ def _step_sensitivities(packed: tuple[float, ...]) -> tuple[float, float, bool]:
     """
     A, du = _balance_jacobian(np.array(packed))
     ev, V = np.linalg.eig(A)
-    if not np.all(ev.real < 0.0):
+    decay = -np.real(ev)
+    if not np.all(decay > 0.0):
         return math.inf, math.inf, False
     c = np.linalg.solve(V, np.array([0.0, -1.0, 0.0]))
-    fast = float(np.max(-ev.real))
-    slow = float(np.min(-ev.real))
+    fast = float(np.max(decay))
+    slow = float(np.min(decay))
     t = np.linspace(0.0, 12.0 / slow, 6001)
-    Z = ((V * c) @ np.exp(np.outer(ev, t))).real  # columns are z(t)
+    Z = np.real((V * c) @ np.exp(np.outer(ev, t)))  # columns are z(t)
     u = du @ Z
     after_fast = t >= 5.0 / fast
     return float(np.max(np.abs(u[after_fast]))), float(np.max(np.abs(Z[0]))), True
@@ -240,13 +241,13 @@ def governed_reference(x, p):
 def motion_input(x, ref1, p):
     """u_m = u_s(theta, varphi_dot - varphi_dot_ref, theta_dot) - u_s(x): what moving the frame adds.
 
-    For eq. 19 this is -k_d u_d(theta, varphi_dot_ref, 0) (u_d of eq. 18 is linear in the
-    rates, u_c of eq. 15 has no varphi_dot); written through kernels.balance_input so that
-    any balance law the packed vector selects is shifted the same way.
+    Both balance laws are linear in varphi_dot: for eq. 19 this is -k_d u_d(theta,
+    varphi_dot_ref, 0) (u_d of eq. 18 is linear in the rates, u_c of eq. 15 has no
+    varphi_dot); for the LQR baseline u = -K z it is K_varphi_dot varphi_dot_ref.
     """
-    xs = x.copy()
-    xs[6] = x[6] - ref1
-    return K.balance_input(xs, p) - K.balance_input(x, p)
+    if p[K.I_BAL] == K.BAL_LQR:
+        return p[K.I_LQR0 + 1] * ref1
+    return -p[K.I_KD] * K.dissipation_input(x[4], ref1, 0.0, p)
 
 
 @njit

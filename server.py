@@ -61,16 +61,16 @@ def main(argv: list[str] | None = None) -> int:
         sys.stderr.write(f"server.py: error: --scenario: {e}\n")
         return 2
     app = App(args.host, args.port, scenario, cheap_lighting=args.cheap_lighting, shared=args.shared)
-    try:
-        app.start()
-    except OSError as e:
-        sys.stderr.write(f"server.py: error: cannot listen on {args.host}:{args.port}: {e}\n")
-        return 2
-    mode = "one robot for all clients" if args.shared else "one robot per browser tab"
-    print(f"smr-viz: scenario {scenario.name!r}, {mode}. Open {app.url}  (Ctrl-C to stop)", flush=True)
     done = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: done.set())
     try:
+        try:
+            app.start()
+        except OSError as e:
+            sys.stderr.write(f"server.py: error: cannot listen on {args.host}:{args.port}: {e}\n")
+            return 2
+        mode = "one robot for all clients" if args.shared else "one robot per browser tab"
+        print(f"smr-viz: scenario {scenario.name!r}, {mode}. Open {app.url}  (Ctrl-C to stop)", flush=True)
         while not done.wait(0.5):
             pass
     except KeyboardInterrupt:

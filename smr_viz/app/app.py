@@ -63,8 +63,17 @@ class Session:
         for title, body in frame.events:
             self._notify(title, body)
 
+    @property
+    def count(self) -> int:
+        """Frames rendered so far."""
+        return self._count
+
     def start(self) -> None:
         self.loop.start()
+
+    def detach(self) -> None:
+        """Stop rendering (the client is gone); the loop thread keeps running until :meth:`close`."""
+        self._closed.set()
 
     def close(self) -> None:
         self._closed.set()
@@ -165,6 +174,7 @@ class App:
             with self._lock:
                 session = self.sessions.pop(client.client_id, None)
             if session is not None:
+                session.detach()  # stop drawing into the gone client now; join the loop off the event loop
                 await asyncio.to_thread(session.close)
 
     def stop(self) -> None:

@@ -347,6 +347,10 @@ class SimLoop:
             self._speed = float(cmd.speed)
         elif isinstance(cmd, Kick):
             sim.kick(cmd.theta_dot)
+            # record the pushed state at the same instant, so the plots show the jump in theta_dot
+            row = np.empty((1, K.N_COLS))
+            K.record_row(sim.state, sim.params, sim.t, row[0])
+            sim.history.extend(row)
         elif isinstance(cmd, LoadScenario):
             self._load(cmd.scenario)
             if self._auto_paused:
@@ -374,7 +378,10 @@ class SimLoop:
         if sim.stopped and not self._reported:
             self._reported = True
             title = "The body fell" if sim.status == "fallen" else "The simulation diverged"
-            self._pause_with(title, sim.message())
+            msg = sim.message()
+            self._pause_with(
+                title, f"{msg[:1].upper()}{msg[1:]}. The run is paused: press Reset (or change the gains first)."
+            )
 
     def _pause_with(self, title: str, body: str) -> None:
         if not self._paused:

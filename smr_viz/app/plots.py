@@ -12,6 +12,7 @@ assumes the x data are sorted.
 
 from __future__ import annotations
 
+import itertools
 import math
 from typing import Any
 
@@ -21,20 +22,32 @@ from ..model import Posture
 from ..trace import TRACE_FIELDS, Trace
 from .loop import PLOT_WINDOW, Frame
 
-__all__ = ["Plots", "xy_ranges", "window"]
+__all__ = ["Plots", "xy_ranges", "window", "thin"]
 
 MAX_POINTS = 400
 _X_SECONDS = {"time": False, "auto": True}
 
 
-def window(trace: Trace, t_end: float, span: float = PLOT_WINDOW, max_points: int = MAX_POINTS) -> np.ndarray:
-    """Rows of ``trace`` in [t_end - span, t_end], thinned to at most max_points (the last row kept)."""
+def window(trace: Trace, t_end: float, span: float = PLOT_WINDOW) -> np.ndarray:
+    """Rows of ``trace`` in [t_end - span, t_end]."""
     rows = trace.data
-    rows = rows[rows[:, 0] >= t_end - span - 1e-9]
-    if len(rows) > max_points:
-        idx = np.linspace(0, len(rows) - 1, max_points).round().astype(int)
-        rows = rows[idx]
-    return rows
+    return rows[rows[:, 0] >= t_end - span - 1e-9]
+
+
+def thin(rows: np.ndarray, column: str, max_points: int = MAX_POINTS) -> np.ndarray:
+    """At most ~max_points rows that keep the extremes of ``column``: the min and the max row of each of
+    max_points / 2 buckets (so a short spike, e.g. a push, survives), plus the first and the last row."""
+    n = len(rows)
+    if n <= max_points:
+        return rows
+    v = rows[:, TRACE_FIELDS.index(column)]
+    edges = np.linspace(0, n, max_points // 2 + 1).astype(int)
+    keep = [0, n - 1]
+    for a, b in itertools.pairwise(edges):
+        if b > a:
+            seg = v[a:b]
+            keep += [a + int(np.argmin(seg)), a + int(np.argmax(seg))]
+    return rows[np.unique(keep)]
 
 
 def xy_ranges(
@@ -140,15 +153,20 @@ class Plots:
             return  # paused: nothing new to send
         self._key = key
         rows = window(trace, float(trace.data[-1, 0]))
-        col = {name: rows[:, i] for i, name in enumerate(TRACE_FIELDS)}
-        t = col["t"]
-        self.theta.data = (t, col["theta"], col["theta_dot"])
-        self.inputs.data = (t, col["u1"], col["u2"], col["tau1"], col["tau2"])
-        self.energy.data = (t, col["E_c"])
+
+        def cols(column: str, *names: str) -> tuple[np.ndarray, ...]:
+            r = thin(rows, column)
+            return tuple(r[:, TRACE_FIELDS.index(n)] for n in ("t", *names))
+
+        self.theta.data = cols("theta_dot", "theta", "theta_dot")
+        self.inputs.data = cols("u1", "u1", "u2", "tau1", "tau2")
+        self.energy.data = cols("E_c", "E_c")
         self._update_xy(trace, frame.goal)
 
     def _update_xy(self, trace: Trace, goal: Posture) -> None:
-        rows = window(trace, float(trace.data[-1, 0]), span=math.inf)
+        rows = trace.data
+        if len(rows) > MAX_POINTS:
+            rows = rows[np.unique(np.linspace(0, len(rows) - 1, MAX_POINTS).round().astype(int))]
         xs, ys = rows[:, 1], rows[:, 2]
         ranges = xy_ranges(xs, ys, goal)
         if ranges != self._xy_scales:

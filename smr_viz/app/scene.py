@@ -22,6 +22,8 @@ from typing import Any
 
 import numpy as np
 import trimesh
+from trimesh.visual import TextureVisuals
+from trimesh.visual.material import PBRMaterial
 
 from ..params import RobotParams
 from ..trace import Trace
@@ -84,13 +86,19 @@ def wheel_angles(varphi: float, psi: float, robot: RobotParams) -> tuple[float, 
 def _colored(mesh: trimesh.Trimesh, rgba: tuple[int, int, int, int]) -> trimesh.Trimesh:
     """Give a mesh one colour as a non-metallic PBR material (glTF defaults to metallic = 1, which renders black
     without an environment map)."""
-    material = trimesh.visual.material.PBRMaterial(baseColorFactor=rgba, metallicFactor=0.0, roughnessFactor=0.65)
-    mesh.visual = trimesh.visual.TextureVisuals(material=material)
+    material = PBRMaterial(baseColorFactor=rgba, metallicFactor=0.0, roughnessFactor=0.65)
+    mesh.visual = TextureVisuals(material=material)
+    return mesh
+
+
+def _concat(parts: list[trimesh.Trimesh]) -> trimesh.Trimesh:
+    mesh = trimesh.util.concatenate(parts)
+    assert isinstance(mesh, trimesh.Trimesh)
     return mesh
 
 
 def _merge(parts: list[trimesh.Trimesh], rgba: tuple[int, int, int, int]) -> trimesh.Trimesh:
-    return _colored(trimesh.util.concatenate(parts), rgba)
+    return _colored(_concat(parts), rgba)
 
 
 def _y_axis(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
@@ -168,7 +176,7 @@ def ghost_mesh(robot: RobotParams) -> trimesh.Trimesh:
         disc = _y_axis(trimesh.creation.cylinder(radius=robot.r, height=d["wheel_w"], sections=32))
         disc.apply_translation((0.0, side * 0.5 * robot.l, 0.0))
         parts.append(disc)
-    return trimesh.util.concatenate(parts)
+    return _concat(parts)
 
 
 def goal_mesh(robot: RobotParams) -> tuple[np.ndarray, np.ndarray]:

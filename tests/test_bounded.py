@@ -22,16 +22,25 @@ def _wrapped(a: float) -> float:
     return abs(math.remainder(a, 2.0 * math.pi))
 
 
-def _run(name: str, saturation: str, u_max: float | str | None = "keep", record_every: int = 10, scale_v: float = 1.0):
+def _run(
+    name: str,
+    saturation: str,
+    u_max: float | str | None = "keep",
+    record_every: int = 10,
+    scale_v: float = 1.0,
+    cut: float | None = None,
+):
     sc = load_scenario(name)
     cfg = sc.config.replace(saturation=saturation)
     if u_max != "keep":
         cfg = cfg.replace(u_max=u_max)
     sim = sc.replace(config=cfg).simulator(record_every=record_every)
-    if scale_v != 1.0:
+    if scale_v != 1.0 or cut is not None:
         p = sim.params
         p[B.I_VMAX] *= scale_v
-        sim._p = p  # a deliberately mis-sized budget, for the test that the budget matters
+        if cut is not None:
+            p[B.I_CUT] = cut
+        sim._p = p  # a deliberately mis-sized layer, for the tests that the budget matters
     sim.run_until(cfg.duration)
     return sc, sim
 
@@ -69,11 +78,19 @@ def test_unbounded_scenarios_still_converge_with_the_layer(name):
 
 
 @pytest.mark.parametrize("u_max", [5.0, 3.0])
-def test_budget_is_within_a_factor_two_of_the_boundary_the_runs_show(u_max):
-    """The same layer with v_max twice the budget (beta = 1.6) lets the body fall."""
-    _sc, sim = _run("switching-saturated", "aware", u_max=u_max, scale_v=2.0)
-    assert sim.status == "fallen"
+def test_budget_is_the_boundary_the_runs_show(u_max):
+    """beta = 0.8 reaches the goal; the same layer with v_max 1.5x the budget (beta = 1.2 > 1) falls."""
     _sc, sim = _run("switching-saturated", "aware", u_max=u_max)
+    assert sim.status == "ok"
+    _sc, sim = _run("switching-saturated", "aware", u_max=u_max, scale_v=1.5)
+    assert sim.status == "fallen"
+
+
+def test_without_the_cut_locus_factor_the_reversal_makes_the_body_fall():
+    """rho halves the speed where psi_e = +-pi reverses varphi_dot_ref; without it the jump is twice the budget."""
+    _sc, sim = _run("switching-saturated", "aware", cut=0.0)
+    assert sim.status == "fallen"
+    _sc, sim = _run("switching-saturated", "aware", cut=0.0, scale_v=0.5)  # half the speed: the reversal fits
     assert sim.status == "ok"
 
 
@@ -84,12 +101,12 @@ def test_motion_budget_numbers_and_scaling():
     # slow-mode torque and lean per m/s of reference step (linearized loop, eqs. 15, 18, 19, 31)
     assert b5.torque_per_speed == pytest.approx(4.80, rel=0.01)
     assert b5.lean_per_speed == pytest.approx(0.188, rel=0.01)
-    assert b5.v_max == pytest.approx(robot.r * B.MOTION_SHARE * 5.0 / (2.0 * b5.torque_per_speed * robot.r))
+    assert b5.v_max == pytest.approx(B.MOTION_SHARE * 5.0 / b5.torque_per_speed)
     assert b5.omega_max == pytest.approx(math.sqrt(B.YAW_CENTRIFUGAL_SHARE * robot.g / robot.ell))
     # proportional to u_max while the torque budget binds, capped by the lean budget above
     assert B.motion_budget(robot, gains, 2.5).v_max == pytest.approx(0.5 * b5.v_max)
     unbounded = B.motion_budget(robot, gains, None)
-    assert unbounded.v_max == pytest.approx(B.LEAN_BUDGET / (2.0 * b5.lean_per_speed))
+    assert unbounded.v_max == pytest.approx(B.LEAN_BUDGET / b5.lean_per_speed)
     assert B.motion_budget(robot, gains, 1e6).v_max == pytest.approx(unbounded.v_max)
 
 

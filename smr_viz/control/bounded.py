@@ -14,12 +14,14 @@ cascade  posture law -> governed velocity reference -> balance loop in the movin
    xi_bar = -[s_x / r, psi + kappa psi~]  in vartheta = [varphi_dot, psi_dot] units.
 
 2. Reference governor (a positive scalar speed factor):
-   lambda = (1 + (r xi_bar_1 / v_max)^2 + (xi_bar_2 / omega_max)^2)^(-1/2) in (0, 1],
-   vartheta_ref = lambda xi_bar, so |r varphi_dot_ref| < v_max and |psi_dot_ref| < omega_max.
+   lambda_v = (1 + (r xi_bar_1 / v_max)^2 + (xi_bar_2 / omega_max)^2)^(-1/2) in (0, 1],
+   rho = 1 - sin(psi_e / 2)^8 / 2 in [1/2, 1]  (the cut-locus factor, see the budget below),
+   vartheta_ref = lambda xi_bar with lambda = rho lambda_v, so |r varphi_dot_ref| < v_max and
+   |psi_dot_ref| < omega_max.
    A positive scalar factor only re-times the kinematic flow: the governed kinematic law
    has the very paths of the paper's law (eq. 22), F of eq. 23 still decreases along it
-   (dF/dt = lambda (dF/dP) B xi_bar), and lambda -> 1 near the goal, so the local
-   convergence of eq. 22 is untouched.
+   (dF/dt = lambda (dF/dP) B xi_bar), and lambda -> 1 near the goal (psi_e -> 0, xi_bar -> 0),
+   so the local convergence of eq. 22 is untouched.
 
 3. Balance in the frame moving with the reference (eqs. 15, 18, 19):
    u1 = u_s(theta, varphi_dot - varphi_dot_ref, theta_dot)
@@ -46,19 +48,21 @@ The budget (computed from the linearized balance loop by :func:`motion_budget`).
 step Delta in the wheel-speed reference makes the closed balance loop answer with a
 fast spike (the stiff pole, ~-171 /s for the paper's gains; clipping it only slows it by
 a few ms) and a slow response whose torque peaks at S_u Delta and whose lean peaks at
-S_theta Delta. The largest reference jump is a reversal by 2 v_max / r: at the cut
-locus psi = +-pi of the SE(2) log (eq. 21) s_x changes sign, which is where the
-switching scenario turns from backward to forward driving. So
+S_theta Delta. The reference jumps in two places: at the start (from rest to at most
+v_max / r) and on the cut locus psi_e = +-pi of the SE(2) log (eq. 21), where s_x changes
+sign and varphi_dot_ref reverses; that is where the switching scenario turns from backward
+to forward driving. The cut-locus factor rho halves the speed there, so the reversal is
+at most 2 (v_max / 2) / r, no larger than the start. So
 
-   v_max = r min(beta u_max / (2 S_u), theta_b / (2 S_theta)),   omega_max = sqrt(gamma g / ell)
+   v_max = r min(beta u_max / S_u, theta_b / S_theta),   omega_max = sqrt(gamma g / ell)
 
 gives motion at most the share beta of u_max (the rest is reserved for balance), keeps
 the lean below theta_b (the region where the linear budget holds), and keeps the
 centrifugal pitch torque h ell psi_dot^2 sin(theta) cos(theta) (eq. 31 line 3) below the
 share gamma of gravity's h g sin(theta). For the paper's robot S_u = 0.96 N m and
-S_theta = 0.038 rad per rad/s, so u_max = 5 N m gives v_max = 0.42 m/s. The runs confirm
-the budget: with v_max scaled up, the switching case first falls at the reversal at
-beta = 1.1 (u_max = 2.5 and 3 N m) to 1.4 (5 N m) (docs/bounded.md).
+S_theta = 0.038 rad per rad/s, so u_max = 5 N m gives v_max = 0.83 m/s. The runs confirm
+the budget: with v_max scaled up, the switching case first falls at beta = 1.04 (u_max =
+2.5, 3 and 5 N m), and without the factor rho it falls at the reversal (docs/bounded.md).
 
 Where it can fail: a lean beyond what u_max can hold (u* = a h g sin th / (a + h r cos th)
 = u_max at 0.21 rad for 5 N m) cannot be recovered by any law; disturbances larger than
@@ -105,11 +109,14 @@ MOTION_SHARE = 0.8
 LEAN_BUDGET = 0.2
 # Share gamma of gravity's pitch torque that the centrifugal term may add at omega_max.
 YAW_CENTRIFUGAL_SHARE = 0.25
+# Exponent n of the cut-locus factor rho = 1 - sin(psi_e / 2)^(2 n) / 2 (halves the speed at psi_e = +-pi).
+CUT_LOCUS_EXPONENT = 4.0
 
 # Layout of the layer's parameters in the packed vector (smr_viz.model.pack).
 I_VMAX = K.I_AW0  # v_max, m/s
 I_WMAX = K.I_AW0 + 1  # omega_max, rad/s
-N_AWARE = 2
+I_CUT = K.I_AW0 + 2  # n of the cut-locus factor (0: no factor)
+N_AWARE = 3
 
 
 @dataclass(frozen=True)
@@ -187,8 +194,8 @@ def motion_budget(
 ) -> MotionBudget:
     """The governor's caps v_max, omega_max for the input bound u_max (None = unbounded).
 
-    v_max = r min(beta u_max / (2 S_u), theta_b / (2 S_theta)), omega_max = sqrt(gamma g / ell)
-    (module docstring: the factor 2 is the reversal at the cut locus of the SE(2) log).
+    v_max = r min(beta u_max / S_u, theta_b / S_theta), omega_max = sqrt(gamma g / ell)
+    (module docstring: the largest reference jump is v_max, at the start or at the cut locus).
     ``config`` selects the balance law (default: the paper's, eq. 19); its u_max is ignored.
     """
     if u_max is not None and not (math.isfinite(u_max) and u_max > 0.0):
@@ -200,19 +207,20 @@ def motion_budget(
     if not stable:
         return MotionBudget(0.0, 0.0, math.inf, math.inf, False)
     r = robot.r
-    v_max = r * LEAN_BUDGET / (2.0 * S_th)
+    v_max = r * LEAN_BUDGET / S_th
     if u_max is not None:
-        v_max = min(v_max, r * MOTION_SHARE * u_max / (2.0 * S_u))
+        v_max = min(v_max, r * MOTION_SHARE * u_max / S_u)
     omega_max = math.sqrt(YAW_CENTRIFUGAL_SHARE * robot.g / robot.ell)
     return MotionBudget(v_max, omega_max, S_u / r, S_th / r, True)
 
 
 def aware_params(robot: RobotParams, gains: Gains, config: SimConfig) -> np.ndarray:
-    """The layer's packed parameters [v_max, omega_max] (written at kernels.I_AW0)."""
+    """The layer's packed parameters [v_max, omega_max, n] (written at kernels.I_AW0)."""
     budget = motion_budget(robot, gains, config.u_max, config)
     out = np.zeros(N_AWARE)
     out[I_VMAX - K.I_AW0] = budget.v_max
     out[I_WMAX - K.I_AW0] = budget.omega_max
+    out[I_CUT - K.I_AW0] = CUT_LOCUS_EXPONENT
     return out
 
 
@@ -221,7 +229,8 @@ def governed_reference(x, p):
     """(ref1, ref2, ref1_dot, ref2_dot, lambda, g2): lambda xi_bar and its rate along the motion.
 
     xi_bar and xi_bar_dot come from the posture law (eqs. 21-22, kernels.posture_terms);
-    lambda is the governor's speed factor (module docstring, step 2). g2 = dF/dpsi of eq. 23.
+    lambda = rho(psi_e) lambda_v is the governor's speed factor (module docstring, step 2).
+    g2 = dF/dpsi of eq. 23.
     """
     xb1, xb2, xb1d, xb2d, _g1, g2, _F = K.posture_terms(x, p)
     vmax = p[I_VMAX]
@@ -234,6 +243,16 @@ def governed_reference(x, p):
     lam = 1.0 / math.sqrt(1.0 + q1 * q1 + q2 * q2)
     # lambda' = -lambda^3 (q1 q1' + q2 q2')
     lamd = -lam * lam * lam * (q1 * r * xb1d / vmax + q2 * xb2d / wmax)
+    n = p[I_CUT]
+    if n > 0.0:
+        # cut-locus factor rho(psi_e) = 1 - h^n / 2, h = sin^2(psi_e / 2) = (1 - cos psi_e) / 2,
+        # rho' = -(n / 2) h^(n - 1) (sin(psi_e) / 2) psi_dot; smooth and 2 pi periodic
+        pe = x[2] - p[K.I_GPSI]
+        hh = 0.5 * (1.0 - math.cos(pe))
+        rho = 1.0 - 0.5 * hh**n
+        rhod = -0.25 * n * hh ** (n - 1.0) * math.sin(pe) * x[5]
+        lamd = rhod * lam + rho * lamd
+        lam = rho * lam
     return lam * xb1, lam * xb2, lamd * xb1 + lam * xb1d, lamd * xb2 + lam * xb2d, lam, g2
 
 

@@ -82,6 +82,20 @@ def njit(fn: F) -> F:
     return _numba.njit(cache=True, fastmath=False, error_model="numpy")(fn)  # type: ignore[no-any-return]
 
 
+def njit_inline(fn: F) -> F:
+    """Like :func:`njit`, and inlined into its compiled callers by numba (``inline="always"``).
+
+    For the small kernels called per right-hand-side evaluation: a compiled call that passes
+    arrays costs an out-of-line call plus atomic reference-count updates of each array (shared
+    between the threads of :func:`smr_viz.kernels.run_batch`); inlined, neither remains. The
+    function stays callable from Python as usual. Costs compile time at every call site, so
+    keep the number of call sites small.
+    """
+    if _numba is None:
+        return fn
+    return _numba.njit(cache=True, fastmath=False, error_model="numpy", inline="always")(fn)  # type: ignore[no-any-return]
+
+
 def njit_parallel(fn: F) -> F:
     """Like :func:`njit`, with ``prange`` loops run in parallel threads."""
     if _numba is None:

@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 
-from ._jit import njit, njit_parallel, prange
+from ._jit import njit, njit_inline, njit_parallel, prange
 
 # ---- packed parameter vector layout ------------------------------------------------
 I_J, I_H, I_A, I_B, I_ELL, I_R, I_G, I_C3, I_C4, I_L = range(10)
@@ -41,7 +41,7 @@ N_COLS = 15
 
 
 # ---- dynamics ------------------------------------------------------------------------
-@njit
+@njit_inline
 def forward_dynamics(x, u1, u2, p, out):  # noqa: ANN001, ANN201
     """x_dot for inputs (u1, u2): eq. 31 in its physically correct form, eq. 20.
 
@@ -114,7 +114,7 @@ def energies(x, p):  # noqa: ANN001, ANN201
 
 
 # ---- balance: controlled Lagrangian --------------------------------------------------
-@njit
+@njit_inline
 def cl_input(theta, theta_dot, p):  # noqa: ANN001, ANN201
     """u_c of eq. 15, the matching control of the controlled Lagrangian."""
     h = p[I_H]
@@ -132,7 +132,7 @@ def cl_input(theta, theta_dot, p):  # noqa: ANN001, ANN201
     return num / den
 
 
-@njit
+@njit_inline
 def dissipation_input(theta, varphi_dot, theta_dot, p):  # noqa: ANN001, ANN201
     """u_d = -q_dot^T M_c M^-1 [1, -1]^T of eq. 18 (as printed; PAPER-NOTES item 7)."""
     h = p[I_H]
@@ -154,7 +154,7 @@ def dissipation_input(theta, varphi_dot, theta_dot, p):  # noqa: ANN001, ANN201
     return -(varphi_dot * v1 + theta_dot * v2)
 
 
-@njit
+@njit_inline
 def balance_input(x, p):  # noqa: ANN001, ANN201
     """u_s = k_c u_c + k_d u_d, eq. 19; or the baseline u = -K [theta, varphi_dot, theta_dot]."""
     th = x[4]
@@ -184,7 +184,7 @@ def alpha_and_derivative(psi):  # noqa: ANN001, ANN201
     return z * cot, 0.5 * cot - 0.5 * z / (sz * sz)
 
 
-@njit
+@njit_inline
 def posture_error(x, y, psi, p):  # noqa: ANN001, ANN201
     """g_d^-1 g as (psi_e, x_e, y_e): the posture seen from the goal frame.
 
@@ -199,7 +199,7 @@ def posture_error(x, y, psi, p):  # noqa: ANN001, ANN201
     return wrap_angle(psi - gpsi), cg * dx + sg * dy, -sg * dx + cg * dy
 
 
-@njit
+@njit_inline
 def posture_terms(x, p):  # noqa: ANN001, ANN201
     """The kinematic law and its Lyapunov terms at state x.
 
@@ -270,7 +270,7 @@ def posture_terms(x, p):  # noqa: ANN001, ANN201
     return xb1, xb2, xb1_dot, xb2_dot, g1, g2, F
 
 
-@njit
+@njit_inline
 def backstepping_input(x, p):  # noqa: ANN001, ANN201
     """u_b of eq. 28: A^-1 (xi_bar_dot - ((dF/dP) B)^T - k_b (vartheta - xi_bar)).
 
@@ -292,7 +292,7 @@ def clip(u, umax):  # noqa: ANN001, ANN201
     return u
 
 
-@njit
+@njit_inline
 def control(x, p):  # noqa: ANN001, ANN201
     """The total inputs (u1, u2) at state x (sec. 5.2), saturated if u_max is set.
 
@@ -319,7 +319,7 @@ def control(x, p):  # noqa: ANN001, ANN201
     return u1, u2
 
 
-@njit
+@njit_inline
 def closed_loop_rhs(x, p, out):  # noqa: ANN001, ANN201
     """x_dot of the closed loop; returns the inputs used."""
     u1, u2 = control(x, p)
@@ -328,25 +328,27 @@ def closed_loop_rhs(x, p, out):  # noqa: ANN001, ANN201
 
 
 # ---- integration ---------------------------------------------------------------------
-@njit
+@njit_inline
 def rk4_step(x, p, dt, xn, k1, k2, k3, k4, tmp):  # noqa: ANN001, ANN201
-    """One classical Runge-Kutta step of the closed loop; writes x(t + dt) to xn."""
+    """One classical Runge-Kutta step of the closed loop; writes x(t + dt) to xn.
+
+    k1 = f(x), k2 = f(x + dt/2 k1), k3 = f(x + dt/2 k2), k4 = f(x + dt k3),
+    x(t + dt) = x + dt/6 (k1 + 2 k2 + 2 k3 + k4). The stages are a loop around one call of
+    the right-hand side, so that the inlined closed loop is compiled once, not four times.
+    """
     n = x.shape[0]
-    closed_loop_rhs(x, p, k1)
-    for i in range(n):
-        tmp[i] = x[i] + 0.5 * dt * k1[i]
-    closed_loop_rhs(tmp, p, k2)
-    for i in range(n):
-        tmp[i] = x[i] + 0.5 * dt * k2[i]
-    closed_loop_rhs(tmp, p, k3)
-    for i in range(n):
-        tmp[i] = x[i] + dt * k3[i]
-    closed_loop_rhs(tmp, p, k4)
+    for stage in range(4):
+        k = k1 if stage == 0 else (k2 if stage == 1 else (k3 if stage == 2 else k4))
+        closed_loop_rhs(x if stage == 0 else tmp, p, k)
+        if stage < 3:
+            h = dt if stage == 2 else 0.5 * dt
+            for i in range(n):
+                tmp[i] = x[i] + h * k[i]
     for i in range(n):
         xn[i] = x[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
 
-@njit
+@njit_inline
 def check_status(x, theta_limit):  # noqa: ANN001, ANN201
     for i in range(x.shape[0]):
         if not math.isfinite(x[i]):
@@ -384,12 +386,8 @@ def run_steps(x, p, dt, step0, n_steps, record_every, rec):  # noqa: ANN001, ANN
     the fall angle. Returns (status, steps_done, rows_written).
     """
     n = x.shape[0]
-    xn = np.empty(n)
-    k1 = np.empty(n)
-    k2 = np.empty(n)
-    k3 = np.empty(n)
-    k4 = np.empty(n)
-    tmp = np.empty(n)
+    work = np.empty((6, n))  # one allocation per call for the RK4 stages
+    xn, k1, k2, k3, k4, tmp = work[0], work[1], work[2], work[3], work[4], work[5]
     theta_limit = p[I_THLIM]
     rows = 0
     for i in range(n_steps):
@@ -407,35 +405,42 @@ def run_steps(x, p, dt, step0, n_steps, record_every, rec):  # noqa: ANN001, ANN
     return STATUS_OK, n_steps, rows
 
 
+@njit
+def advance(x, p, dt, n_steps, work):  # noqa: ANN001, ANN201
+    """Advance one robot's x in place by up to n_steps RK4 steps, without recording.
+
+    work is a (6, 8) scratch array. Stops early like :func:`run_steps`. Returns
+    (status, steps_done, max |theta| over the start and every step).
+    """
+    xn, k1, k2, k3, k4, tmp = work[0], work[1], work[2], work[3], work[4], work[5]
+    theta_limit = p[I_THLIM]
+    mt = abs(x[4])
+    for i in range(n_steps):
+        rk4_step(x, p, dt, xn, k1, k2, k3, k4, tmp)
+        for j in range(8):
+            x[j] = xn[j]
+        st = check_status(x, theta_limit)
+        a = abs(x[4])
+        if a > mt:
+            mt = a
+        if st != STATUS_OK:
+            return st, i + 1, mt
+    return STATUS_OK, n_steps, mt
+
+
 @njit_parallel
 def run_batch(X, p, dt, n_steps, status, max_abs_theta):  # noqa: ANN001, ANN201
     """Advance N robots (rows of X, in place) by n_steps with the same parameters.
 
     Each robot stops at its own fall or divergence; status[i] and max_abs_theta[i]
-    are written. Robots run in parallel threads (numba prange).
+    are written. Robots run in parallel threads (numba prange); each thread steps
+    its robot to the end in one compiled call (:func:`advance`).
     """
     N = X.shape[0]
-    theta_limit = p[I_THLIM]
     for i in prange(N):
         x = X[i].copy()
-        xn = np.empty(8)
-        k1 = np.empty(8)
-        k2 = np.empty(8)
-        k3 = np.empty(8)
-        k4 = np.empty(8)
-        tmp = np.empty(8)
-        st = STATUS_OK
-        mt = abs(x[4])
-        for _ in range(n_steps):
-            rk4_step(x, p, dt, xn, k1, k2, k3, k4, tmp)
-            for j in range(8):
-                x[j] = xn[j]
-            st = check_status(x, theta_limit)
-            a = abs(x[4])
-            if a > mt:
-                mt = a
-            if st != STATUS_OK:
-                break
+        work = np.empty((6, 8))
+        st, _done, mt = advance(x, p, dt, n_steps, work)
         for j in range(8):
             X[i, j] = x[j]
         status[i] = st

@@ -227,3 +227,15 @@ def test_motion_input_is_the_balance_law_in_the_moving_frame(s, ref1):
         p = pack(robot, gains, cfg, Posture(), B.aware_params(robot, gains, cfg))
         expected = K.balance_input(shifted, p) - K.balance_input(x, p)
         assert B.motion_input(x, ref1, p) == pytest.approx(expected, rel=1e-9, abs=1e-9)
+
+
+def test_the_layer_parameters_have_their_own_slots_in_the_packed_vector():
+    slots = set(range(K.I_AW0, K.I_AW0 + B.N_AWARE))
+    assert {B.I_VMAX, B.I_WMAX, B.I_CUT} == slots and max(slots) < K.N_PARAMS
+    others = {v for name, v in vars(K).items() if name.startswith("I_") and name != "I_AW0" and isinstance(v, int)}
+    assert not slots & others
+    # and pack() writes them there
+    robot, gains, cfg = RobotParams(), Gains(), SimConfig(u_max=U_MAX, saturation="aware")
+    p = pack(robot, gains, cfg, Posture(), B.aware_params(robot, gains, cfg))
+    budget = B.motion_budget(robot, gains, U_MAX)
+    assert (p[B.I_VMAX], p[B.I_WMAX], p[B.I_CUT]) == (budget.v_max, budget.omega_max, B.CUT_LOCUS_EXPONENT)

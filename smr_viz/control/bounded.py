@@ -15,7 +15,7 @@ cascade  posture law -> governed velocity reference -> balance loop in the movin
 
 2. Reference governor (a positive scalar speed factor):
    lambda_v = (1 + (r xi_bar_1 / v_max)^2 + (xi_bar_2 / omega_max)^2)^(-1/2) in (0, 1],
-   rho = 1 - sin(psi_e / 2)^8 / 2 in [1/2, 1]  (the cut-locus factor, see the budget below),
+   rho = 1 - sin(psi_e / 2)^(2 n) / 2 in [1/2, 1], n = 4  (the cut-locus factor, see the budget),
    vartheta_ref = lambda xi_bar with lambda = rho lambda_v, so |r varphi_dot_ref| < v_max and
    |psi_dot_ref| < omega_max.
    A positive scalar factor only re-times the kinematic flow: the governed kinematic law
@@ -66,11 +66,13 @@ the budget: with v_max scaled up, the switching case first falls at beta = 1.04 
 
 Where it can fail: a lean beyond what u_max can hold (u* = a h g sin th / (a + h r cos th)
 = u_max at 0.21 rad for 5 N m) cannot be recovered by any law; disturbances larger than
-the reserve (1 - beta) u_max (at 5 N m a pitch-rate kick of 1.2 rad/s while driving is
-absorbed, 1.5 rad/s is not; the balance law alone at rest falls from 1.4 rad/s); gains for which the balance loop is not asymptotically stable (k_d = 0
-or sigma outside the interval of ``analysis.stable_sigma_interval``): then v_max = 0 and
-the layer only balances; and small u_max makes the motion slow (v_max is proportional
-to u_max), so the goal is reached later than a fixed duration may allow.
+the reserve (1 - beta) u_max (at 5 N m a pitch-rate kick of 1.4 rad/s while driving is
+absorbed, 1.5 rad/s is not; the balance law alone at rest falls from 1.4 rad/s); gains
+for which the balance loop is not asymptotically stable (k_d = 0 or sigma outside the
+interval of ``analysis.stable_sigma_interval``): then v_max = 0 and the layer only
+balances; a goal moved behind a robot already driving at v_max (a jump of up to 2 v_max,
+outside the budget); and small u_max makes the motion slow (v_max is proportional to
+u_max), so the goal is reached later than a fixed duration may allow.
 
 This is static state feedback: the closed loop stays the ODE x_dot = f(x), there is no
 filter or hysteresis state.
@@ -92,6 +94,7 @@ __all__ = [
     "MOTION_SHARE",
     "LEAN_BUDGET",
     "YAW_CENTRIFUGAL_SHARE",
+    "CUT_LOCUS_EXPONENT",
     "MotionBudget",
     "motion_budget",
     "aware_params",
@@ -101,6 +104,8 @@ __all__ = [
     "torque_split",
     "I_VMAX",
     "I_WMAX",
+    "I_CUT",
+    "N_AWARE",
 ]
 
 # Share beta of u_max that the slow response to the largest reference jump may use.

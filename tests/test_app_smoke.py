@@ -251,3 +251,55 @@ def test_server_py_prints_the_url_and_ctrl_c_exits_cleanly() -> None:
     assert proc.returncode == 0
     assert "stopped" in out
     wait_for(lambda: port_is_free(port), timeout=10, what="the port to be freed")
+
+
+class _FakeNode:
+    def __init__(self, log: list[str], name: str) -> None:
+        self._log, self.name, self.removed = log, name, False
+
+    def remove(self) -> None:
+        self.removed = True
+        self._log.append(f"remove {self.name}")
+
+
+class _FakeScene:
+    """Records the scene calls of RobotScene (viser's scene API, without a server)."""
+
+    def __init__(self) -> None:
+        self.log: list[str] = []
+        self.nodes: dict[str, _FakeNode] = {}
+
+    def __getattr__(self, method: str):
+        def add(name: str, *args: object, **kwargs: object) -> _FakeNode:
+            self.log.append(f"{method} {name}")
+            node = self.nodes[name] = _FakeNode(self.log, name)
+            return node
+
+        return add
+
+
+def test_the_scene_poses_the_robot_and_rebuilds_it_for_new_parameters() -> None:
+    scn = load_scenario("parallel-parking")
+    fake = _FakeScene()
+    from smr_viz.app.scene import RobotScene
+
+    scene = RobotScene(fake, scn.robot)
+    goal = scene.goal_handle
+    loop = SimLoop(scn, render=scene.update)
+    frame = loop.run_ticks(60)
+    robot_node = fake.nodes["/robot"]
+    assert robot_node.position[:2] == pytest.approx(tuple(frame.state[:2]))  # type: ignore[attr-defined]
+    assert robot_node.wxyz == pytest.approx(tuple(quat_yaw(frame.state[2])))  # type: ignore[attr-defined]
+    assert "add_batched_meshes_simple /ghosts" in fake.log  # robot-like markers after the first second
+    assert fake.nodes["/ghosts"].visible  # type: ignore[attr-defined]
+    loop.post(Reset())
+    loop.post(SetPaused(True))
+    loop.run_ticks(12)
+    assert not fake.nodes["/ghosts"].visible  # type: ignore[attr-defined]  # the old run's markers go with it
+    loop.post(SetPaused(False))
+    loop.post(SetRobot(scn.robot.replace(r=0.3, ell=0.4)))
+    loop.post(Reset())
+    loop.run_ticks(2)
+    assert robot_node.removed and fake.nodes["/robot"] is not robot_node  # rebuilt at the new size
+    assert fake.nodes["/robot"].position[2] == pytest.approx(0.3)  # type: ignore[attr-defined]
+    assert scene.goal_handle is goal and not goal.removed  # the gizmo (and its drag callback) survives

@@ -246,14 +246,30 @@ class RobotScene:
         colors = np.linspace(0.0, 1.0, TRAIL_SEGMENTS)[:, None]
         rgb = (1.0 - colors) * np.array([235.0, 235.0, 240.0]) + colors * np.array([30.0, 90.0, 220.0])
         self._trail_colors = np.repeat(rgb[:, None, :], 2, axis=1).astype(np.uint8)
+        self._add_goal(robot)
         self._build(robot)
 
     def _name(self, path: str) -> str:
         return f"{self._prefix}{path}"
 
+    def _add_goal(self, robot: RobotParams) -> None:
+        """The goal: a flat arrow under a gizmo limited to planar translation and yaw (created once, so the
+        panel's drag callback stays attached when the robot is rebuilt)."""
+        sc = self._scene
+        self._goal = sc.add_transform_controls(
+            self._name("/goal"), scale=max(0.6, 3 * robot.r), active_axes=(True, True, False), depth_test=False,
+            translation_limits=((-1000.0, 1000.0), (-1000.0, 1000.0), (0.0, 0.0)), line_width=3.0,
+        )  # fmt: skip
+        gv, gf = goal_mesh(robot)
+        self._goal_mesh = sc.add_mesh_simple(
+            self._name("/goal/marker"), gv, gf, color=GOAL, opacity=0.8, side="double",
+            cast_shadow=False, receive_shadow=False,
+        )  # fmt: skip
+
     def _build(self, robot: RobotParams) -> None:
         for handle in self._nodes.values():
-            handle.remove()
+            if handle is not None:
+                handle.remove()
         self._nodes = {}
         sc = self._scene
         meshes = robot_meshes(robot)
@@ -278,22 +294,6 @@ class RobotScene:
             thickness=0.025,
         )
         n["ghosts"] = None
-        gv, gf = goal_mesh(robot)
-        n["goal"] = sc.add_transform_controls(
-            self._name("/goal"), scale=max(0.6, 3 * robot.r), active_axes=(True, True, False), depth_test=False,
-            translation_limits=((-1000.0, 1000.0), (-1000.0, 1000.0), (0.0, 0.0)),
-            line_width=3.0,
-        )  # fmt: skip
-        n["goal_mesh"] = sc.add_mesh_simple(
-            self._name("/goal/marker"),
-            gv,
-            gf,
-            color=GOAL,
-            opacity=0.8,
-            side="double",
-            cast_shadow=False,
-            receive_shadow=False,
-        )
         self._robot = robot
         self._last_pose = None
         self._ghost_key = None
@@ -301,10 +301,10 @@ class RobotScene:
     @property
     def goal_handle(self) -> Any:
         """The transform-controls gizmo of the goal (drag: planar translation and yaw)."""
-        return self._nodes["goal"]
+        return self._goal
 
     def set_goal_pose(self, psi: float, x: float, y: float) -> None:
-        g = self._nodes["goal"]
+        g = self._goal
         g.position = (x, y, 0.0)
         g.wxyz = tuple(quat_yaw(psi))
 
@@ -359,10 +359,11 @@ class RobotScene:
         t = trace["t"]
         k = np.floor(t / self.ghost_interval + 1e-9).astype(np.int64)
         _, first = np.unique(k, return_index=True)
-        first = first[t[first] - k[first] * self.ghost_interval < 0.5 * self.ghost_interval][-MAX_GHOSTS:]
-        key = (epoch, self.ghost_interval, tuple(float(v) for v in t[first[[0, -1]]]) if len(first) else (), len(first))
+        first = first[t[first] - k[first] * self.ghost_interval < 0.5 * self.ghost_interval]
+        first = self._spread(trace, first, robot)[-MAX_GHOSTS:]
+        key = (epoch, self.ghost_interval, tuple(float(v) for v in t[first]))
         if key == self._ghost_key and n["ghosts"] is not None:
-            n["ghosts"].visible = True
+            n["ghosts"].visible = len(first) > 0
             return
         self._ghost_key = key
         if len(first) == 0:
@@ -380,8 +381,27 @@ class RobotScene:
             cast_shadow=False, receive_shadow=False, lod="off",
         )  # fmt: skip
 
+    @staticmethod
+    def _spread(trace: Trace, idx: np.ndarray, robot: RobotParams) -> np.ndarray:
+        """Drop markers that would overlap the previous one or the robot itself (a robot at rest leaves one)."""
+        gap = 0.5 * max(2 * robot.r, 0.2)
+        xs, ys, psis = trace["x"], trace["y"], trace["psi"]
+
+        def apart(i: int, j: int) -> bool:
+            turned = abs(math.remainder(float(psis[i] - psis[j]), 2 * math.pi)) > 0.35
+            return bool(math.hypot(float(xs[i] - xs[j]), float(ys[i] - ys[j])) > gap or turned)
+
+        keep: list[int] = []
+        for i in idx:
+            if not keep or apart(int(i), keep[-1]):
+                keep.append(int(i))
+        last = len(xs) - 1
+        while keep and not apart(keep[-1], last):
+            keep.pop()
+        return np.asarray(keep, dtype=np.int64)
+
     def remove(self) -> None:
-        for handle in self._nodes.values():
+        for handle in [*self._nodes.values(), self._goal_mesh, self._goal]:
             if handle is not None:
                 handle.remove()
         self._nodes = {}

@@ -14,6 +14,7 @@ from smr_viz.control import bounded as B
 from smr_viz.model import Posture, pack
 from smr_viz.params import Gains, RobotParams, SimConfig
 from smr_viz.scenarios import load_scenario
+from smr_viz.simulator import Simulator
 
 U_MAX = 5.0
 
@@ -28,18 +29,17 @@ def _run(
     u_max: float | str | None = "keep",
     record_every: int = 10,
     scale_v: float = 1.0,
-    cut: float | None = None,
+    scale_e: float = 1.0,
 ):
     sc = load_scenario(name)
     cfg = sc.config.replace(saturation=saturation)
     if u_max != "keep":
         cfg = cfg.replace(u_max=u_max)
     sim = sc.replace(config=cfg).simulator(record_every=record_every)
-    if scale_v != 1.0 or cut is not None:
+    if scale_v != 1.0 or scale_e != 1.0:
         p = sim.params
         p[B.I_VMAX] *= scale_v
-        if cut is not None:
-            p[B.I_CUT] = cut
+        p[B.I_EMAX] *= scale_e
         sim._p = p  # a deliberately mis-sized layer, for the tests that the budget matters
     sim.run_until(cfg.duration)
     return sc, sim
@@ -79,19 +79,59 @@ def test_unbounded_scenarios_still_converge_with_the_layer(name):
 
 @pytest.mark.parametrize("u_max", [5.0, 3.0])
 def test_budget_is_the_boundary_the_runs_show(u_max):
-    """beta = 0.8 reaches the goal; the same layer with v_max 1.5x the budget (beta = 1.2 > 1) falls."""
+    """beta = 0.8 reaches the goal; the same layer with e_max 1.5x the budget (beta = 1.2 > 1) falls."""
     _sc, sim = _run("switching-saturated", "aware", u_max=u_max)
     assert sim.status == "ok"
-    _sc, sim = _run("switching-saturated", "aware", u_max=u_max, scale_v=1.5)
+    _sc, sim = _run("switching-saturated", "aware", u_max=u_max, scale_e=1.5)
     assert sim.status == "fallen"
 
 
-def test_without_the_cut_locus_factor_the_reversal_makes_the_body_fall():
-    """rho halves the speed where psi_e = +-pi reverses varphi_dot_ref; without it the jump is twice the budget."""
-    _sc, sim = _run("switching-saturated", "aware", cut=0.0)
-    assert sim.status == "fallen"
-    _sc, sim = _run("switching-saturated", "aware", cut=0.0, scale_v=0.5)  # half the speed: the reversal fits
+def test_the_error_clamp_carries_the_budget_not_the_speed_cap():
+    """v_max 3x the budget still arrives (the clamp bounds every jump); without the clamp the reversal falls."""
+    _sc, sim = _run("switching-saturated", "aware", scale_v=3.0)
     assert sim.status == "ok"
+    _sc, sim = _run("switching-saturated", "aware", scale_e=math.inf)
+    assert sim.status == "fallen"
+
+
+@pytest.mark.parametrize(("scale_e", "status"), [(1.0, "ok"), (math.inf, "fallen")])
+def test_goal_moved_behind_a_driving_robot(scale_e, status):
+    """A goal dragged behind the robot while it drives at 0.8 m/s reverses the reference: the clamp absorbs it.
+
+    The run is the same up to the goal change; then the clamp stays (1.0) or is removed (inf).
+    """
+    sc = load_scenario("switching-saturated")
+    sim = sc.replace(config=sc.config.replace(saturation="aware")).simulator()
+    sim.run_until(7.0)
+    assert abs(sc.robot.r * sim.state[6]) > 0.7
+    sim.set_goal(Posture(psi=0.0, x=-10.0, y=8.0))
+    p = sim.params
+    p[B.I_EMAX] *= scale_e
+    sim._p = p
+    sim.run_until(60.0)
+    assert sim.status == status
+    if status == "ok":
+        x = sim.state
+        assert math.hypot(x[0] + 10.0, x[1] - 8.0) < 0.05
+
+
+def test_clamped_regime_accelerates_at_the_budgeted_rate():
+    """A far goal ahead: while the error is clamped the robot accelerates at accel_max, within the torque share."""
+    robot = RobotParams()
+    budget = B.motion_budget(robot, Gains(), U_MAX)
+    sim = Simulator(config=SimConfig(u_max=U_MAX, saturation="aware", duration=4.0), goal=Posture(x=50.0))
+    p = sim.params
+    p[B.I_VMAX] *= 3.0  # a long clamped phase: the speed cap far above what 3 s of acceleration reach
+    sim._p = p
+    sim.run_until(3.0)
+    tr = sim.trace()
+    v = robot.r * tr["varphi_dot"]
+    t = tr["t"]
+    phase = (t >= 2.0) & (t <= 3.0)
+    accel = np.polyfit(t[phase], v[phase], 1)[0]
+    assert accel == pytest.approx(budget.accel_max, rel=0.06)
+    assert np.max(np.abs(tr["u1"][t >= 1.0])) <= B.MOTION_SHARE * U_MAX
+    assert np.max(np.abs(tr["theta"])) <= B.LEAN_BUDGET
 
 
 def test_motion_budget_numbers_and_scaling():
@@ -102,6 +142,20 @@ def test_motion_budget_numbers_and_scaling():
     assert b5.torque_per_speed == pytest.approx(4.80, rel=0.01)
     assert b5.lean_per_speed == pytest.approx(0.188, rel=0.01)
     assert b5.v_max == pytest.approx(B.MOTION_SHARE * 5.0 / b5.torque_per_speed)
+    # the clamp: step and held-error torque and lean, per rad/s (the per-speed values are per m/s)
+    r = robot.r
+    assert b5.held_torque_per_speed * r == pytest.approx(1.40, rel=0.01)
+    assert b5.held_lean_per_speed * r == pytest.approx(0.0596, rel=0.01)
+    assert b5.e_max == pytest.approx(
+        min(
+            B.MOTION_SHARE * 5.0 / (b5.torque_per_speed * r),
+            B.MOTION_SHARE * 5.0 / (b5.held_torque_per_speed * r),
+            B.LEAN_BUDGET / (b5.lean_per_speed * r),
+            B.LEAN_BUDGET / (b5.held_lean_per_speed * r),
+        )
+    )
+    # at constant acceleration the wheel torque is a * varphi_ddot (eq. 31 line 2 at theta_dot = 0, small lean)
+    assert robot.a * b5.accel_max / r == pytest.approx(B.MOTION_SHARE * 5.0, rel=0.01)
     assert b5.omega_max == pytest.approx(math.sqrt(B.YAW_CENTRIFUGAL_SHARE * robot.g / robot.ell))
     # proportional to u_max while the torque budget binds, capped by the lean budget above
     assert B.motion_budget(robot, gains, 2.5).v_max == pytest.approx(0.5 * b5.v_max)
@@ -113,7 +167,7 @@ def test_motion_budget_numbers_and_scaling():
 def test_motion_budget_without_a_stable_balance_loop_only_balances():
     b = B.motion_budget(RobotParams(), Gains(k_d=0.0), 5.0)
     assert not b.stable
-    assert b.v_max == 0.0 and b.omega_max == 0.0
+    assert b.v_max == 0.0 and b.omega_max == 0.0 and b.e_max == 0.0
     cfg = SimConfig(u_max=5.0, saturation="aware")
     p = pack(RobotParams(), Gains(k_d=0.0), cfg, Posture(), B.aware_params(RobotParams(), Gains(k_d=0.0), cfg))
     x = np.array([-5.0, 4.0, 2.5, 0.0, 0.0, 0.0, 0.0, 0.0])
@@ -198,7 +252,9 @@ def test_torque_split_adds_up_to_the_inputs(s):
         ub, um, uy = B.torque_split(x, p)
         u1, u2 = K.control(x, p)
         assert ub == pytest.approx(K.balance_input(x, p))
-        assert um == pytest.approx(B.motion_input(x, B.governed_reference(x, p)[0], p))
+        ref1 = B.governed_reference(x, p)[0]
+        e = max(-p[B.I_EMAX], min(p[B.I_EMAX], x[6] - ref1))  # the clamped wheel-speed error
+        assert um == pytest.approx(B.motion_input(x, x[6] - e, p))
         if u_max is None:
             assert u1 == pytest.approx(ub + um) and u2 == pytest.approx(uy)
         else:
@@ -231,11 +287,11 @@ def test_motion_input_is_the_balance_law_in_the_moving_frame(s, ref1):
 
 def test_the_layer_parameters_have_their_own_slots_in_the_packed_vector():
     slots = set(range(K.I_AW0, K.I_AW0 + B.N_AWARE))
-    assert {B.I_VMAX, B.I_WMAX, B.I_CUT} == slots and max(slots) < K.N_PARAMS
+    assert {B.I_VMAX, B.I_WMAX, B.I_EMAX} == slots and max(slots) < K.N_PARAMS
     others = {v for name, v in vars(K).items() if name.startswith("I_") and name != "I_AW0" and isinstance(v, int)}
     assert not slots & others
     # and pack() writes them there
     robot, gains, cfg = RobotParams(), Gains(), SimConfig(u_max=U_MAX, saturation="aware")
     p = pack(robot, gains, cfg, Posture(), B.aware_params(robot, gains, cfg))
     budget = B.motion_budget(robot, gains, U_MAX)
-    assert (p[B.I_VMAX], p[B.I_WMAX], p[B.I_CUT]) == (budget.v_max, budget.omega_max, B.CUT_LOCUS_EXPONENT)
+    assert (p[B.I_VMAX], p[B.I_WMAX], p[B.I_EMAX]) == (budget.v_max, budget.omega_max, budget.e_max)

@@ -14,19 +14,19 @@ cascade  posture law -> governed velocity reference -> balance loop in the movin
    xi_bar = -[s_x / r, psi + kappa psi~]  in vartheta = [varphi_dot, psi_dot] units.
 
 2. Reference governor (a positive scalar speed factor):
-   lambda_v = (1 + (r xi_bar_1 / v_max)^2 + (xi_bar_2 / omega_max)^2)^(-1/2) in (0, 1],
-   rho = 1 - sin(psi_e / 2)^(2 n) / 2 in [1/2, 1], n = 4  (the cut-locus factor, see the budget),
-   vartheta_ref = lambda xi_bar with lambda = rho lambda_v, so |r varphi_dot_ref| < v_max and
-   |psi_dot_ref| < omega_max.
+   lambda = (1 + (r xi_bar_1 / v_max)^2 + (xi_bar_2 / omega_max)^2)^(-1/2) in (0, 1],
+   vartheta_ref = lambda xi_bar, so |r varphi_dot_ref| < v_max and |psi_dot_ref| < omega_max.
    A positive scalar factor only re-times the kinematic flow: the governed kinematic law
    has the very paths of the paper's law (eq. 22), F of eq. 23 still decreases along it
-   (dF/dt = lambda (dF/dP) B xi_bar), and lambda -> 1 near the goal (psi_e -> 0, xi_bar -> 0),
-   so the local convergence of eq. 22 is untouched.
+   (dF/dt = lambda (dF/dP) B xi_bar), and lambda -> 1 near the goal, so the local
+   convergence of eq. 22 is untouched.
 
-3. Balance in the frame moving with the reference (eqs. 15, 18, 19):
-   u1 = u_s(theta, varphi_dot - varphi_dot_ref, theta_dot)
-      = k_c u_c(theta, theta_dot) + k_d u_d(theta, varphi_dot - varphi_dot_ref, theta_dot)
-      = u_s(x) + u_m,   u_m = -k_d u_d(theta, varphi_dot_ref, 0)    (u_d is linear in the rates).
+3. Balance in the frame moving with the reference (eqs. 15, 18, 19), shown at most the
+   wheel-speed error e_max:
+   e = sat(varphi_dot - varphi_dot_ref, e_max),  varphi_dot_ref* = varphi_dot - e,
+   u1 = u_s(theta, e, theta_dot)
+      = k_c u_c(theta, theta_dot) + k_d u_d(theta, e, theta_dot)
+      = u_s(x) + u_m,   u_m = -k_d u_d(theta, varphi_dot_ref*, 0)    (u_d is linear in the rates).
    varphi is cyclic and varphi_dot does not enter lines 2-3 of eq. 31, so for a constant
    reference the error e = varphi_dot - varphi_dot_ref obeys exactly the equations that
    varphi_dot obeys at rest: the shaped energy E_c(theta, e, theta_dot) of eq. 16 is a
@@ -34,6 +34,11 @@ cascade  posture law -> governed velocity reference -> balance loop in the movin
    with the basin of the paper's balance law. The velocity reference enters through the
    damping u_d; the lean that accelerates the robot comes out of the balance loop itself,
    which handles the non-minimum-phase start (wheels back, body forward) automatically.
+   While the error is clamped the loop sees a constant error e_max: the body settles at a
+   constant lean and the robot accelerates at a constant rate (the budgeted acceleration)
+   until the error is inside the clamp again; this bounds every jump of the reference (the
+   start, the reversal on the cut locus psi_e = +-pi of the SE(2) log where s_x changes
+   sign, a goal moved while driving) to what the budget allows.
 
 4. Yaw: u2 = u_b2 of eq. 28 on the governed reference,
    u2 = c4 (psi_dot_ref' - lambda g2 - k_b (psi_dot - psi_dot_ref)),  g2 = dF/dpsi (eq. 23),
@@ -45,24 +50,22 @@ cascade  posture law -> governed velocity reference -> balance loop in the movin
    first-order rate loop keeps the sign of the correction and only slows it.
 
 The budget (computed from the linearized balance loop by :func:`motion_budget`). A
-step Delta in the wheel-speed reference makes the closed balance loop answer with a
-fast spike (the stiff pole, ~-171 /s for the paper's gains; clipping it only slows it by
-a few ms) and a slow response whose torque peaks at S_u Delta and whose lean peaks at
-S_theta Delta. The reference jumps in two places: at the start (from rest to at most
-v_max / r) and on the cut locus psi_e = +-pi of the SE(2) log (eq. 21), where s_x changes
-sign and varphi_dot_ref reverses; that is where the switching scenario turns from backward
-to forward driving. The cut-locus factor rho halves the speed there, so the reversal is
-at most 2 (v_max / 2) / r, no larger than the start. So
+step Delta in the wheel-speed error makes the closed balance loop answer with a fast
+spike (the stiff pole, ~-171 /s for the paper's gains; clipping it only slows it by a few
+ms) and a slow response whose torque peaks at S_u Delta and whose lean peaks at
+S_theta Delta; an error held at Delta (the clamped regime) needs at most S_h Delta and a
+lean of at most Theta_h Delta. So
 
+   e_max = min(beta u_max / S_u, beta u_max / S_h, theta_b / S_theta, theta_b / Theta_h)
    v_max = r min(beta u_max / S_u, theta_b / S_theta),   omega_max = sqrt(gamma g / ell)
 
-gives motion at most the share beta of u_max (the rest is reserved for balance), keeps
-the lean below theta_b (the region where the linear budget holds), and keeps the
-centrifugal pitch torque h ell psi_dot^2 sin(theta) cos(theta) (eq. 31 line 3) below the
-share gamma of gravity's h g sin(theta). For the paper's robot S_u = 0.96 N m and
-S_theta = 0.038 rad per rad/s, so u_max = 5 N m gives v_max = 0.83 m/s. The runs confirm
-the budget: with v_max scaled up, the switching case first falls at beta = 1.04 (u_max =
-2.5, 3 and 5 N m), and without the factor rho it falls at the reversal (docs/bounded.md).
+gives motion at most the share beta of u_max (the rest is reserved for balance) and a
+lean of at most theta_b (the region where the linear budget holds) whatever the reference
+does; v_max is the speed whose step from rest the loop could take within the same budget,
+and omega_max keeps the centrifugal pitch torque h ell psi_dot^2 sin(theta) cos(theta)
+(eq. 31 line 3) below the share gamma of gravity's h g sin(theta). For the paper's robot
+S_u = 0.96, S_h = 1.40 N m and S_theta = 0.038, Theta_h = 0.060 rad per rad/s, so u_max =
+5 N m gives e_max = 2.85 rad/s (an acceleration of 0.78 m/s^2) and v_max = 0.83 m/s.
 
 Where it can fail: a lean beyond what u_max can hold (u* = a h g sin th / (a + h r cos th)
 = u_max at 0.21 rad for 5 N m) cannot be recovered by any law; disturbances larger than
@@ -70,8 +73,7 @@ the reserve (1 - beta) u_max (at 5 N m a pitch-rate kick of 1.4 rad/s while driv
 absorbed, 1.5 rad/s is not; the balance law alone at rest falls from 1.4 rad/s); gains
 for which the balance loop is not asymptotically stable (k_d = 0 or sigma outside the
 interval of ``analysis.stable_sigma_interval``): then v_max = 0 and the layer only
-balances; a goal moved behind a robot already driving at v_max (a jump of up to 2 v_max,
-outside the budget); and small u_max makes the motion slow (v_max is proportional to
+balances; and small u_max makes the motion slow (v_max is proportional to
 u_max), so the goal is reached later than a fixed duration may allow.
 
 This is static state feedback: the closed loop stays the ODE x_dot = f(x), there is no
@@ -94,7 +96,6 @@ __all__ = [
     "MOTION_SHARE",
     "LEAN_BUDGET",
     "YAW_CENTRIFUGAL_SHARE",
-    "CUT_LOCUS_EXPONENT",
     "MotionBudget",
     "motion_budget",
     "aware_params",
@@ -104,7 +105,7 @@ __all__ = [
     "torque_split",
     "I_VMAX",
     "I_WMAX",
-    "I_CUT",
+    "I_EMAX",
     "N_AWARE",
 ]
 
@@ -114,31 +115,36 @@ MOTION_SHARE = 0.8
 LEAN_BUDGET = 0.2
 # Share gamma of gravity's pitch torque that the centrifugal term may add at omega_max.
 YAW_CENTRIFUGAL_SHARE = 0.25
-# Exponent n of the cut-locus factor rho = 1 - sin(psi_e / 2)^(2 n) / 2 (halves the speed at psi_e = +-pi).
-CUT_LOCUS_EXPONENT = 4.0
 
 # Layout of the layer's parameters in the packed vector (smr_viz.model.pack).
 I_VMAX = K.I_AW0  # v_max, m/s
 I_WMAX = K.I_AW0 + 1  # omega_max, rad/s
-I_CUT = K.I_AW0 + 2  # n of the cut-locus factor (0: no factor)
+I_EMAX = K.I_AW0 + 2  # e_max, rad/s: the largest wheel-speed error the balance loop is shown
 N_AWARE = 3
 
 
 @dataclass(frozen=True)
 class MotionBudget:
-    """The speed caps of the governor and the sensitivities they come from.
+    """The caps of the layer and the sensitivities they come from (module docstring).
 
-    ``torque_per_speed`` (S_u / r, N m per m/s) and ``lean_per_speed`` (S_theta / r, rad
-    per m/s): the peak torque after the fast transient and the peak lean of the
-    linearized balance loop for a unit step in the translational speed reference.
-    ``stable``: whether the linearized balance loop is asymptotically stable (if not,
-    the caps are 0 and the layer only balances).
+    ``v_max`` (m/s) and ``omega_max`` (rad/s): the governor's speed caps; ``e_max`` (rad/s):
+    the clamp on the wheel-speed error shown to the balance loop; ``accel_max`` (m/s^2):
+    the acceleration of the robot while the error is clamped. Per m/s of translational
+    speed error (divide by r for rad/s): ``torque_per_speed`` (S_u / r) and
+    ``lean_per_speed`` (S_theta / r) for a step, ``held_torque_per_speed`` (S_h / r) and
+    ``held_lean_per_speed`` (Theta_h / r) for a held error. ``stable``: whether the
+    linearized balance loop is asymptotically stable (if not, the caps are 0 and the
+    layer only balances).
     """
 
     v_max: float
     omega_max: float
+    e_max: float
+    accel_max: float
     torque_per_speed: float
     lean_per_speed: float
+    held_torque_per_speed: float
+    held_lean_per_speed: float
     stable: bool
 
 
@@ -170,62 +176,93 @@ def _balance_jacobian(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return A, du
 
 
-@functools.lru_cache(maxsize=64)
-def _step_sensitivities(packed: tuple[float, ...]) -> tuple[float, float, bool]:
-    """(S_u, S_theta, stable) per rad/s of wheel-speed reference step.
-
-    With e = varphi_dot - varphi_dot_ref, z = (theta, e, theta_dot) obeys the linearized
-    balance loop z_dot = A z (varphi is cyclic, so the shift changes nothing else); a
-    reference step of +1 rad/s is z(0) = (0, -1, 0). The response is evaluated in closed
-    form through the eigen-decomposition of A.
-    """
-    A, du = _balance_jacobian(np.array(packed))
+def _peaks(A: np.ndarray, du: np.ndarray, z0: np.ndarray, t_fast: float, t_end: float) -> tuple[float, float]:
+    """(peak |u| for t >= t_fast, peak |theta|) along z_dot = A z from z0, in closed form (eigenvectors)."""
     ev, V = np.linalg.eig(A)
-    decay = -np.real(ev)
-    if not np.all(decay > 0.0):
-        return math.inf, math.inf, False
-    c = np.linalg.solve(V, np.array([0.0, -1.0, 0.0]))
-    fast = float(np.max(decay))
-    slow = float(np.min(decay))
-    t = np.linspace(0.0, 12.0 / slow, 6001)
+    c = np.linalg.solve(V, z0)
+    t = np.linspace(0.0, t_end, 6001)
     Z = np.real((V * c) @ np.exp(np.outer(ev, t)))  # columns are z(t)
     u = du @ Z
-    after_fast = t >= 5.0 / fast
-    return float(np.max(np.abs(u[after_fast]))), float(np.max(np.abs(Z[0]))), True
+    return float(np.max(np.abs(u[t >= t_fast]))), float(np.max(np.abs(Z[0])))
+
+
+@functools.lru_cache(maxsize=64)
+def _sensitivities(packed: tuple[float, ...]) -> tuple[float, float, float, float, float] | None:
+    """(S_u, S_theta, S_h, Theta_h, alpha_h) per rad/s of wheel-speed error; None if not stable.
+
+    With e = varphi_dot - varphi_dot_ref, z = (theta, e, theta_dot) obeys the linearized
+    balance loop z_dot = A z (varphi is cyclic, so the shift changes nothing else). A step:
+    z(0) = (0, -1, 0) under A. A held error: the same with the e row of A zeroed (e stays
+    -1), whose steady state is the constant lean theta_h and the acceleration alpha_h
+    (rad/s^2) of the clamped regime.
+    """
+    A, du = _balance_jacobian(np.array(packed))
+    decay = -np.real(np.linalg.eigvals(A))
+    if not np.all(decay > 0.0):
+        return None
+    t_fast = 5.0 / float(np.max(decay))
+    z0 = np.array([0.0, -1.0, 0.0])
+    S_u, S_th = _peaks(A, du, z0, t_fast, 12.0 / float(np.min(decay)))
+    Ah = A.copy()
+    Ah[1, :] = 0.0
+    sub = Ah[np.ix_((0, 2), (0, 2))]
+    decay_h = -np.real(np.linalg.eigvals(sub))
+    if not np.all(decay_h > 0.0):
+        return None
+    S_h, Th_h = _peaks(Ah, du, z0, t_fast, 12.0 / float(np.min(decay_h)))
+    # steady state of the held regime: theta_dot = 0 and the theta_ddot row gives theta_h
+    theta_h = -A[2, 1] * z0[1] / A[2, 0]
+    alpha_h = A[1, 0] * theta_h + A[1, 1] * z0[1]
+    return S_u, S_th, S_h, max(Th_h, abs(float(theta_h))), abs(float(alpha_h))
 
 
 def motion_budget(
     robot: RobotParams, gains: Gains, u_max: float | None, config: SimConfig | None = None
 ) -> MotionBudget:
-    """The governor's caps v_max, omega_max for the input bound u_max (None = unbounded).
+    """The layer's caps e_max, v_max, omega_max for the input bound u_max (None = unbounded).
 
+    e_max = min(beta u_max / S_u, beta u_max / S_h, theta_b / S_theta, theta_b / Theta_h),
     v_max = r min(beta u_max / S_u, theta_b / S_theta), omega_max = sqrt(gamma g / ell)
-    (module docstring: the largest reference jump is v_max, at the start or at the cut locus).
-    ``config`` selects the balance law (default: the paper's, eq. 19); its u_max is ignored.
+    (module docstring). ``config`` selects the balance law (default: the paper's, eq. 19);
+    its u_max is ignored.
     """
     if u_max is not None and not (math.isfinite(u_max) and u_max > 0.0):
         raise ValueError(f"u_max = {u_max!r} is not allowed: the input bound must be a positive finite number or None")
     from ..model import pack
 
     packed = pack(robot, gains, (config or SimConfig()).replace(u_max=None))
-    S_u, S_th, stable = _step_sensitivities(tuple(float(v) for v in packed))
-    if not stable:
-        return MotionBudget(0.0, 0.0, math.inf, math.inf, False)
+    sens = _sensitivities(tuple(float(v) for v in packed))
+    if sens is None:
+        inf = math.inf
+        return MotionBudget(0.0, 0.0, 0.0, 0.0, inf, inf, inf, inf, False)
+    S_u, S_th, S_h, Th_h, alpha_h = sens
     r = robot.r
-    v_max = r * LEAN_BUDGET / S_th
+    step = LEAN_BUDGET / S_th
+    e_max = min(step, LEAN_BUDGET / Th_h)
     if u_max is not None:
-        v_max = min(v_max, r * MOTION_SHARE * u_max / S_u)
+        step = min(step, MOTION_SHARE * u_max / S_u)
+        e_max = min(e_max, MOTION_SHARE * u_max / S_u, MOTION_SHARE * u_max / S_h)
     omega_max = math.sqrt(YAW_CENTRIFUGAL_SHARE * robot.g / robot.ell)
-    return MotionBudget(v_max, omega_max, S_u / r, S_th / r, True)
+    return MotionBudget(
+        v_max=r * step,
+        omega_max=omega_max,
+        e_max=e_max,
+        accel_max=r * alpha_h * e_max,
+        torque_per_speed=S_u / r,
+        lean_per_speed=S_th / r,
+        held_torque_per_speed=S_h / r,
+        held_lean_per_speed=Th_h / r,
+        stable=True,
+    )
 
 
 def aware_params(robot: RobotParams, gains: Gains, config: SimConfig) -> np.ndarray:
-    """The layer's packed parameters [v_max, omega_max, n] (written at kernels.I_AW0)."""
+    """The layer's packed parameters [v_max, omega_max, e_max] (written at kernels.I_AW0)."""
     budget = motion_budget(robot, gains, config.u_max, config)
     out = np.zeros(N_AWARE)
     out[I_VMAX - K.I_AW0] = budget.v_max
     out[I_WMAX - K.I_AW0] = budget.omega_max
-    out[I_CUT - K.I_AW0] = CUT_LOCUS_EXPONENT
+    out[I_EMAX - K.I_AW0] = budget.e_max
     return out
 
 
@@ -234,8 +271,7 @@ def governed_reference(x, p):
     """(ref1, ref2, ref1_dot, ref2_dot, lambda, g2): lambda xi_bar and its rate along the motion.
 
     xi_bar and xi_bar_dot come from the posture law (eqs. 21-22, kernels.posture_terms);
-    lambda = rho(psi_e) lambda_v is the governor's speed factor (module docstring, step 2).
-    g2 = dF/dpsi of eq. 23.
+    lambda is the governor's speed factor (module docstring, step 2). g2 = dF/dpsi of eq. 23.
     """
     xb1, xb2, xb1d, xb2d, _g1, g2, _F = K.posture_terms(x, p)
     vmax = p[I_VMAX]
@@ -248,16 +284,6 @@ def governed_reference(x, p):
     lam = 1.0 / math.sqrt(1.0 + q1 * q1 + q2 * q2)
     # lambda' = -lambda^3 (q1 q1' + q2 q2')
     lamd = -lam * lam * lam * (q1 * r * xb1d / vmax + q2 * xb2d / wmax)
-    n = p[I_CUT]
-    if n > 0.0:
-        # cut-locus factor rho(psi_e) = 1 - h^n / 2, h = sin^2(psi_e / 2) = (1 - cos psi_e) / 2,
-        # rho' = -(n / 2) h^(n - 1) (sin(psi_e) / 2) psi_dot; smooth and 2 pi periodic
-        pe = x[2] - p[K.I_GPSI]
-        hh = 0.5 * (1.0 - math.cos(pe))
-        rho = 1.0 - 0.5 * hh**n
-        rhod = -0.25 * n * hh ** (n - 1.0) * math.sin(pe) * x[5]
-        lamd = rhod * lam + rho * lamd
-        lam = rho * lam
     return lam * xb1, lam * xb2, lamd * xb1 + lam * xb1d, lamd * xb2 + lam * xb2d, lam, g2
 
 
@@ -278,10 +304,17 @@ def motion_input(x, ref1, p):
 def aware_inputs(x, p, us):
     """(u1, u2) of the saturation-aware layer before the final clip at u_max (kernels.control).
 
-    u1 = u_s + u_m = u_s(theta, varphi_dot - varphi_dot_ref, theta_dot) (eq. 19 in the
-    frame moving with the governed reference); u2 = u_b2 of eq. 28 on that reference.
+    u1 = u_s + u_m = u_s(theta, sat(varphi_dot - varphi_dot_ref, e_max), theta_dot) (eq. 19
+    in the frame moving with the governed reference, error clamped); u2 = u_b2 of eq. 28 on
+    that reference.
     """
     ref1, ref2, _ref1d, ref2d, lam, g2 = governed_reference(x, p)
+    emax = p[I_EMAX]
+    e = x[6] - ref1
+    if e > emax:
+        ref1 = x[6] - emax
+    elif e < -emax:
+        ref1 = x[6] + emax
     u1 = us + motion_input(x, ref1, p)
     u2 = p[K.I_C4] * (ref2d - lam * g2 - p[K.I_KB] * (x[5] - ref2))
     return u1, u2

@@ -1,0 +1,135 @@
+"""A minimal raw websocket client of a viser server, for load and latency benchmarks.
+
+viser speaks msgpack over websockets. Client to server: one msgpack map per websocket
+message, ``{"type": <message class name>, **fields}``; the server registers a client after
+its first ``ViewerCameraMessage``. Server to client: windows of messages, each frame laid out
+as [8 bytes msgpack size][8 bytes compressed size][zstd(msgpack {"messages": [...], ...})]
+[padding][binary buffers] (viser/infra/_infra.py, ``_message_producer``). The websocket
+subprotocol must name the server's version, ``viser-v<version>``.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import re
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import msgspec
+import viser
+import websockets.asyncio.client
+import zstandard
+
+CAMERA = {
+    "type": "ViewerCameraMessage",
+    "wxyz": (1.0, 0.0, 0.0, 0.0),
+    "position": (3.0, -3.0, 2.0),
+    "fov": 1.0,
+    "near": 0.01,
+    "far": 1000.0,
+    "image_height": 600,
+    "image_width": 800,
+    "look_at": (0.0, 0.0, 0.0),
+    "up_direction": (0.0, 0.0, 1.0),
+}
+
+_dctx = zstandard.ZstdDecompressor()
+
+
+def decode(frame: bytes) -> list[dict[str, Any]]:
+    """The messages of one server frame."""
+    size = int.from_bytes(frame[0:8], "little")
+    csize = int.from_bytes(frame[8:16], "little")
+    inner = _dctx.decompress(frame[16 : 16 + csize], max_output_size=size)
+    return list(msgspec.msgpack.decode(inner)["messages"])
+
+
+def encode(message: dict[str, Any]) -> bytes:
+    return msgspec.msgpack.encode(message)
+
+
+@dataclass
+class Client:
+    """One connected raw client that keeps reading (as a browser tab would) and counts what it gets."""
+
+    ws: Any
+    frames: int = 0
+    poses: int = 0
+    plot_updates: int = 0
+    bytes: int = 0
+    types: dict[str, int] = field(default_factory=dict)
+    gui: dict[str, dict[str, Any]] = field(default_factory=dict)  # uuid -> the GUI element's add message
+    contents: dict[str, str] = field(default_factory=dict)  # uuid -> latest markdown content
+    first_pose_at: float | None = None
+    log: list[tuple[float, dict[str, Any]]] | None = None  # (arrival time, message) when recording
+
+    async def read_forever(self) -> None:
+        try:
+            async for frame in self.ws:
+                now = time.perf_counter()
+                self.frames += 1
+                self.bytes += len(frame)
+                for m in decode(frame):
+                    t = m.get("type", "?")
+                    self.types[t] = self.types.get(t, 0) + 1
+                    if t.startswith("Gui") and "uuid" in m and "label" in m.get("props", {}):
+                        self.gui[m["uuid"]] = m
+                    if t == "GuiUpdateMessage":
+                        updates = m.get("updates", {})
+                        if "_markdown" in updates:
+                            self.contents[m["uuid"]] = updates["_markdown"]
+                        if "data" in updates:
+                            self.plot_updates += 1
+                    elif t == "GuiMarkdownMessage":
+                        self.contents[m["uuid"]] = m.get("props", {}).get("_markdown", "")
+                    if is_pose(m):
+                        self.poses += 1
+                    if self.first_pose_at is None and is_pose(m):
+                        self.first_pose_at = now
+                    if self.log is not None:
+                        self.log.append((now, m))
+        except websockets.exceptions.ConnectionClosed:
+            pass
+
+    def find_gui(self, label: str) -> str | None:
+        """The uuid of the GUI element labelled ``label`` (None if not seen yet)."""
+        for uuid, m in self.gui.items():
+            if m.get("props", {}).get("label") == label:
+                return uuid
+        return None
+
+    def status(self) -> str:
+        """The latest status markdown (the one that shows the real-time factor)."""
+        for content in self.contents.values():
+            if "real-time factor" in content:
+                return content
+        return ""
+
+    def sim_time(self) -> float | None:
+        """Simulated time t shown in the latest status line (None before the first one)."""
+        m = re.search(r"t = ([0-9.]+) s", self.status())
+        return float(m.group(1)) if m else None
+
+    async def send(self, message: dict[str, Any]) -> None:
+        await self.ws.send(encode(message))
+
+
+def is_pose(m: dict[str, Any]) -> bool:
+    """A message that moves a scene node (what a 60 Hz frame of the robot is made of)."""
+    t = m.get("type", "")
+    if t == "SceneNodeUpdateMessage":
+        return any(k in m.get("updates", {}) for k in ("position", "wxyz"))
+    return t in ("SetPositionMessage", "SetOrientationMessage")
+
+
+async def connect(port: int, timeout: float = 10.0) -> Client:
+    ws = await asyncio.wait_for(
+        websockets.asyncio.client.connect(
+            f"ws://127.0.0.1:{port}", subprotocols=[f"viser-v{viser.__version__}"], max_size=None
+        ),
+        timeout,
+    )
+    client = Client(ws)
+    await client.send(CAMERA)
+    return client

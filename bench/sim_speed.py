@@ -1,0 +1,170 @@
+"""One robot, full closed loop, dt = 1 ms: how much faster than real time, and than the baselines.
+
+    python bench/sim_speed.py [--scenarios parallel-parking switching] [--repeats 5] [--quick]
+
+For each scenario (the paper's full loop: CL balance + SE(2) posture + backstepping) it times,
+side by side in this process:
+
+  fast      the simulator the app and the CLI use (compiled RK4, smr_viz.kernels.run_steps,
+            a trace row every 10 steps), over the whole scenario;
+  kernel    the same without recording (run_steps, record_every = 0);
+  solve_ivp scipy.integrate.solve_ivp, RK45, rtol 1e-6, atol 1e-9, over the whole scenario, on
+            the same model; its right-hand side is the compiled one (the strongest baseline:
+            only scipy's own stepping is Python);
+  numpy     classical RK4 of the numpy matrix model (smr_viz.dynamics.forward_dynamics) with
+            the controller run interpreted, over a shorter horizon (per-step cost extrapolated);
+  python    the kernels' own scalar source run by the interpreter (RK4 and all), shorter horizon.
+
+Prints simulated seconds per wall second (x real time), microseconds per step, and each
+baseline's ratio to the fast path; wall time is the figure, CPU time of this thread is shown
+beside it because the machine may be shared. Exit status 0 always (figures, not a test).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+from _common import best_of, interpreted_kernels, machine_header
+from scipy.integrate import solve_ivp
+
+from smr_viz import dynamics
+from smr_viz import kernels as K
+from smr_viz.scenarios import load_scenario
+
+GOAL_REALTIME = 1000.0
+GOAL_VS_IVP = 20.0
+
+
+def time_fast(name: str, repeats: int) -> dict[str, float]:
+    sc = load_scenario(name)
+    steps = round(sc.duration / sc.config.dt)
+
+    def run() -> None:
+        sim = sc.simulator(record_every=10)
+        sim.run_until(sc.duration)
+        assert sim.steps == steps, (sim.status, sim.steps)
+
+    run()  # compile or load the cache outside the timing
+    wall, cpu = best_of(run, repeats)
+
+    p = sc.simulator().params
+    rec = np.empty((1, K.N_COLS))
+
+    def raw() -> None:
+        x = sc.initial.to_array()
+        K.run_steps(x, p, sc.config.dt, 0, steps, 0, rec)
+
+    kwall, kcpu = best_of(raw, repeats)
+    return {"steps": steps, "sim_s": sc.duration, "wall": wall, "cpu": cpu, "kwall": kwall, "kcpu": kcpu}
+
+
+def time_ivp(name: str) -> dict[str, float]:
+    sc = load_scenario(name)
+    p = sc.simulator().params
+    out = np.empty(8)
+
+    def f(_t: float, x: np.ndarray) -> np.ndarray:
+        K.closed_loop_rhs(x, p, out)
+        return out.copy()
+
+    t_eval = np.arange(0.0, sc.duration + 1e-9, 0.01)  # the same 10 ms trace as the fast path
+    w0, c0 = time.perf_counter(), time.thread_time()
+    sol = solve_ivp(f, (0.0, sc.duration), sc.initial.to_array(), method="RK45", rtol=1e-6, atol=1e-9, t_eval=t_eval)
+    w1, c1 = time.perf_counter(), time.thread_time()
+    fast = sc.simulator(record_every=10)
+    fast.run_until(sc.duration)
+    diff = float(np.max(np.abs(sol.y[:, -1] - fast.state)))
+    return {"wall": w1 - w0, "cpu": c1 - c0, "nfev": sol.nfev, "ok": sol.success, "final_diff": diff}
+
+
+def time_numpy(name: str, horizon: float, py: object) -> dict[str, float]:
+    sc = load_scenario(name)
+    p = sc.simulator().params
+    robot = sc.robot
+    dt = sc.config.dt
+    control = py.control  # type: ignore[attr-defined]
+
+    def f(x: np.ndarray) -> np.ndarray:
+        return dynamics.forward_dynamics(0.0, x, np.array(control(x, p)), robot)
+
+    n = round(horizon / dt)
+    x = sc.initial.to_array()
+    w0, c0 = time.perf_counter(), time.thread_time()
+    for _ in range(n):
+        k1 = f(x)
+        k2 = f(x + 0.5 * dt * k1)
+        k3 = f(x + 0.5 * dt * k2)
+        k4 = f(x + dt * k3)
+        x = x + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    w1, c1 = time.perf_counter(), time.thread_time()
+    return {"steps": n, "wall": w1 - w0, "cpu": c1 - c0}
+
+
+def time_python(name: str, horizon: float, py: object) -> dict[str, float]:
+    sc = load_scenario(name)
+    p = sc.simulator().params
+    dt = sc.config.dt
+    n = round(horizon / dt)
+    x = sc.initial.to_array()
+    rec = np.empty((n // 10 + 2, K.N_COLS))
+    w0, c0 = time.perf_counter(), time.thread_time()
+    py.run_steps(x, p, dt, 0, n, 10, rec)  # type: ignore[attr-defined]
+    w1, c1 = time.perf_counter(), time.thread_time()
+    return {"steps": n, "wall": w1 - w0, "cpu": c1 - c0}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--scenarios", nargs="+", default=["parallel-parking", "switching"])
+    ap.add_argument("--repeats", type=int, default=5, help="best of this many runs of the fast path")
+    ap.add_argument("--quick", action="store_true", help="shorter interpreted baselines (0.1 s instead of 1 s)")
+    args = ap.parse_args()
+    horizon = 0.1 if args.quick else 1.0
+
+    print(machine_header("sim_speed: one robot, full closed loop, RK4 at dt = 1 ms"))
+    py = interpreted_kernels()
+    for name in args.scenarios:
+        fast = time_fast(name, args.repeats)
+        ivp = time_ivp(name)
+        npy = time_numpy(name, horizon, py)
+        pyk = time_python(name, horizon, py)
+        us_step = fast["wall"] / fast["steps"] * 1e6
+        rt = fast["sim_s"] / fast["wall"]
+        print(f"\n-- {name}: {fast['sim_s']:g} s simulated, {fast['steps']} steps")
+        print(f"{'path':<46} {'x real time':>12} {'us/step':>10} {'CPU us/step':>12} {'fast is':>10}")
+
+        fast_wall_per_sim_s = fast["wall"] / fast["sim_s"]
+
+        def row(
+            label: str, wall: float, cpu: float, steps: int, sim_s: float, ref: float = fast_wall_per_sim_s
+        ) -> None:
+            ratio = (wall / sim_s) / ref
+            print(
+                f"{label:<46} {sim_s / wall:>12.1f} {wall / steps * 1e6:>10.3f} {cpu / steps * 1e6:>12.3f} "
+                f"{ratio:>9.1f}x"
+            )
+
+        row("fast: Simulator.run_until, trace every 10 ms", fast["wall"], fast["cpu"], fast["steps"], fast["sim_s"])
+        row("  kernel only: run_steps, no trace", fast["kwall"], fast["kcpu"], fast["steps"], fast["sim_s"])
+        # solve_ivp: "per step" means per 1 ms of simulated time, to compare like with like
+        row(
+            f"solve_ivp RK45 rtol 1e-6 ({ivp['nfev']} RHS calls)", ivp["wall"], ivp["cpu"], fast["steps"], fast["sim_s"]
+        )
+        row(f"numpy matrix model + RK4 ({horizon:g} s)", npy["wall"], npy["cpu"], npy["steps"], npy["steps"] * 1e-3)
+        row(f"same scalar code interpreted ({horizon:g} s)", pyk["wall"], pyk["cpu"], pyk["steps"], pyk["steps"] * 1e-3)
+        vs_ivp = ivp["wall"] / fast["wall"]
+        print(
+            f"goal 1: {rt:.0f}x real time (goal >= {GOAL_REALTIME:.0f}x: {'met' if rt >= GOAL_REALTIME else 'NOT met'}); "
+            f"{vs_ivp:.1f}x faster than solve_ivp (goal >= {GOAL_VS_IVP:.0f}x: "
+            f"{'met' if vs_ivp >= GOAL_VS_IVP else 'NOT met'}); {us_step:.3f} us per step"
+        )
+        print(
+            f"solve_ivp {'succeeded' if ivp['ok'] else 'FAILED'}; its final state differs from the fast path's by "
+            f"{ivp['final_diff']:.1e} (max over the 8 state entries)"
+        )
+
+
+if __name__ == "__main__":
+    main()

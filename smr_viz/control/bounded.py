@@ -65,12 +65,14 @@ does; v_max is the speed whose step from rest the loop could take within the sam
 and omega_max keeps the centrifugal pitch torque h ell psi_dot^2 sin(theta) cos(theta)
 (eq. 31 line 3) below the share gamma of gravity's h g sin(theta). For the paper's robot
 S_u = 0.96, S_h = 1.40 N m and S_theta = 0.038, Theta_h = 0.060 rad per rad/s, so u_max =
-5 N m gives e_max = 2.85 rad/s (an acceleration of 0.78 m/s^2) and v_max = 0.83 m/s.
+5 N m gives e_max = 2.85 rad/s (an acceleration of 0.78 m/s^2) and v_max = 0.83 m/s. The
+runs confirm the budget: with e_max scaled up the switching case first falls at beta =
+1.1-1.2 (u_max = 2.5 to 5 N m); without the clamp it falls at the reversal (docs/bounded.md).
 
 Where it can fail: a lean beyond what u_max can hold (u* = a h g sin th / (a + h r cos th)
 = u_max at 0.21 rad for 5 N m) cannot be recovered by any law; disturbances larger than
-the reserve (1 - beta) u_max (at 5 N m a pitch-rate kick of 1.4 rad/s while driving is
-absorbed, 1.5 rad/s is not; the balance law alone at rest falls from 1.4 rad/s); gains
+the reserve (1 - beta) u_max (at 5 N m a pitch-rate kick of 1.3 rad/s while driving is
+absorbed, 1.4 rad/s is not; the balance law alone at rest falls from 1.4 rad/s too); gains
 for which the balance loop is not asymptotically stable (k_d = 0 or sigma outside the
 interval of ``analysis.stable_sigma_interval``): then v_max = 0 and the layer only
 balances; and small u_max makes the motion slow (v_max is proportional to

@@ -5,7 +5,7 @@ Starts the app on a free port, drives headless Chromium (Debian's binary, see
 
   app-default.png    the default view: parallel parking a few seconds in
   app-switching.png  the switching scenario mid-run, with the plots
-  app-warning.png    sigma outside the stable interval for the current gains: the warning as the body starts to tip
+  app-warning.png    sigma outside the stable interval for the current gains: the warning (paused just before the body goes)
 """
 
 from __future__ import annotations
@@ -78,27 +78,23 @@ def _at(t: float) -> Callable[[Any, Any], None]:
     def until(page: Any, session: Any) -> None:
         _restart(session)
         _wait(lambda: session.loop.sim.t >= t)
-        session.loop.post(SetPaused(True))
-        _wait(lambda: session.loop.frame().paused and session.count > 0)
-        time.sleep(1.0)  # let the browser draw the last poses and plots (a picture, not a test)
 
     return until
 
 
 def _warning(page: Any, session: Any) -> None:
+    _restart(session)
+    _wait(lambda: session.loop.sim.t >= 4.0)
+    session.loop.post(SetPaused(True))  # the unstable upright goes within a tenth of a second: hold it
+    _wait(lambda: session.loop.frame().paused)
     box = page.locator(
         "xpath=//div[contains(concat(' ', @class, ' '), ' mantine-Flex-root ')]"
         "[./div//label[normalize-space(.)='sigma (CL constant)']]//input[contains(@class, 'mantine-NumberInput-input')]"
     )
-    _restart(session)
-    _wait(lambda: session.loop.sim.t >= 3.0)
     box.fill("-1")
     box.press("Enter")
     page.get_by_text("is outside the stable interval").wait_for(timeout=30_000)
-    _wait(lambda: abs(session.loop.sim.state[4]) > 0.15)  # the unstable upright starts to go
-    session.loop.post(SetPaused(True))
-    _wait(lambda: session.loop.frame().paused)
-    time.sleep(1.0)
+    time.sleep(1.0)  # let the browser finish drawing (a picture, not a test)
 
 
 def main() -> None:

@@ -286,16 +286,18 @@ def test_the_scene_poses_the_robot_and_rebuilds_it_for_new_parameters() -> None:
     scene = RobotScene(fake, scn.robot)
     goal = scene.goal_handle
     loop = SimLoop(scn, render=scene.update)
-    frame = loop.run_ticks(60)
+    frame = loop.run_ticks(90)
     robot_node = fake.nodes["/robot"]
     assert robot_node.position[:2] == pytest.approx(tuple(frame.state[:2]))  # type: ignore[attr-defined]
     assert robot_node.wxyz == pytest.approx(tuple(quat_yaw(frame.state[2])))  # type: ignore[attr-defined]
-    assert "add_batched_meshes_simple /ghosts" in fake.log  # robot-like markers after the first second
-    assert fake.nodes["/ghosts"].visible  # type: ignore[attr-defined]
+    ghosts = fake.nodes["/ghosts"]
+    shown = ghosts.batched_scales > 0  # type: ignore[attr-defined]
+    assert shown.sum() >= 1  # a robot-like marker after the first second
+    np.testing.assert_allclose(ghosts.batched_positions[shown][0, :2], scn.initial.to_array()[:2], atol=1e-6)  # type: ignore[attr-defined]
     loop.post(Reset())
     loop.post(SetPaused(True))
     loop.run_ticks(12)
-    assert not fake.nodes["/ghosts"].visible  # type: ignore[attr-defined]  # the old run's markers go with it
+    assert not (ghosts.batched_scales > 0).any()  # type: ignore[attr-defined]  # the old run's markers go with it
     loop.post(SetPaused(False))
     loop.post(SetRobot(scn.robot.replace(r=0.3, ell=0.4)))
     loop.post(Reset())

@@ -6,8 +6,8 @@ rows, because viser re-sends whole arrays on each update (~10 Hz).
 
 The x-y plot draws the path, the goal (a dot and a short heading stroke) and the
 robot in one aligned uPlot: the extra rows carry NaN in the other series (the
-canvas skips NaN points) and both scales have explicit ranges, so uPlot never
-assumes the x data are sorted.
+canvas skips NaN points), both scales have explicit ranges, and sentinel rows at
+the ends of the x range keep uPlot's sorted-x bisection exact.
 """
 
 from __future__ import annotations
@@ -172,14 +172,14 @@ class Plots:
         if ranges != self._xy_scales:
             self._xy_scales = ranges
             self.xy.scales = self._xy_scale_props(ranges)
-        stroke = 0.08 * (ranges[0][1] - ranges[0][0])
-        nan3 = np.full(3, np.nan)
-        nan_n = np.full(len(xs), np.nan)
-        gx = [goal.x, goal.x + stroke * math.cos(goal.psi), xs[-1]]
-        gy = [goal.y, goal.y + stroke * math.sin(goal.psi), np.nan]
+        (x0, x1), _ = ranges
+        stroke = min(0.4, 0.08 * (x1 - x0))  # inside the 0.5 m margin of xy_ranges
+        nan = np.full(len(xs), np.nan)
+        # Sentinel rows at the x range's ends (NaN in every series): uPlot finds the drawn index range by
+        # bisecting the x data as if sorted, which the sentinels make exact: first row = min, last = max.
         self.xy.data = (
-            np.concatenate([xs, gx]),
-            np.concatenate([ys, nan3]),
-            np.concatenate([nan_n, gy]),
-            np.concatenate([nan_n, [np.nan, np.nan, ys[-1]]]),
+            np.concatenate([[x0], xs, [goal.x, goal.x + stroke * math.cos(goal.psi), xs[-1]], [x1]]),
+            np.concatenate([[np.nan], ys, [np.nan, np.nan, np.nan], [np.nan]]),
+            np.concatenate([[np.nan], nan, [goal.y, goal.y + stroke * math.sin(goal.psi), np.nan], [np.nan]]),
+            np.concatenate([[np.nan], nan, [np.nan, np.nan, ys[-1]], [np.nan]]),
         )

@@ -293,7 +293,12 @@ class RobotScene:
             self._trail_colors,
             thickness=0.025,
         )
-        n["ghosts"] = None
+        v, f = self._ghost_vf
+        n["ghosts"] = sc.add_batched_meshes_simple(
+            self._name("/ghosts"), v, f, np.tile(np.array([1.0, 0.0, 0.0, 0.0]), (MAX_GHOSTS, 1)),
+            np.zeros((MAX_GHOSTS, 3)), batched_scales=np.zeros(MAX_GHOSTS), batched_colors=GHOST_COLOR,
+            opacity=0.4, cast_shadow=False, receive_shadow=False, lod="off",
+        )  # fmt: skip
         self._robot = robot
         self._last_pose = None
         self._ghost_key = None
@@ -350,11 +355,15 @@ class RobotScene:
         n["trail"].points = seg
 
     def _update_ghosts(self, trace: Trace, robot: RobotParams, epoch: int) -> None:
-        """Robot-like markers: the pose at every multiple of ``ghost_interval`` s, older ones fainter."""
+        """Robot-like markers: the pose at every multiple of ``ghost_interval`` s.
+
+        One batched mesh with MAX_GHOSTS instances, made once; unused instances get scale 0. Only the
+        instance arrays change (same shapes), so adding a marker neither re-creates the node nor blinks.
+        """
         n = self._nodes
+        ghosts = n["ghosts"]
+        ghosts.visible = self.show_ghosts
         if not self.show_ghosts or len(trace) == 0:
-            if n["ghosts"] is not None:
-                n["ghosts"].visible = False
             return
         t = trace["t"]
         k = np.floor(t / self.ghost_interval + 1e-9).astype(np.int64)
@@ -362,24 +371,21 @@ class RobotScene:
         first = first[t[first] - k[first] * self.ghost_interval < 0.5 * self.ghost_interval]
         first = self._spread(trace, first, robot)[-MAX_GHOSTS:]
         key = (epoch, self.ghost_interval, tuple(float(v) for v in t[first]))
-        if key == self._ghost_key and n["ghosts"] is not None:
-            n["ghosts"].visible = len(first) > 0
+        if key == self._ghost_key:
             return
         self._ghost_key = key
-        if len(first) == 0:
-            if n["ghosts"] is not None:
-                n["ghosts"].visible = False
-            return
-        xs, ys, psis, ths = trace["x"][first], trace["y"][first], trace["psi"][first], trace["theta"][first]
-        wxyz = np.array(
-            [quat_mul(quat_yaw(a), quat_pitch(b)) for a, b in zip(psis, ths, strict=True)], dtype=np.float32
-        )
-        pos = np.stack([xs, ys, np.full(len(xs), robot.r)], axis=1).astype(np.float32)
-        v, f = self._ghost_vf
-        n["ghosts"] = self._scene.add_batched_meshes_simple(
-            self._name("/ghosts"), v, f, wxyz, pos, batched_colors=GHOST_COLOR, opacity=0.4,
-            cast_shadow=False, receive_shadow=False, lod="off",
-        )  # fmt: skip
+        m = len(first)
+        wxyz = np.tile(np.array([1.0, 0.0, 0.0, 0.0], dtype=np.float32), (MAX_GHOSTS, 1))
+        pos = np.zeros((MAX_GHOSTS, 3), dtype=np.float32)
+        scales = np.zeros(MAX_GHOSTS, dtype=np.float32)
+        if m:
+            psis, ths = trace["psi"][first], trace["theta"][first]
+            wxyz[:m] = [quat_mul(quat_yaw(a), quat_pitch(b)) for a, b in zip(psis, ths, strict=True)]
+            pos[:m] = np.stack([trace["x"][first], trace["y"][first], np.full(m, robot.r)], axis=1)
+            scales[:m] = 1.0
+        ghosts.batched_wxyzs = wxyz
+        ghosts.batched_positions = pos
+        ghosts.batched_scales = scales
 
     @staticmethod
     def _spread(trace: Trace, idx: np.ndarray, robot: RobotParams) -> np.ndarray:

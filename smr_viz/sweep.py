@@ -112,13 +112,13 @@ def saturation_sweep(
 
 
 def smallest_bound(
-    scenario: Scenario | str, mode: str, lo: float = 0.25, hi: float = 1024.0, rel_tol: float = 0.02
+    scenario: Scenario | str, mode: str, lo: float = 0.01, hi: float = 1024.0, rel_tol: float = 0.02
 ) -> float | None:
     """The smallest u_max (N m) in [lo, hi] at which ``mode`` reaches the goal, by bisection.
 
     Doubles from ``lo`` until a bound reaches (None if even ``hi`` does not), then bisects
     between the last failing and the first reaching bound until they are within ``rel_tol``;
-    returns the reaching end.
+    returns the reaching end (``lo`` itself if ``lo`` already reaches: the answer is <= lo).
     """
     sc = _scenario(scenario)
     mode = _check_mode(mode)
@@ -210,7 +210,8 @@ def cmd_saturation_sweep(args: argparse.Namespace) -> int:
     except ScenarioError as e:
         raise UsageError(str(e)) from None
     rows = saturation_sweep(sc, args.umax)
-    smallest = {m: smallest_bound(sc, m) for m in MODES} if args.smallest else None
+    lo = 0.01
+    smallest = {m: smallest_bound(sc, m, lo=lo) for m in MODES} if args.smallest else None
     if args.json:
         doc: dict[str, Any] = {"scenario": sc.name, "duration": sc.config.duration, "rows": rows}
         if smallest is not None:
@@ -232,7 +233,8 @@ def cmd_saturation_sweep(args: argparse.Namespace) -> int:
         )
     if smallest is not None:
         for m, v in smallest.items():
-            print(f"smallest u_max that reaches the goal with {m}: {_fmt(v, '.3g')} N m")
+            text = "none up to 1024 N m" if v is None else (f"<= {lo:g} N m" if v <= lo else f"{v:.3g} N m")
+            print(f"smallest u_max that reaches the goal with {m}: {text}")
     return 0
 
 

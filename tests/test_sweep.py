@@ -107,3 +107,14 @@ def test_markdown_table_has_one_line_per_row(grid):
     assert [c[:2] for c in cells] == [["3", "clip"], ["3", "aware"], ["5", "clip"], ["5", "aware"]]
     assert cells[0][2].startswith("fell ") and cells[1][2] == "yes" and cells[0][3] == "-"
     assert float(cells[3][3]) == pytest.approx(grid[3]["settling_time"], abs=0.05)
+
+
+def test_cli_smallest_bound_for_a_tilted_start_sits_just_above_the_holding_torque(capsys):
+    """attitude-tilted starts at theta0 = 0.2 rad: no law can do with less than u* = a h g sin / (a + h r cos)."""
+    assert main(["saturation-sweep", "attitude-tilted", "--umax", "5", "--smallest", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    robot = load_scenario("attitude-tilted").robot
+    th = 0.2
+    u_star = robot.a * robot.h * robot.g * math.sin(th) / (robot.a + robot.h * robot.r * math.cos(th))
+    aware, clip = doc["smallest_bound"]["aware"], doc["smallest_bound"]["clip"]
+    assert u_star < aware <= 5.0 < clip

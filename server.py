@@ -70,7 +70,8 @@ def main(argv: list[str] | None = None) -> int:
             sys.stderr.write(f"server.py: error: cannot listen on {args.host}:{args.port}: {e}\n")
             return 2
         mode = "one robot for all clients" if args.shared else "one robot per browser tab"
-        print(f"smr-viz: scenario {scenario.name!r}, {mode}. Open {app.url}  (Ctrl-C to stop)", flush=True)
+        where = f" (or this machine's address, port {app.port})" if args.host in ("0.0.0.0", "::") else ""
+        print(f"smr-viz: scenario {scenario.name!r}, {mode}. Open {app.url}{where}  (Ctrl-C to stop)", flush=True)
         while not done.wait(0.5):
             pass
     except KeyboardInterrupt:

@@ -267,10 +267,11 @@ class Panel:
             self._send(lambda: SetGoal(self.read_goal()), event.client)
             g = self.read_goal()
             handle = self._scene.goal_handle
+            # move the gizmo only for a typed change: the numbers a drag wrote (rounded to 1e-4) match it
             if (
-                abs(yaw_of(handle.wxyz) - g.psi) > 1e-6
-                or abs(handle.position[0] - g.x) > 1e-6
-                or abs(handle.position[1] - g.y) > 1e-6
+                abs(math.remainder(yaw_of(handle.wxyz) - g.psi, 2 * math.pi)) > 1e-3
+                or abs(handle.position[0] - g.x) > 1e-3
+                or abs(handle.position[1] - g.y) > 1e-3
             ):
                 self._scene.set_goal_pose(g.psi, g.x, g.y)
 

@@ -96,7 +96,13 @@ def set_number(page: Any, label: str, value: float) -> None:
 
 
 def canvas_pixels(page: Any) -> np.ndarray:
-    png = page.locator('canvas[data-engine^="three.js"]').screenshot()
+    """The 3D view's pixels left of the control panel (which floats over the canvas and whose status line
+    changes while the run goes); the robot and the goal are in the part kept."""
+    canvas = page.locator('canvas[data-engine^="three.js"]')
+    box = canvas.bounding_box()
+    panel = page.get_by_role("button", name=re.compile("^(Pause|Resume)$")).bounding_box()
+    clip = {"x": box["x"], "y": box["y"], "width": panel["x"] - 24 - box["x"], "height": box["height"]}
+    png = page.screenshot(clip=clip)
     return np.asarray(Image.open(io.BytesIO(png)).convert("RGB"), dtype=np.int16)
 
 
@@ -156,6 +162,10 @@ def test_gains_set_in_the_gui_reach_the_simulator_and_sigma_warns(browser: Any, 
         assert not session.loop.frame().sigma_stable
         set_number(page, "sigma (CL constant)", -0.2)
         expect(warning).to_be_hidden()
+        # the goal typed as numbers reaches the simulator and moves the gizmo
+        set_number(page, "goal x [m]", 1.5)
+        wait_for(lambda: sim.goal.x == 1.5, what="goal x = 1.5 in the simulator")
+        wait_for(lambda: abs(session.scene.goal_handle.position[0] - 1.5) < 1e-9, what="the gizmo to move")
     finally:
         page.close()
 

@@ -9,8 +9,8 @@ side by side in this process:
             a trace row every 10 steps), over the whole scenario;
   kernel    the same without recording (run_steps, record_every = 0);
   solve_ivp scipy.integrate.solve_ivp, RK45, rtol 1e-6, atol 1e-9, over the whole scenario, on
-            the same model; its right-hand side is the compiled one (the strongest baseline:
-            only scipy's own stepping is Python);
+            the same model, twice: with the compiled right-hand side (the strongest baseline: only
+            scipy's own stepping is Python) and with the numpy model + interpreted controller;
   numpy     classical RK4 of the numpy matrix model (smr_viz.dynamics.forward_dynamics) with
             the controller run interpreted, over a shorter horizon (per-step cost extrapolated);
   python    the kernels' own scalar source run by the interpreter (RK4 and all), shorter horizon.
@@ -60,16 +60,27 @@ def time_fast(name: str, repeats: int) -> dict[str, float]:
     return {"steps": steps, "sim_s": sc.duration, "wall": wall, "cpu": cpu, "kwall": kwall, "kcpu": kcpu}
 
 
-def time_ivp(name: str) -> dict[str, float]:
+def time_ivp(name: str, py: object | None = None) -> dict[str, float]:
+    """solve_ivp on the compiled right-hand side, or (py given) on the numpy model + interpreted controller."""
     sc = load_scenario(name)
     p = sc.simulator().params
     out = np.empty(8)
+    robot = sc.robot
 
-    def f(_t: float, x: np.ndarray) -> np.ndarray:
-        K.closed_loop_rhs(x, p, out)
-        return out.copy()
+    if py is None:
+
+        def f(_t: float, x: np.ndarray) -> np.ndarray:
+            K.closed_loop_rhs(x, p, out)
+            return out.copy()
+
+    else:
+        control = py.control  # type: ignore[attr-defined]
+
+        def f(_t: float, x: np.ndarray) -> np.ndarray:
+            return dynamics.forward_dynamics(0.0, x, np.array(control(x, p)), robot)
 
     t_eval = np.arange(0.0, sc.duration + 1e-9, 0.01)  # the same 10 ms trace as the fast path
+    f(0.0, sc.initial.to_array())  # compile or load the cached kernel outside the timing
     w0, c0 = time.perf_counter(), time.thread_time()
     sol = solve_ivp(f, (0.0, sc.duration), sc.initial.to_array(), method="RK45", rtol=1e-6, atol=1e-9, t_eval=t_eval)
     w1, c1 = time.perf_counter(), time.thread_time()
@@ -128,6 +139,7 @@ def main() -> None:
     for name in args.scenarios:
         fast = time_fast(name, args.repeats)
         ivp = time_ivp(name)
+        ivp_np = time_ivp(name, py)
         npy = time_numpy(name, horizon, py)
         pyk = time_python(name, horizon, py)
         us_step = fast["wall"] / fast["steps"] * 1e6
@@ -152,13 +164,22 @@ def main() -> None:
         row(
             f"solve_ivp RK45 rtol 1e-6 ({ivp['nfev']} RHS calls)", ivp["wall"], ivp["cpu"], fast["steps"], fast["sim_s"]
         )
+        row(
+            f"solve_ivp RK45 rtol 1e-6, numpy model RHS ({ivp_np['nfev']})",
+            ivp_np["wall"],
+            ivp_np["cpu"],
+            fast["steps"],
+            fast["sim_s"],
+        )
         row(f"numpy matrix model + RK4 ({horizon:g} s)", npy["wall"], npy["cpu"], npy["steps"], npy["steps"] * 1e-3)
         row(f"same scalar code interpreted ({horizon:g} s)", pyk["wall"], pyk["cpu"], pyk["steps"], pyk["steps"] * 1e-3)
         vs_ivp = ivp["wall"] / fast["wall"]
+        vs_ivp_np = ivp_np["wall"] / fast["wall"]
         print(
             f"goal 1: {rt:.0f}x real time (goal >= {GOAL_REALTIME:.0f}x: {'met' if rt >= GOAL_REALTIME else 'NOT met'}); "
-            f"{vs_ivp:.1f}x faster than solve_ivp (goal >= {GOAL_VS_IVP:.0f}x: "
-            f"{'met' if vs_ivp >= GOAL_VS_IVP else 'NOT met'}); {us_step:.3f} us per step"
+            f"{us_step:.3f} us per step; faster than solve_ivp (goal >= {GOAL_VS_IVP:.0f}x): "
+            f"{vs_ivp_np:.1f}x on the numpy model ({'met' if vs_ivp_np >= GOAL_VS_IVP else 'NOT met'}), "
+            f"{vs_ivp:.1f}x when solve_ivp calls the compiled RHS ({'met' if vs_ivp >= GOAL_VS_IVP else 'NOT met'})"
         )
         print(
             f"solve_ivp {'succeeded' if ivp['ok'] else 'FAILED'}; its final state differs from the fast path's by "

@@ -68,7 +68,13 @@ def _install_package_stamp() -> None:
 
         return Locator
 
-    impl._locator_classes[:0] = [stamped(caching.UserProvidedCacheLocator), stamped(caching.InTreeCacheLocator)]
+    # NUMBA_CACHE_DIR, else __pycache__ beside the source, else (package directory not writable)
+    # the user-wide cache (~/.cache/numba): the fallback must carry the stamp as well.
+    impl._locator_classes[:0] = [
+        stamped(caching.UserProvidedCacheLocator),
+        stamped(caching.InTreeCacheLocator),
+        stamped(caching.UserWideCacheLocator),
+    ]
 
 
 if _numba is not None:
@@ -76,10 +82,16 @@ if _numba is not None:
 
 
 def njit(fn: F) -> F:
-    """Compile ``fn`` in nopython mode with an on-disk cache (identity without numba)."""
+    """Compile ``fn`` in nopython mode with an on-disk cache (identity without numba).
+
+    ``nogil``: a call from Python releases the GIL while it runs, so a long ``run_steps`` in one
+    thread (a sweep, a fast-forward) does not stall the app's other simulation loops and viser's
+    event loop (the kernels touch no Python objects). ``fastmath`` stays off: results must be
+    bit-identical from run to run and match the reference implementation.
+    """
     if _numba is None:
         return fn
-    return _numba.njit(cache=True, fastmath=False, error_model="numpy")(fn)  # type: ignore[no-any-return]
+    return _numba.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")(fn)  # type: ignore[no-any-return]
 
 
 def njit_inline(fn: F) -> F:
@@ -93,14 +105,14 @@ def njit_inline(fn: F) -> F:
     """
     if _numba is None:
         return fn
-    return _numba.njit(cache=True, fastmath=False, error_model="numpy", inline="always")(fn)  # type: ignore[no-any-return]
+    return _numba.njit(cache=True, nogil=True, fastmath=False, error_model="numpy", inline="always")(fn)  # type: ignore[no-any-return]
 
 
 def njit_parallel(fn: F) -> F:
     """Like :func:`njit`, with ``prange`` loops run in parallel threads."""
     if _numba is None:
         return fn
-    return _numba.njit(cache=True, parallel=True, fastmath=False, error_model="numpy")(fn)  # type: ignore[no-any-return]
+    return _numba.njit(cache=True, nogil=True, parallel=True, fastmath=False, error_model="numpy")(fn)  # type: ignore[no-any-return]
 
 
 # Inside compiled code numba recognises ``numba.prange`` itself; outside it is ``range``.

@@ -1,0 +1,211 @@
+"""Server load: CPU per connected client at real time, how many clients one machine holds, and the
+delay from a GUI update message to the first simulation step that uses it.
+
+    python bench/server_load.py [--clients 1 5 10 20 30 40] [--window 8] [--latency-samples 20]
+
+Load. Starts ``python server.py --port P --cheap-lighting`` (one robot per client: each tab gets
+its own simulation loop, poses at 60 Hz, plots at 10 Hz) and connects raw websocket clients
+(bench/_viser_client.py) that read everything the server sends, as a browser tab would. At each
+client count it waits for the new robots to settle, then measures over --window seconds:
+the server process's CPU (from /proc), the simulated time each robot advanced (read from the
+status line its client receives), the pose and plot updates each client received, and this
+process's own CPU (the clients share the 2-core machine with the server). A count is "held" when
+every robot advances at >= 0.95x real time. Stops after the first count that is not held.
+
+Latency. Runs the same app in this process (smr_viz.app.app.App, what server.py starts), connects
+one raw client over loopback and, --latency-samples times, sends a GuiUpdateMessage that moves the
+"sigma (CL constant)" slider. The simulator of that client's session is wrapped to timestamp each
+call of step(); the delay is from the send to the first step() that runs with the new sigma.
+
+Loopback only; bounded loops; every server is stopped at the end. Exit status 0 always.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import os
+import signal
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import _viser_client as vc
+from _common import machine_header
+from startup import cpu_seconds, free_port, wait_for_url
+
+ROOT = Path(__file__).resolve().parent.parent
+GOAL_CLIENTS = 30
+HELD_RTF = 0.95
+
+
+async def measure_load(counts: list[int], window: float, settle: float) -> list[dict[str, float]]:
+    port = free_port()
+    proc = subprocess.Popen(
+        [sys.executable, "server.py", "--port", str(port), "--cheap-lighting"],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        text=True,
+    )
+    clients: list[vc.Client] = []
+    readers: list[asyncio.Task[None]] = []
+    rows: list[dict[str, float]] = []
+    try:
+        await asyncio.wait_for(asyncio.to_thread(wait_for_url, proc, time.perf_counter()), 120.0)
+        # the idle server (no client) as the baseline
+        c0, w0 = cpu_seconds(proc.pid), time.perf_counter()
+        await asyncio.sleep(min(window, 3.0))
+        idle = (cpu_seconds(proc.pid) - c0) / (time.perf_counter() - w0)
+        rows.append({"clients": 0, "server_cpu": idle})
+        print(f"idle server: {100 * idle:.1f}% of a core")
+        for n in counts:
+            while len(clients) < n:
+                c = await vc.connect(port)
+                clients.append(c)
+                readers.append(asyncio.create_task(c.read_forever()))
+            await asyncio.sleep(settle)
+            t_start = [c.sim_time() for c in clients]
+            poses0 = [c.poses for c in clients]
+            plots0 = [c.plot_updates for c in clients]
+            bytes0 = sum(c.bytes for c in clients)
+            s0, me0, w0 = cpu_seconds(proc.pid), time.process_time(), time.perf_counter()
+            await asyncio.sleep(window)
+            wall = time.perf_counter() - w0
+            server = (cpu_seconds(proc.pid) - s0) / wall
+            me = (time.process_time() - me0) / wall
+            t_end = [c.sim_time() for c in clients]
+            rtfs = [
+                (b - a) / wall if a is not None and b is not None else float("nan")
+                for a, b in zip(t_start, t_end, strict=True)
+            ]
+            row = {
+                "clients": n,
+                "server_cpu": server,
+                "client_cpu": me,
+                "rtf_min": min(rtfs),
+                "rtf_median": statistics.median(rtfs),
+                "poses_hz": statistics.median((c.poses - p) / wall for c, p in zip(clients, poses0, strict=True)),
+                "plots_hz": statistics.median(
+                    (c.plot_updates - p) / wall for c, p in zip(clients, plots0, strict=True)
+                ),
+                "mbit": (sum(c.bytes for c in clients) - bytes0) * 8 / wall / 1e6,
+                "load1": os.getloadavg()[0],
+            }
+            rows.append(row)
+            held = row["rtf_min"] >= HELD_RTF
+            print(
+                f"{n:>7} {100 * server:>11.1f}% {100 * (server - idle) / n:>10.1f}% {100 * me:>10.1f}% "
+                f"{row['rtf_min']:>8.2f} {row['rtf_median']:>8.2f} {row['poses_hz']:>8.1f} {row['plots_hz']:>8.1f} "
+                f"{row['mbit']:>8.1f} {row['load1']:>6.2f}  {'held' if held else 'NOT held'}",
+                flush=True,
+            )
+            if not held:
+                break
+    finally:
+        for c in clients:
+            await c.ws.close()
+        for r in readers:
+            r.cancel()
+        proc.send_signal(signal.SIGTERM)
+        try:
+            proc.wait(15)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    return rows
+
+
+async def measure_latency(samples: int) -> list[float]:
+    """Delays (s) from sending a slider update to the first step() that uses the new value."""
+    from smr_viz.app.app import App
+
+    app = App("127.0.0.1", free_port(), cheap_lighting=True)
+    await asyncio.to_thread(app.start)
+    delays: list[float] = []
+    try:
+        client = await vc.connect(app.port)
+        reader = asyncio.create_task(client.read_forever())
+        deadline = time.perf_counter() + 30.0
+        while (client.find_gui("sigma (CL constant)") is None or not app.sessions) and time.perf_counter() < deadline:
+            await asyncio.sleep(0.01)
+        uuid = client.find_gui("sigma (CL constant)")
+        if uuid is None or not app.sessions:
+            raise RuntimeError("no sigma slider or no session within 30 s")
+        session = next(iter(app.sessions.values()))
+        sim = session.loop.sim
+        calls: list[tuple[float, float]] = []  # (time of a step() call, sigma in force)
+        inner = sim.step
+
+        def timed_step(n: int = 1) -> str:
+            calls.append((time.perf_counter(), sim.gains.sigma))
+            return inner(n)
+
+        sim.step = timed_step  # type: ignore[method-assign]
+        sigma0 = sim.gains.sigma
+        for i in range(samples):
+            value = round(sigma0 * (1.0 + 0.01 * (1 + i % 5)) if i % 2 == 0 else sigma0, 6)
+            await asyncio.sleep(0.05 + 0.0137 * (i % 7))  # send at varying phases of the 60 Hz loop
+            mark = len(calls)
+            t_send = time.perf_counter()
+            await client.send({"type": "GuiUpdateMessage", "uuid": uuid, "updates": {"value": value}})
+            t_end = time.perf_counter() + 2.0
+            used = None
+            while used is None and time.perf_counter() < t_end:
+                await asyncio.sleep(0.001)
+                used = next((t for t, s in calls[mark:] if s == value and t >= t_send), None)
+            if used is None:
+                raise RuntimeError(f"sigma = {value} never reached the simulator")
+            delays.append(used - t_send)
+        await client.ws.close()
+        reader.cancel()
+    finally:
+        await asyncio.to_thread(app.stop)
+    return delays
+
+
+async def main_async(args: argparse.Namespace) -> None:
+    print(machine_header("server_load: one robot per client, poses 60 Hz, plots 10 Hz"))
+    print(
+        f"\n{'clients':>7} {'server CPU':>12} {'per client':>11} {'bench CPU':>11} {'rtf min':>8} {'rtf med':>8} "
+        f"{'poses/s':>8} {'plots/s':>8} {'Mbit/s':>8} {'load':>6}"
+    )
+    rows = await measure_load(args.clients, args.window, args.settle)
+    held = [int(r["clients"]) for r in rows[1:] if r["rtf_min"] >= HELD_RTF]
+    most = max(held, default=0)
+    print(
+        f"\ngoal 4: the server held {most} clients at >= {HELD_RTF}x real time "
+        f"(goal {GOAL_CLIENTS}: {'met' if most >= GOAL_CLIENTS else 'NOT met'})"
+    )
+    if len(rows) > 2:
+        a, b = rows[1], rows[-1] if rows[-1]["rtf_min"] >= HELD_RTF else rows[-2]
+        if b["clients"] > a["clients"]:
+            marginal = (b["server_cpu"] - a["server_cpu"]) / (b["clients"] - a["clients"])
+            print(f"marginal server CPU per client: {100 * marginal:.1f}% of a core")
+
+    if args.latency_samples > 0:
+        delays = await measure_latency(args.latency_samples)
+        ms = sorted(1e3 * d for d in delays)
+        print(
+            f"\nGUI update -> first step using it ({len(ms)} samples, in-process app, loopback websocket): "
+            f"median {statistics.median(ms):.1f} ms, max {ms[-1]:.1f} ms, min {ms[0]:.1f} ms "
+            f"(the loop drains its mailbox once per 60 Hz tick: <= 16.7 ms plus the callback's hop)"
+        )
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--clients", type=int, nargs="+", default=[1, 5, 10, 20, 30, 40])
+    ap.add_argument("--window", type=float, default=8.0, help="seconds measured at each client count")
+    ap.add_argument("--settle", type=float, default=3.0, help="seconds to wait after connecting new clients")
+    ap.add_argument("--latency-samples", type=int, default=20)
+    args = ap.parse_args()
+    if any(n < 1 for n in args.clients) or args.clients != sorted(args.clients):
+        raise SystemExit(f"--clients must be increasing positive counts, got {args.clients}")
+    asyncio.run(main_async(args))
+
+
+if __name__ == "__main__":
+    main()

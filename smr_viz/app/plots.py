@@ -12,7 +12,6 @@ the ends of the x range keep uPlot's sorted-x bisection exact.
 
 from __future__ import annotations
 
-import itertools
 import math
 from typing import Any
 
@@ -42,12 +41,16 @@ def thin(rows: np.ndarray, column: str, max_points: int = MAX_POINTS) -> np.ndar
         return rows
     v = rows[:, TRACE_FIELDS.index(column)]
     edges = np.linspace(0, n, max_points // 2 + 1).astype(int)
-    keep = [0, n - 1]
-    for a, b in itertools.pairwise(edges):
-        if b > a:
-            seg = v[a:b]
-            keep += [a + int(np.argmin(seg)), a + int(np.argmax(seg))]
-    return rows[np.unique(keep)]
+    a, b = edges[:-1], edges[1:]
+    a, b = a[b > a], b[b > a]
+    # All buckets at once (one numpy call instead of two per bucket: this ran at 10 Hz x 3 plots x
+    # every client and was the app's largest CPU cost): pad each bucket to the longest by repeating
+    # its last row; argmin/argmax return the first occurrence, so the padding never wins.
+    idx = np.minimum(a[:, None] + np.arange(int(np.max(b - a)))[None, :], (b - 1)[:, None])
+    vals = v[idx]
+    lo = a + np.argmin(vals, axis=1)
+    hi = a + np.argmax(vals, axis=1)
+    return rows[np.unique(np.concatenate([[0, n - 1], np.stack([lo, hi], axis=1).ravel()]))]
 
 
 def xy_ranges(

@@ -230,7 +230,7 @@ class SimLoop:
         """The latest published frame."""
         with self._lock:
             if self._frame is None:
-                self._frame = self._make_frame(None)
+                self._frame = self._make_frame(None, take_events=False)
             return self._frame
 
     def start(self) -> None:
@@ -417,7 +417,7 @@ class SimLoop:
             return "paused"
         return "converged" if sim.converged() else "running"
 
-    def _make_frame(self, trace: Trace | None) -> Frame:
+    def _make_frame(self, trace: Trace | None, *, take_events: bool = True) -> Frame:
         sim = self._sim
         x = sim.state
         p = sim.params
@@ -427,7 +427,9 @@ class SimLoop:
             if v is not None
         )
         message = self._error if self._error is not None else sim.message()
-        events, self._events = tuple(self._events), []
+        events: tuple[tuple[str, str], ...] = ()
+        if take_events:
+            events, self._events = tuple(self._events), []
         finite = bool(np.all(np.isfinite(x)))
         return Frame(
             t=sim.t,

@@ -117,8 +117,14 @@ pytestmark = pytest.mark.browser
 def test_page_connects_and_the_robot_moves_only_while_running(browser: Any, app: App) -> None:
     page, session = open_page(browser, app)
     try:
-        wait_for(lambda: canvas_pixels(page).std() > 10, what="a rendered (not blank) canvas")
-        first = canvas_pixels(page)
+        shots: list[np.ndarray] = []
+
+        def rendered() -> bool:
+            shots.append(canvas_pixels(page))
+            return float(shots[-1].std()) > 10
+
+        wait_for(rendered, what="a rendered (not blank) canvas")
+        first = shots[-1]
         wait_for(lambda: changed_fraction(first, canvas_pixels(page)) > 0.002, what="the robot to move on screen")
         page.get_by_role("button", name="Pause").click()
         wait_for(lambda: session.loop.frame().paused, what="the loop to pause")

@@ -34,7 +34,7 @@ def _states(x0, p, n):
     """n states along the run from x0 (every 5 ms), to call the kernels at realistic points."""
     X = np.empty((n, 8))
     x = x0.copy()
-    work = np.empty((6, 8))
+    work = np.empty((3, 8))
     for i in range(n):
         K.advance(x, p, 1e-3, 5, work)
         X[i] = x
@@ -124,11 +124,11 @@ def _loop_record(X, p, calls):
 
 @numba.njit(cache=False)
 def _loop_rk4(X, p, calls):
-    w = np.empty((6, 8))
+    w = np.empty((3, 8))
     acc = 0.0
     m = X.shape[0]
     for i in range(calls):
-        K.rk4_step(X[i % m], p, 1e-3, w[0], w[1], w[2], w[3], w[4], w[5])
+        K.rk4_step(X[i % m], p, 1e-3, w[0], w[1], w[2])
         acc += w[0, 7]
     return acc
 

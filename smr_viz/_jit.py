@@ -108,6 +108,29 @@ def njit_inline(fn: F) -> F:
     return _numba.njit(cache=True, nogil=True, fastmath=False, error_model="numpy", inline="always")(fn)  # type: ignore[no-any-return]
 
 
+def _has_nrt_option() -> bool:
+    try:
+        from numba.core.cpu import CPUTargetOptions
+    except ImportError:  # pragma: no cover - other numba layouts
+        return False
+    return hasattr(CPUTargetOptions, "_nrt")
+
+
+def njit_stepper(fn: F) -> F:
+    """Like :func:`njit`, without numba's reference counting (``_nrt=False``), for the step loops.
+
+    The inlined right-hand side binds its array arguments afresh at every stage; with the
+    runtime on, each binding is an atomic reference-count update (~20% of a step). A function
+    compiled this way must not allocate (numba refuses to compile it if it does): the step loops
+    take their scratch arrays from the caller. Plain :func:`njit` where numba lacks the option.
+    """
+    if _numba is None:
+        return fn
+    if not _has_nrt_option():  # pragma: no cover - other numba versions
+        return njit(fn)
+    return _numba.njit(cache=True, nogil=True, fastmath=False, error_model="numpy", _nrt=False)(fn)  # type: ignore[no-any-return]
+
+
 def njit_parallel(fn: F) -> F:
     """Like :func:`njit`, with ``prange`` loops run in parallel threads."""
     if _numba is None:

@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 
-from ._jit import njit, njit_inline, njit_parallel, prange
+from ._jit import njit, njit_inline, njit_parallel, njit_stepper, prange
 
 # ---- packed parameter vector layout ------------------------------------------------
 I_J, I_H, I_A, I_B, I_ELL, I_R, I_G, I_C3, I_C4, I_L = range(10)
@@ -329,23 +329,32 @@ def closed_loop_rhs(x, p, out):  # noqa: ANN001, ANN201
 
 # ---- integration ---------------------------------------------------------------------
 @njit_inline
-def rk4_step(x, p, dt, xn, k1, k2, k3, k4, tmp):  # noqa: ANN001, ANN201
+def rk4_step(x, p, dt, xn, k, tmp):  # noqa: ANN001, ANN201
     """One classical Runge-Kutta step of the closed loop; writes x(t + dt) to xn.
 
     k1 = f(x), k2 = f(x + dt/2 k1), k3 = f(x + dt/2 k2), k4 = f(x + dt k3),
-    x(t + dt) = x + dt/6 (k1 + 2 k2 + 2 k3 + k4). The stages are a loop around one call of
-    the right-hand side, so that the inlined closed loop is compiled once, not four times.
+    x(t + dt) = x + dt/6 (k1 + 2 k2 + 2 k3 + k4), the sum accumulated in xn stage by stage
+    (the same additions in the same order). k and tmp are scratch arrays. The stages are a loop
+    around one call of the right-hand side, so that the inlined closed loop is compiled once,
+    and no array variable is rebound per stage.
     """
     n = x.shape[0]
+    for i in range(n):
+        tmp[i] = x[i]
     for stage in range(4):
-        k = k1 if stage == 0 else (k2 if stage == 1 else (k3 if stage == 2 else k4))
-        closed_loop_rhs(x if stage == 0 else tmp, p, k)
-        if stage < 3:
-            h = dt if stage == 2 else 0.5 * dt
-            for i in range(n):
+        closed_loop_rhs(tmp, p, k)
+        h = dt if stage == 2 else 0.5 * dt
+        for i in range(n):
+            if stage == 0:
+                xn[i] = k[i]
+            elif stage == 3:
+                xn[i] += k[i]
+            else:
+                xn[i] += 2.0 * k[i]
+            if stage < 3:
                 tmp[i] = x[i] + h * k[i]
     for i in range(n):
-        xn[i] = x[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+        xn[i] = x[i] + dt / 6.0 * xn[i]
 
 
 @njit_inline
@@ -385,38 +394,43 @@ def run_steps(x, p, dt, step0, n_steps, record_every, rec):  # noqa: ANN001, ANN
     rec[0], rec[1], ... Stops early when the state is non-finite or |theta| reaches
     the fall angle. Returns (status, steps_done, rows_written).
     """
+    work = np.empty((3, x.shape[0]))  # one allocation per call for the RK4 stages
+    return run_steps_into(x, p, dt, step0, n_steps, record_every, rec, work)
+
+
+@njit_stepper
+def run_steps_into(x, p, dt, step0, n_steps, record_every, rec, work):  # noqa: ANN001, ANN201
+    """:func:`run_steps` with the caller's (3, n) scratch array ``work`` (no allocation)."""
     n = x.shape[0]
-    work = np.empty((6, n))  # one allocation per call for the RK4 stages
-    xn, k1, k2, k3, k4, tmp = work[0], work[1], work[2], work[3], work[4], work[5]
+    xn, k, tmp = work[0], work[1], work[2]
     theta_limit = p[I_THLIM]
     rows = 0
     for i in range(n_steps):
-        rk4_step(x, p, dt, xn, k1, k2, k3, k4, tmp)
+        rk4_step(x, p, dt, xn, k, tmp)
         for j in range(n):
             x[j] = xn[j]
-        k = step0 + i + 1
+        step = step0 + i + 1
         status = check_status(x, theta_limit)
-        if record_every > 0 and (k % record_every == 0 or status != STATUS_OK):
-            if rows < rec.shape[0]:
-                record_row(x, p, k * dt, rec[rows])
-                rows += 1
+        if record_every > 0 and (step % record_every == 0 or status != STATUS_OK) and rows < rec.shape[0]:
+            record_row(x, p, step * dt, rec[rows])
+            rows += 1
         if status != STATUS_OK:
             return status, i + 1, rows
     return STATUS_OK, n_steps, rows
 
 
-@njit
+@njit_stepper
 def advance(x, p, dt, n_steps, work):  # noqa: ANN001, ANN201
     """Advance one robot's x in place by up to n_steps RK4 steps, without recording.
 
-    work is a (6, 8) scratch array. Stops early like :func:`run_steps`. Returns
+    work is a (3, 8) scratch array. Stops early like :func:`run_steps`. Returns
     (status, steps_done, max |theta| over the start and every step).
     """
-    xn, k1, k2, k3, k4, tmp = work[0], work[1], work[2], work[3], work[4], work[5]
+    xn, k, tmp = work[0], work[1], work[2]
     theta_limit = p[I_THLIM]
     mt = abs(x[4])
     for i in range(n_steps):
-        rk4_step(x, p, dt, xn, k1, k2, k3, k4, tmp)
+        rk4_step(x, p, dt, xn, k, tmp)
         for j in range(8):
             x[j] = xn[j]
         st = check_status(x, theta_limit)
@@ -439,7 +453,7 @@ def run_batch(X, p, dt, n_steps, status, max_abs_theta):  # noqa: ANN001, ANN201
     N = X.shape[0]
     for i in prange(N):
         x = X[i].copy()
-        work = np.empty((6, 8))
+        work = np.empty((3, 8))
         st, _done, mt = advance(x, p, dt, n_steps, work)
         for j in range(8):
             X[i, j] = x[j]

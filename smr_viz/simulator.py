@@ -36,7 +36,7 @@ def step(x: np.ndarray, p: np.ndarray, dt: float) -> np.ndarray:
     """The pure step: x(t + dt) from x(t) for the packed parameters p (one RK4 step)."""
     x = np.asarray(x, dtype=np.float64)
     out = np.empty(8)
-    work = [np.empty(8) for _ in range(5)]
+    work = [np.empty(8) for _ in range(2)]
     K.rk4_step(x, p, dt, out, *work)
     return out
 

@@ -41,8 +41,13 @@ def _states(x0, p, n):
     return X
 
 
-@numba.njit(cache=False)
-def _loop_empty(X, p, calls):
+# The timing loops are compiled like the real step loops (smr_viz._jit.njit_stepper): without
+# numba's reference counting, scratch arrays passed in.
+_timing_loop = numba.njit(cache=False, _nrt=False)
+
+
+@_timing_loop
+def _loop_empty(X, p, calls, w):
     acc = 0.0
     m = X.shape[0]
     for i in range(calls):
@@ -50,9 +55,9 @@ def _loop_empty(X, p, calls):
     return acc
 
 
-@numba.njit(cache=False)
-def _loop_forward(X, p, calls):
-    out = np.empty(8)
+@_timing_loop
+def _loop_forward(X, p, calls, w):
+    out = w[0]
     acc = 0.0
     m = X.shape[0]
     for i in range(calls):
@@ -61,8 +66,8 @@ def _loop_forward(X, p, calls):
     return acc
 
 
-@numba.njit(cache=False)
-def _loop_balance(X, p, calls):
+@_timing_loop
+def _loop_balance(X, p, calls, w):
     acc = 0.0
     m = X.shape[0]
     for i in range(calls):
@@ -70,8 +75,8 @@ def _loop_balance(X, p, calls):
     return acc
 
 
-@numba.njit(cache=False)
-def _loop_posture(X, p, calls):
+@_timing_loop
+def _loop_posture(X, p, calls, w):
     acc = 0.0
     m = X.shape[0]
     for i in range(calls):
@@ -80,8 +85,8 @@ def _loop_posture(X, p, calls):
     return acc
 
 
-@numba.njit(cache=False)
-def _loop_backstepping(X, p, calls):
+@_timing_loop
+def _loop_backstepping(X, p, calls, w):
     acc = 0.0
     m = X.shape[0]
     for i in range(calls):
@@ -90,8 +95,8 @@ def _loop_backstepping(X, p, calls):
     return acc
 
 
-@numba.njit(cache=False)
-def _loop_control(X, p, calls):
+@_timing_loop
+def _loop_control(X, p, calls, w):
     acc = 0.0
     m = X.shape[0]
     for i in range(calls):
@@ -100,9 +105,9 @@ def _loop_control(X, p, calls):
     return acc
 
 
-@numba.njit(cache=False)
-def _loop_rhs(X, p, calls):
-    out = np.empty(8)
+@_timing_loop
+def _loop_rhs(X, p, calls, w):
+    out = w[0]
     acc = 0.0
     m = X.shape[0]
     for i in range(calls):
@@ -111,9 +116,9 @@ def _loop_rhs(X, p, calls):
     return acc
 
 
-@numba.njit(cache=False)
-def _loop_record(X, p, calls):
-    row = np.empty(K.N_COLS)
+@_timing_loop
+def _loop_record(X, p, calls, w):
+    row = w[0]
     acc = 0.0
     m = X.shape[0]
     for i in range(calls):
@@ -122,9 +127,8 @@ def _loop_record(X, p, calls):
     return acc
 
 
-@numba.njit(cache=False)
-def _loop_rk4(X, p, calls):
-    w = np.empty((3, 8))
+@_timing_loop
+def _loop_rk4(X, p, calls, w):
     acc = 0.0
     m = X.shape[0]
     for i in range(calls):
@@ -133,8 +137,8 @@ def _loop_rk4(X, p, calls):
     return acc
 
 
-@numba.njit(cache=False)
-def _loop_sincos(X, calls):
+@_timing_loop
+def _loop_sincos(X, calls, w):
     acc = 0.0
     m = X.shape[0]
     for i in range(calls):
@@ -143,8 +147,8 @@ def _loop_sincos(X, calls):
     return acc
 
 
-@numba.njit(cache=False)
-def _loop_atan(X, calls):
+@_timing_loop
+def _loop_atan(X, calls, w):
     acc = 0.0
     m = X.shape[0]
     for i in range(calls):
@@ -167,12 +171,13 @@ LOOPS = [
 
 
 def per_call_ns(fn, X, p, calls, with_p: bool, empty_ns: float) -> float:
-    args = (X, p, calls) if with_p else (X, calls)
-    fn(*args[:-1], 10)  # compile
+    w = np.empty((3, K.N_COLS))
+    args = (X, p) if with_p else (X,)
+    fn(*args, 10, w)  # compile
     best = math.inf
     for _ in range(5):
         t0 = time.thread_time()
-        fn(*args)
+        fn(*args, calls, w)
         best = min(best, time.thread_time() - t0)
     return best / calls * 1e9 - empty_ns
 
@@ -207,9 +212,10 @@ def main() -> None:
     sc = load_scenario("switching")
     p = sc.simulator().params
     X = _states(sc.initial.to_array(), p, 4000)  # 20 s of the switching run, every 5 ms
-    _loop_empty(X, p, 10)
+    w = np.empty((3, K.N_COLS))
+    _loop_empty(X, p, 10, w)
     t0 = time.thread_time()
-    _loop_empty(X, p, args.calls)
+    _loop_empty(X, p, args.calls, w)
     empty_ns = (time.thread_time() - t0) / args.calls * 1e9
     print(f"\n{'kernel':<46} {'ns per call':>12}")
     for label, fn, with_p in LOOPS:

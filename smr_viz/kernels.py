@@ -42,7 +42,7 @@ N_COLS = 15
 
 # ---- dynamics ------------------------------------------------------------------------
 @njit_inline
-def forward_dynamics(x, u1, u2, p, out):  # noqa: ANN001, ANN201
+def forward_dynamics(x, u1, u2, p, out):
     """x_dot for inputs (u1, u2): eq. 31 in its physically correct form, eq. 20.
 
     READING (PAPER-NOTES items 3-5): the psi_dot terms of lines 1 and 3 carry the
@@ -84,7 +84,7 @@ def forward_dynamics(x, u1, u2, p, out):  # noqa: ANN001, ANN201
 
 
 @njit
-def energies(x, p):  # noqa: ANN001, ANN201
+def energies(x, p):
     """(E, E_c): total mechanical energy T + V (eq. 29, reduced) and shaped energy (eq. 16).
 
     E_c = T_c + V of the (varphi, theta) subsystem with M_c of eq. 10 and
@@ -115,7 +115,7 @@ def energies(x, p):  # noqa: ANN001, ANN201
 
 # ---- balance: controlled Lagrangian --------------------------------------------------
 @njit_inline
-def cl_input(theta, theta_dot, p):  # noqa: ANN001, ANN201
+def cl_input(theta, theta_dot, p):
     """u_c of eq. 15, the matching control of the controlled Lagrangian."""
     h = p[I_H]
     a = p[I_A]
@@ -133,7 +133,7 @@ def cl_input(theta, theta_dot, p):  # noqa: ANN001, ANN201
 
 
 @njit_inline
-def dissipation_input(theta, varphi_dot, theta_dot, p):  # noqa: ANN001, ANN201
+def dissipation_input(theta, varphi_dot, theta_dot, p):
     """u_d = -q_dot^T M_c M^-1 [1, -1]^T of eq. 18 (as printed; PAPER-NOTES item 7)."""
     h = p[I_H]
     a = p[I_A]
@@ -155,7 +155,7 @@ def dissipation_input(theta, varphi_dot, theta_dot, p):  # noqa: ANN001, ANN201
 
 
 @njit_inline
-def balance_input(x, p):  # noqa: ANN001, ANN201
+def balance_input(x, p):
     """u_s = k_c u_c + k_d u_d, eq. 19; or the baseline u = -K [theta, varphi_dot, theta_dot]."""
     th = x[4]
     if p[I_BAL] == BAL_LQR:
@@ -165,13 +165,13 @@ def balance_input(x, p):  # noqa: ANN001, ANN201
 
 # ---- posture: SE(2) logarithmic feedback + backstepping ------------------------------
 @njit
-def wrap_angle(a):  # noqa: ANN001, ANN201
+def wrap_angle(a):
     """a wrapped to (-pi, pi]."""
     return a - 2.0 * math.pi * math.ceil((a - math.pi) / (2.0 * math.pi))
 
 
 @njit
-def alpha_and_derivative(psi):  # noqa: ANN001, ANN201
+def alpha_and_derivative(psi):
     """alpha(psi) = (psi/2) cot(psi/2) of eq. 21 and d alpha / d psi; NaN-free at 0."""
     if abs(psi) < 0.05:
         p2 = psi * psi
@@ -185,7 +185,7 @@ def alpha_and_derivative(psi):  # noqa: ANN001, ANN201
 
 
 @njit_inline
-def posture_error(x, y, psi, p):  # noqa: ANN001, ANN201
+def posture_error(x, y, psi, p):
     """g_d^-1 g as (psi_e, x_e, y_e): the posture seen from the goal frame.
 
     READING: the paper steers to the identity; for a goal g_d we use the
@@ -200,7 +200,7 @@ def posture_error(x, y, psi, p):  # noqa: ANN001, ANN201
 
 
 @njit_inline
-def posture_terms(x, p):  # noqa: ANN001, ANN201
+def posture_terms(x, p):
     """The kinematic law and its Lyapunov terms at state x.
 
     Returns (xb1, xb2, xb1_dot, xb2_dot, g1, g2, F):
@@ -271,7 +271,7 @@ def posture_terms(x, p):  # noqa: ANN001, ANN201
 
 
 @njit_inline
-def backstepping_input(x, p):  # noqa: ANN001, ANN201
+def backstepping_input(x, p):
     """u_b of eq. 28: A^-1 (xi_bar_dot - ((dF/dP) B)^T - k_b (vartheta - xi_bar)).
 
     A = D M^-1 D^-1 = diag(1/c3, 1/c4) (PAPER-NOTES item 13), vartheta = [varphi_dot, psi_dot].
@@ -284,7 +284,7 @@ def backstepping_input(x, p):  # noqa: ANN001, ANN201
 
 
 @njit
-def clip(u, umax):  # noqa: ANN001, ANN201
+def clip(u, umax):
     if u > umax:
         return umax
     if u < -umax:
@@ -293,7 +293,7 @@ def clip(u, umax):  # noqa: ANN001, ANN201
 
 
 @njit_inline
-def control(x, p):  # noqa: ANN001, ANN201
+def control(x, p):
     """The total inputs (u1, u2) at state x (sec. 5.2), saturated if u_max is set.
 
     READING (PAPER-NOTES "The posture controller"): u1 = u_s + sign * u_b1 with
@@ -320,7 +320,7 @@ def control(x, p):  # noqa: ANN001, ANN201
 
 
 @njit_inline
-def closed_loop_rhs(x, p, out):  # noqa: ANN001, ANN201
+def closed_loop_rhs(x, p, out):
     """x_dot of the closed loop; returns the inputs used."""
     u1, u2 = control(x, p)
     forward_dynamics(x, u1, u2, p, out)
@@ -329,7 +329,7 @@ def closed_loop_rhs(x, p, out):  # noqa: ANN001, ANN201
 
 # ---- integration ---------------------------------------------------------------------
 @njit_inline
-def rk4_step(x, p, dt, xn, k, tmp):  # noqa: ANN001, ANN201
+def rk4_step(x, p, dt, xn, k, tmp):
     """One classical Runge-Kutta step of the closed loop; writes x(t + dt) to xn.
 
     k1 = f(x), k2 = f(x + dt/2 k1), k3 = f(x + dt/2 k2), k4 = f(x + dt k3),
@@ -358,7 +358,7 @@ def rk4_step(x, p, dt, xn, k, tmp):  # noqa: ANN001, ANN201
 
 
 @njit_inline
-def check_status(x, theta_limit):  # noqa: ANN001, ANN201
+def check_status(x, theta_limit):
     for i in range(x.shape[0]):
         if not math.isfinite(x[i]):
             return STATUS_DIVERGED
@@ -368,7 +368,7 @@ def check_status(x, theta_limit):  # noqa: ANN001, ANN201
 
 
 @njit
-def record_row(x, p, t, row):  # noqa: ANN001, ANN201
+def record_row(x, p, t, row):
     """Fill one trace row [t, x(8), u1, u2, tau1, tau2, E, E_c] for state x."""
     row[0] = t
     for i in range(8):
@@ -386,7 +386,7 @@ def record_row(x, p, t, row):  # noqa: ANN001, ANN201
 
 
 @njit
-def run_steps(x, p, dt, step0, n_steps, record_every, rec):  # noqa: ANN001, ANN201
+def run_steps(x, p, dt, step0, n_steps, record_every, rec):
     """Advance x in place by up to n_steps RK4 steps; record every record_every-th step.
 
     Step k (counted from the start of the run, so step0 + i + 1) is at t = k dt,
@@ -399,7 +399,7 @@ def run_steps(x, p, dt, step0, n_steps, record_every, rec):  # noqa: ANN001, ANN
 
 
 @njit_stepper
-def run_steps_into(x, p, dt, step0, n_steps, record_every, rec, work):  # noqa: ANN001, ANN201
+def run_steps_into(x, p, dt, step0, n_steps, record_every, rec, work):
     """:func:`run_steps` with the caller's (3, n) scratch array ``work`` (no allocation)."""
     n = x.shape[0]
     xn, k, tmp = work[0], work[1], work[2]
@@ -420,7 +420,7 @@ def run_steps_into(x, p, dt, step0, n_steps, record_every, rec, work):  # noqa: 
 
 
 @njit_stepper
-def advance(x, p, dt, n_steps, work):  # noqa: ANN001, ANN201
+def advance(x, p, dt, n_steps, work):
     """Advance one robot's x in place by up to n_steps RK4 steps, without recording.
 
     work is a (3, 8) scratch array. Stops early like :func:`run_steps`. Returns
@@ -443,7 +443,7 @@ def advance(x, p, dt, n_steps, work):  # noqa: ANN001, ANN201
 
 
 @njit_parallel
-def run_batch(X, p, dt, n_steps, status, max_abs_theta):  # noqa: ANN001, ANN201
+def run_batch(X, p, dt, n_steps, status, max_abs_theta):
     """Advance N robots (rows of X, in place) by n_steps with the same parameters.
 
     Each robot stops at its own fall or divergence; status[i] and max_abs_theta[i]

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import signal
+import socket
 import sys
 import threading
 from typing import NoReturn
@@ -28,6 +29,17 @@ def _port(text: str) -> int:
     if not 1 <= port <= 65535:
         raise argparse.ArgumentTypeError(f"must be an integer in 1..65535, got {port}")
     return port
+
+
+def _check_host(host: str) -> str | None:
+    """Why ``host`` cannot be listened on, or None (viser retries ports forever on a bad address)."""
+    try:
+        family, kind, proto, _, addr = socket.getaddrinfo(host, 0, type=socket.SOCK_STREAM)[0]
+        with socket.socket(family, kind, proto) as s:
+            s.bind(addr)
+    except OSError as e:
+        return f"--host {host!r} is not an address of this machine ({e.strerror or e}); use 127.0.0.1 or 0.0.0.0"
+    return None
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -52,6 +64,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
+    problem = _check_host(args.host)
+    if problem is not None:
+        sys.stderr.write(f"server.py: error: {problem}\n")
+        return 2
     from smr_viz.app.app import App
     from smr_viz.scenarios import ScenarioError, load_scenario
 

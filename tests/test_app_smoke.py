@@ -218,6 +218,7 @@ def _load_server_module():
         (["--port", "70000"], "argument --port: must be an integer in 1..65535, got 70000"),
         (["--scenario", "no-such-scenario"], "unknown scenario 'no-such-scenario'; bundled scenarios are: attitude"),
         (["--colour"], "unrecognized arguments: --colour"),
+        (["--host", "999.1.1.1"], "--host '999.1.1.1' is not an address of this machine"),
     ],
 )
 def test_bad_flags_give_one_line_and_exit_2(args: list[str], needle: str, capsys: pytest.CaptureFixture[str]) -> None:

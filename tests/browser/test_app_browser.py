@@ -111,7 +111,11 @@ def changed_fraction(a: np.ndarray, b: np.ndarray, threshold: int = 30) -> float
     return float(np.mean(np.max(np.abs(a - b), axis=2) > threshold))
 
 
-pytestmark = pytest.mark.browser
+pytestmark = [
+    pytest.mark.browser,
+    # a frame being drawn while its tab closes queues a last update to the gone client; viser drops it
+    pytest.mark.filterwarnings("ignore:Queued a .* on a closed connection:UserWarning"),
+]
 
 
 def test_page_connects_and_the_robot_moves_only_while_running(browser: Any, app: App) -> None:

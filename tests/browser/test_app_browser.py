@@ -284,3 +284,23 @@ def test_a_fall_pauses_with_a_message_reset_recovers_and_the_server_still_serves
         page2.close()
     finally:
         page.close()
+
+
+def test_tabs_coming_and_going_leave_no_sessions_behind(browser: Any, app: App) -> None:
+    assert app.server is not None
+    seen: dict[int, Session] = {}
+    pages = [browser.new_page(viewport=VIEWPORT) for _ in range(3)]
+    for p in pages:
+        p.goto(f"{app.url}/?fixedDpr=1", wait_until="commit")
+    pages[0].close()  # one tab leaves while the others are still connecting
+
+    def connected() -> bool:
+        seen.update(app.sessions)
+        return len(app.sessions) >= 2
+
+    wait_for(connected, timeout=60, what="two tabs' sessions")
+    for p in pages[1:]:
+        p.close()
+    wait_for(lambda: not app.sessions and not app.server.get_clients(), what="every session and client to go")
+    wait_for(lambda: not any(s.loop.running for s in seen.values()), what="every loop thread to stop")
+    assert len(seen) >= 2

@@ -8,7 +8,8 @@
    is an upper bound of the step's cost.
 2. The math library calls the closed loop makes per right-hand-side evaluation, counted from the
    compiled code (sincos, atan, ...), and their cost.
-3. cProfile of the Python wrapper (Simulator.step) in the app's pattern: 17 steps per call (one
+3. Whether the kernels release the GIL (a 1 ms ticker thread during a long run_steps).
+4. cProfile of the Python wrapper (Simulator.step) in the app's pattern: 17 steps per call (one
    60 Hz frame of real time at dt = 1 ms), to show the share of dispatch, history and tracing.
 """
 
@@ -19,6 +20,7 @@ import cProfile
 import io
 import math
 import pstats
+import threading
 import time
 
 import numba
@@ -223,6 +225,31 @@ def main() -> None:
     print(f"(loop overhead {empty_ns:.1f} ns per iteration, subtracted)")
     print(f"\nlibm call sites in the compiled closed_loop_rhs: {count_libm_calls()}")
     print("(each call site runs at most once per evaluation; the mode branches skip some)")
+
+    # the GIL: a thread ticking every 1 ms keeps running while run_steps computes (nogil kernels)
+    ticks: list[float] = []
+    stop = threading.Event()
+
+    def ticker() -> None:
+        while not stop.is_set():
+            ticks.append(time.perf_counter())
+            time.sleep(0.001)
+
+    th = threading.Thread(target=ticker)
+    th.start()
+    time.sleep(0.05)
+    x = sc.initial.to_array()
+    t0 = time.perf_counter()
+    K.run_steps(x, p, 1e-3, 0, 200_000, 0, np.empty((1, K.N_COLS)))
+    t1 = time.perf_counter()
+    stop.set()
+    th.join()
+    inside = [t for t in ticks if t0 <= t <= t1]
+    gap = max(np.diff([t0, *inside, t1]))
+    print(
+        f"\nGIL: during a {1e3 * (t1 - t0):.0f} ms run_steps call a 1 ms ticker thread ticked {len(inside)} times, "
+        f"longest gap {1e3 * gap:.1f} ms (a kernel holding the GIL would give one gap as long as the call)"
+    )
 
     # the Python wrapper in the app's pattern
     sim = sc.simulator(record_every=10, capacity=100_000)

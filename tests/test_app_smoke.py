@@ -262,6 +262,9 @@ class _FakeNode:
         self.removed = True
         self._log.append(f"remove {self.name}")
 
+    def on_update(self, fn):
+        return fn
+
 
 class _FakeScene:
     """Records the scene calls of RobotScene (viser's scene API, without a server)."""
@@ -306,3 +309,69 @@ def test_the_scene_poses_the_robot_and_rebuilds_it_for_new_parameters() -> None:
     assert robot_node.removed and fake.nodes["/robot"] is not robot_node  # rebuilt at the new size
     assert fake.nodes["/robot"].position[2] == pytest.approx(0.3)  # type: ignore[attr-defined]
     assert scene.goal_handle is goal and not goal.removed  # the gizmo (and its drag callback) survives
+
+
+class _FakeHandle:
+    """A GUI handle: holds the attributes the panel sets; on_update/on_click register callbacks."""
+
+    def __init__(self, label: object = None, value: object = None, **kwargs: object) -> None:
+        self.label, self.value, self.visible, self.content = label, value, True, ""
+        self.min = kwargs.get("min")
+        self.max = kwargs.get("max")
+        self.callbacks: list[object] = []
+
+    def on_update(self, fn):
+        self.callbacks.append(fn)
+        return fn
+
+    on_click = on_update
+
+    def __enter__(self) -> _FakeHandle:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        return None
+
+    def add_tab(self, *args: object, **kwargs: object) -> _FakeHandle:
+        return _FakeHandle()
+
+    def dock_left(self) -> None:
+        return None
+
+    def set_width(self, width: float) -> None:
+        return None
+
+
+class _FakeGui:
+    def __getattr__(self, method: str):
+        def add(*args: object, **kwargs: object) -> _FakeHandle:
+            label = args[0] if args else None
+            value = kwargs.get("initial_value", args[1] if len(args) > 1 and method != "add_uplot" else None)
+            if method == "add_markdown":
+                h = _FakeHandle()
+                h.content = label
+                return h
+            return _FakeHandle(label, value, **kwargs)
+
+        return add
+
+
+@pytest.mark.parametrize("name", ["free-oscillation", "switching-saturated", "attitude-tilted"])
+def test_every_view_survives_a_run_of_a_bundled_scenario(name: str) -> None:
+    """Scene, panel and plots fed by the loop for ~2 s of a scenario (10x), also with the printed sign
+    and the aware layer: the view must never raise (a raise would show as status 'error')."""
+    from smr_viz.app.app import Session
+    from smr_viz.app.loop import SetConfig, SetSpeed
+
+    scn = load_scenario(name)
+    notes: list[tuple[str, str]] = []
+    session = Session(_FakeScene(), _FakeGui(), scn, lambda t, b: notes.append((t, b)))
+    loop = session.loop
+    loop.post(SetSpeed(10.0))
+    frame = loop.run_ticks(15)
+    loop.post(SetConfig(scn.config.replace(posture_sign="printed", saturation="aware", u_max=5.0)))
+    frame = loop.run_ticks(15)
+    assert frame.status != "error", frame.message
+    assert session.panel.status.content.startswith(f"**{name}**")
+    assert "budget u_max = 5 N m" in session.panel.budget.content
+    assert all(title in ("The body fell", "The simulation diverged") for title, _ in notes)

@@ -167,7 +167,10 @@ def balance_input(x, p):
 @njit
 def wrap_angle(a):
     """a wrapped to (-pi, pi]."""
-    return a - 2.0 * math.pi * math.ceil((a - math.pi) / (2.0 * math.pi))
+    w = a - 2.0 * math.pi * math.ceil((a - math.pi) / (2.0 * math.pi))
+    if w > math.pi:  # rounding can land one ulp above pi (e.g. a = -pi + 1 ulp)
+        w -= 2.0 * math.pi
+    return w
 
 
 @njit
@@ -391,8 +394,9 @@ def run_steps(x, p, dt, step0, n_steps, record_every, rec):
 
     Step k (counted from the start of the run, so step0 + i + 1) is at t = k dt,
     computed from the integer count so that time does not drift. Rows are written to
-    rec[0], rec[1], ... Stops early when the state is non-finite or |theta| reaches
-    the fall angle. Returns (status, steps_done, rows_written).
+    rec[0], rec[1], ... Stops before the step after which the state would be
+    non-finite or |theta| would reach the fall angle: x is left at the last good state
+    and steps_done counts only the steps taken. Returns (status, steps_done, rows_written).
     """
     work = np.empty((3, x.shape[0]))  # one allocation per call for the RK4 stages
     return run_steps_into(x, p, dt, step0, n_steps, record_every, rec, work)
@@ -407,15 +411,17 @@ def run_steps_into(x, p, dt, step0, n_steps, record_every, rec, work):
     rows = 0
     for i in range(n_steps):
         rk4_step(x, p, dt, xn, k, tmp)
+        status = check_status(xn, theta_limit)
+        if status != STATUS_OK:
+            # The step that falls or diverges is not taken: x keeps the last good state,
+            # so a trace never ends on a blown-up (inf/NaN or absurd) row.
+            return status, i, rows
         for j in range(n):
             x[j] = xn[j]
         step = step0 + i + 1
-        status = check_status(x, theta_limit)
-        if record_every > 0 and (step % record_every == 0 or status != STATUS_OK) and rows < rec.shape[0]:
+        if record_every > 0 and step % record_every == 0 and rows < rec.shape[0]:
             record_row(x, p, step * dt, rec[rows])
             rows += 1
-        if status != STATUS_OK:
-            return status, i + 1, rows
     return STATUS_OK, n_steps, rows
 
 
@@ -431,14 +437,14 @@ def advance(x, p, dt, n_steps, work):
     mt = abs(x[4])
     for i in range(n_steps):
         rk4_step(x, p, dt, xn, k, tmp)
+        st = check_status(xn, theta_limit)
+        if st != STATUS_OK:
+            return st, i, mt  # as run_steps: the failing step is not taken
         for j in range(8):
             x[j] = xn[j]
-        st = check_status(x, theta_limit)
         a = abs(x[4])
         if a > mt:
             mt = a
-        if st != STATUS_OK:
-            return st, i + 1, mt
     return STATUS_OK, n_steps, mt
 
 

@@ -8,7 +8,9 @@ bound, controller options) take effect at the next step; nothing is reset.
 A run stops with a status instead of raising:
   ``fallen``   |theta| reached ``SimConfig.theta_limit`` (default pi/2: body horizontal),
   ``diverged`` the state became non-finite (inf or NaN),
-  ``converged`` (reported by :meth:`Simulator.status_text` only) the posture error is
+in both cases within the step after the last state kept (the failing step is not taken,
+so the state and the trace stay physical and finite),
+  ``converged`` (reported by :meth:`Simulator.converged` only) the posture error is
                below 0.02 m and 0.02 rad with the robot at rest and upright.
 """
 
@@ -204,18 +206,25 @@ class Simulator:
         self._steps += int(done)
         self.history.extend(rec[:rows])
         if status != K.STATUS_OK:
+            # The kernels stop before the failing step: the state is the last good one, at
+            # self.t; the fall (or divergence) happens within the next step.
             self._status = int(status)
-            self._status_t = self.t
+            self._status_t = self.t + self._dt
+            self._end_history()
         return self.status
+
+    def _end_history(self) -> None:
+        """Make the history end at the current time (a row for the current state)."""
+        last = self.history.last()
+        if last is None or last[0] < self.t - 1e-12 * max(1.0, self.t):
+            self._append_row()
 
     def run_until(self, t_end: float, chunk: int = 100_000) -> str:
         """Advance until t >= t_end (to the nearest step) or the run stops."""
         target = round(t_end / self._dt)
         while self._steps < target and self._status == K.STATUS_OK:
             self.step(min(chunk, target - self._steps))
-        last = self.history.last()
-        if last is not None and last[0] < self.t - 1e-12 * max(1.0, self.t):
-            self._append_row()  # always end the history at the final time
+        self._end_history()  # always end the history at the final time
         return self.status
 
     def result(self) -> RunResult:

@@ -360,12 +360,21 @@ def rk4_step(x, p, dt, xn, k, tmp):
         xn[i] = x[i] + dt / 6.0 * xn[i]
 
 
+# A pitch change larger than this in one step is not a fall but a numerical blow-up
+# (e.g. the denominator of eq. 15 crossing zero for sigma outside the stable range, or dt
+# far too large): 0.5 rad per 1 ms step is 500 rad/s.
+MAX_PITCH_STEP = 0.5
+
+
 @njit_inline
-def check_status(x, theta_limit):
-    for i in range(x.shape[0]):
-        if not math.isfinite(x[i]):
+def check_status(xn, x, theta_limit):
+    """Status of the step x -> xn: diverged (non-finite, or a pitch jump), fallen, or ok."""
+    for i in range(xn.shape[0]):
+        if not math.isfinite(xn[i]):
             return STATUS_DIVERGED
-    if abs(x[4]) >= theta_limit:
+    if abs(xn[4] - x[4]) > MAX_PITCH_STEP:
+        return STATUS_DIVERGED
+    if abs(xn[4]) >= theta_limit:
         return STATUS_FALLEN
     return STATUS_OK
 
@@ -411,7 +420,7 @@ def run_steps_into(x, p, dt, step0, n_steps, record_every, rec, work):
     rows = 0
     for i in range(n_steps):
         rk4_step(x, p, dt, xn, k, tmp)
-        status = check_status(xn, theta_limit)
+        status = check_status(xn, x, theta_limit)
         if status != STATUS_OK:
             # The step that falls or diverges is not taken: x keeps the last good state,
             # so a trace never ends on a blown-up (inf/NaN or absurd) row.
@@ -437,7 +446,7 @@ def advance(x, p, dt, n_steps, work):
     mt = abs(x[4])
     for i in range(n_steps):
         rk4_step(x, p, dt, xn, k, tmp)
-        st = check_status(xn, theta_limit)
+        st = check_status(xn, x, theta_limit)
         if st != STATUS_OK:
             return st, i, mt  # as run_steps: the failing step is not taken
         for j in range(8):

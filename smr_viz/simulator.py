@@ -7,7 +7,8 @@ bound, controller options) take effect at the next step; nothing is reset.
 
 A run stops with a status instead of raising:
   ``fallen``   |theta| reached ``SimConfig.theta_limit`` (default pi/2: body horizontal),
-  ``diverged`` the state became non-finite (inf or NaN),
+  ``diverged`` the state became non-finite (inf or NaN) or theta jumped by more than
+               ``kernels.MAX_PITCH_STEP`` in one step (a numerical blow-up, not a fall),
 in both cases within the step after the last state kept (the failing step is not taken,
 so the state and the trace stay physical and finite),
   ``converged`` (reported by :meth:`Simulator.converged` only) the posture error is
@@ -173,7 +174,11 @@ class Simulator:
         if self._status == K.STATUS_FALLEN:
             return f"the body fell: |theta| reached {self.config.theta_limit:.3g} rad at t = {self._status_t:.3f} s"
         if self._status == K.STATUS_DIVERGED:
-            return f"the simulation diverged at t = {self._status_t:.3f} s (the state became non-finite)"
+            return (
+                f"the simulation diverged at t = {self._status_t:.3f} s: the state became non-finite or the pitch "
+                f"jumped by more than {K.MAX_PITCH_STEP:g} rad in one step (the control law is singular there, "
+                "e.g. sigma outside its stable range, or dt is too large)"
+            )
         dist, head = posture_error(self._x, self.goal)
         return f"t = {self.t:.2f} s, posture error {dist:.3f} m / {head:.3f} rad"
 

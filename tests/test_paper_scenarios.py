@@ -62,7 +62,10 @@ def test_the_printed_sign_drives_the_robot_away_and_it_falls(name):
     tr = sim.trace()
     d0 = float(np.hypot(tr.x[0] - s.goal.x, tr.y[0] - s.goal.y))
     dist, _ = posture_error(sim.state, s.goal)
-    assert sim.status == "fallen"
+    # it leans ever further as it drives off; the run ends with the body falling (switching) or, in
+    # parallel parking, the CL law blowing up at a 1.2 rad lean (a pitch jump the simulator calls diverged)
+    assert sim.status in ("fallen", "diverged")
+    assert np.abs(tr.theta).max() > 1.0
     assert dist > d0  # ends farther from the goal than it started
 
 

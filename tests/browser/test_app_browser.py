@@ -9,6 +9,7 @@ Nothing here sleeps a fixed time: every wait polls a condition.
 from __future__ import annotations
 
 import io
+import os
 import re
 import shutil
 import socket
@@ -47,7 +48,10 @@ def wait_for(pred: Callable[[], Any], timeout: float = 20.0, what: str = "condit
 def browser() -> Iterator[Any]:
     exe = shutil.which("chromium")
     if exe is None:
-        pytest.fail("Debian's chromium is needed for the browser tests: apt-get install -y chromium")
+        message = "Debian's chromium is needed for the browser tests: apt-get install -y chromium"
+        if os.environ.get("SMR_VIZ_REQUIRE_BROWSER", "").strip() not in ("", "0"):
+            pytest.fail(message + " (SMR_VIZ_REQUIRE_BROWSER is set, as in .ci/run)")
+        pytest.skip(message)
     with sync_playwright() as p:
         b = p.chromium.launch(executable_path=exe)
         yield b

@@ -12,6 +12,7 @@ whose GUI state viser synchronises between all clients.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import math
 import threading
 from collections.abc import Callable
@@ -47,6 +48,7 @@ class Session:
         self._notify = notify
         self._count = 0
         self._closed = threading.Event()
+        self._atomic = atomic if atomic is not None else contextlib.nullcontext
         self.scene = RobotScene(scene, scenario.robot, atomic=atomic)
         self.loop = SimLoop(scenario, render=self._render, fps=fps)
         self.panel = Panel(gui, self.loop.post, scenario, self.scene)
@@ -54,11 +56,14 @@ class Session:
     def _render(self, frame: Frame) -> None:
         if self._closed.is_set():
             return
-        self.scene.update(frame)
-        if frame.trace is not None:
-            self.panel.plots.update(frame)
-        if self._count % STATUS_EVERY == 0 or frame.events:
-            self.panel.show(frame)
+        # One atomic block per frame: viser wakes its event loop (a cross-thread call) once when the
+        # block ends instead of once per queued message (poses, plot data, status text).
+        with self._atomic():
+            self.scene.update(frame)
+            if frame.trace is not None:
+                self.panel.plots.update(frame)
+            if self._count % STATUS_EVERY == 0 or frame.events:
+                self.panel.show(frame)
         self._count += 1
         for title, body in frame.events:
             self._notify(title, body)

@@ -18,6 +18,7 @@ import time
 import traceback
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import cached_property
 from queue import Empty, SimpleQueue
 
 import numpy as np
@@ -131,10 +132,14 @@ class Frame:
     ``epoch`` changes whenever the run restarts (reset or scenario), so a view can
     drop its trail and ghosts. ``trace`` is the recent history (the last
     :data:`TRAIL_WINDOW` s); it is set only on frames meant to refresh the plots.
+    The readouts (``inputs``, ``u_s``, ``error``, ``stable``, ``eq17``) are computed
+    from the frame's own state and packed parameters when first read: the scene reads
+    only the pose at 60 Hz, the status line reads them at a few Hz.
     """
 
     t: float
     state: np.ndarray
+    params: np.ndarray
     status: str
     message: str
     paused: bool
@@ -144,16 +149,43 @@ class Frame:
     gains: Gains
     config: SimConfig
     goal: Posture
-    inputs: tuple[float, float]
-    u_s: float
-    error: tuple[float, float]
-    stable: tuple[float, float] | None
-    eq17: tuple[float, float]
     pending: tuple[str, ...]
     epoch: int
     scenario: str
+    stable_of: Callable[[RobotParams, Gains], tuple[float, float] | None] = field(repr=False, compare=False)
     trace: Trace | None = None
     events: tuple[tuple[str, str], ...] = field(default=())
+
+    @cached_property
+    def finite(self) -> bool:
+        return bool(np.all(np.isfinite(self.state)))
+
+    @cached_property
+    def inputs(self) -> tuple[float, float]:
+        """(u1, u2) the controller applies at this state."""
+        if not self.finite:
+            return (math.nan, math.nan)
+        u1, u2 = K.control(self.state, self.params)
+        return float(u1), float(u2)
+
+    @cached_property
+    def u_s(self) -> float:
+        """The balance input u_s of eq. 19 at this state."""
+        return float(K.balance_input(self.state, self.params)) if self.finite else math.nan
+
+    @cached_property
+    def error(self) -> tuple[float, float]:
+        """(distance, |heading error|) to the goal."""
+        return posture_error(self.state, self.goal) if self.finite else (math.nan, math.nan)
+
+    @cached_property
+    def stable(self) -> tuple[float, float] | None:
+        """The interval of sigma with an asymptotically stable upright for these gains (linearization)."""
+        return self.stable_of(self.robot, self.gains)
+
+    @cached_property
+    def eq17(self) -> tuple[float, float]:
+        return sigma_interval_eq17(self.robot)
 
     @property
     def sigma_stable(self) -> bool:
@@ -419,8 +451,6 @@ class SimLoop:
 
     def _make_frame(self, trace: Trace | None, *, take_events: bool = True) -> Frame:
         sim = self._sim
-        x = sim.state
-        p = sim.params
         pending = tuple(
             name
             for name, v in (("robot parameters", self._pending_robot), ("initial conditions", self._pending_initial))
@@ -430,10 +460,10 @@ class SimLoop:
         events: tuple[tuple[str, str], ...] = ()
         if take_events:
             events, self._events = tuple(self._events), []
-        finite = bool(np.all(np.isfinite(x)))
         return Frame(
             t=sim.t,
-            state=x,
+            state=sim.state,
+            params=sim.params,
             status=self._status(),
             message=message,
             paused=self._paused,
@@ -443,14 +473,10 @@ class SimLoop:
             gains=sim.gains,
             config=sim.config,
             goal=sim.goal,
-            inputs=sim.inputs() if finite else (math.nan, math.nan),
-            u_s=float(K.balance_input(x, p)) if finite else math.nan,
-            error=posture_error(x, sim.goal) if finite else (math.nan, math.nan),
-            stable=self._stable(sim.robot, sim.gains),
-            eq17=sigma_interval_eq17(sim.robot),
             pending=pending,
             epoch=self._epoch,
             scenario=self._scenario.name,
+            stable_of=self._stable,
             trace=trace,
             events=events,
         )

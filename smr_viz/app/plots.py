@@ -12,6 +12,7 @@ the ends of the x range keep uPlot's sorted-x bisection exact.
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Any
 
@@ -28,9 +29,21 @@ _X_SECONDS = {"time": False, "auto": True}
 
 
 def window(trace: Trace, t_end: float, span: float = PLOT_WINDOW) -> np.ndarray:
-    """Rows of ``trace`` in [t_end - span, t_end]."""
+    """Rows of ``trace`` in [t_end - span, t_end] (a view: a trace's times never decrease)."""
     rows = trace.data
-    return rows[rows[:, 0] >= t_end - span - 1e-9]
+    return rows[int(np.searchsorted(rows[:, 0], t_end - span - 1e-9, side="left")) :]
+
+
+@functools.lru_cache(maxsize=64)
+def _buckets(n: int, max_points: int) -> tuple[np.ndarray, np.ndarray]:
+    """(first row of each non-empty bucket, [bucket, k] -> row index padded with the bucket's last row)."""
+    edges = np.linspace(0, n, max_points // 2 + 1).astype(int)
+    a, b = edges[:-1], edges[1:]
+    a, b = a[b > a], b[b > a]
+    idx = np.minimum(a[:, None] + np.arange(int(np.max(b - a)))[None, :], (b - 1)[:, None])
+    a.setflags(write=False)
+    idx.setflags(write=False)
+    return a, idx
 
 
 def thin(rows: np.ndarray, column: str, max_points: int = MAX_POINTS) -> np.ndarray:
@@ -40,17 +53,30 @@ def thin(rows: np.ndarray, column: str, max_points: int = MAX_POINTS) -> np.ndar
     if n <= max_points:
         return rows
     v = rows[:, TRACE_FIELDS.index(column)]
-    edges = np.linspace(0, n, max_points // 2 + 1).astype(int)
-    a, b = edges[:-1], edges[1:]
-    a, b = a[b > a], b[b > a]
     # All buckets at once (one numpy call instead of two per bucket: this ran at 10 Hz x 3 plots x
     # every client and was the app's largest CPU cost): pad each bucket to the longest by repeating
-    # its last row; argmin/argmax return the first occurrence, so the padding never wins.
-    idx = np.minimum(a[:, None] + np.arange(int(np.max(b - a)))[None, :], (b - 1)[:, None])
+    # its last row; argmin/argmax return the first occurrence, so the padding never wins. The bucket
+    # layout depends only on n (cached), and the kept indices come out sorted (buckets in order, the
+    # smaller of each bucket's two first), so dropping repeats replaces np.unique's sort.
+    a, idx = _buckets(n, max_points)
     vals = v[idx]
     lo = a + np.argmin(vals, axis=1)
     hi = a + np.argmax(vals, axis=1)
-    return rows[np.unique(np.concatenate([[0, n - 1], np.stack([lo, hi], axis=1).ravel()]))]
+    keep = np.empty(2 * len(a) + 2, dtype=np.int64)
+    keep[0], keep[-1] = 0, n - 1
+    keep[1:-1:2] = np.minimum(lo, hi)
+    keep[2:-1:2] = np.maximum(lo, hi)
+    first = np.ones(len(keep), dtype=bool)
+    first[1:] = keep[1:] != keep[:-1]
+    return rows[keep[first]]
+
+
+@functools.lru_cache(maxsize=64)
+def _evenly(n: int, max_points: int) -> np.ndarray:
+    """max_points row indices spread evenly over n rows (first and last included, no repeats)."""
+    idx = np.unique(np.linspace(0, n - 1, max_points).round().astype(int))
+    idx.setflags(write=False)
+    return idx
 
 
 def xy_ranges(
@@ -169,7 +195,7 @@ class Plots:
     def _update_xy(self, trace: Trace, goal: Posture) -> None:
         rows = trace.data
         if len(rows) > MAX_POINTS:
-            rows = rows[np.unique(np.linspace(0, len(rows) - 1, MAX_POINTS).round().astype(int))]
+            rows = rows[_evenly(len(rows), MAX_POINTS)]
         xs, ys = rows[:, 1], rows[:, 2]
         ranges = xy_ranges(xs, ys, goal)
         if ranges != self._xy_scales:

@@ -41,6 +41,8 @@ __all__ = [
 ]
 
 TRAIL_SEGMENTS = 600
+POSE_EPS = 1e-4  # m: smaller moves of the robot are not sent (invisible at any sensible zoom)
+ANGLE_EPS = 1e-3  # rad: likewise for the yaw, the pitch and the wheels' rolling angles
 MAX_GHOSTS = 60
 GHOST_COLOR = (70, 90, 170)
 TIRE = (45, 45, 48, 255)
@@ -243,6 +245,7 @@ class RobotScene:
         self.show_trail = True
         self.ghost_interval = 1.0
         self._ghost_key: tuple[Any, ...] | None = None
+        self._trail_key: tuple[Any, ...] | None = None
         colors = np.linspace(0.0, 1.0, TRAIL_SEGMENTS)[:, None]
         rgb = (1.0 - colors) * np.array([235.0, 235.0, 240.0]) + colors * np.array([30.0, 90.0, 220.0])
         self._trail_colors = np.repeat(rgb[:, None, :], 2, axis=1).astype(np.uint8)
@@ -302,6 +305,7 @@ class RobotScene:
         self._robot = robot
         self._last_pose = None
         self._ghost_key = None
+        self._trail_key: tuple[Any, ...] | None = None
 
     @property
     def goal_handle(self) -> Any:
@@ -322,28 +326,50 @@ class RobotScene:
         if not np.all(np.isfinite(x)):
             return
         px, py, psi, varphi, theta = (float(v) for v in x[:5])
-        pose = (px, py, psi, varphi, theta)
+        phi1, phi2 = wheel_angles(varphi, psi, robot)
         n = self._nodes
         ctx = self._atomic() if self._atomic is not None else _Null()
         with ctx:
-            if pose != self._last_pose:
-                phi1, phi2 = wheel_angles(varphi, psi, robot)
+            last = self._last_pose
+            # One message per node whose pose changed visibly since it was last sent (a robot at rest, or a
+            # wheel that did not turn, sends nothing): each message costs the server a queue push and the
+            # event loop a serialization, 60 times a second for every client.
+            if last is None or abs(px - last[0]) > POSE_EPS or abs(py - last[1]) > POSE_EPS:
                 n["robot"].position = (px, py, robot.r)
+            else:
+                px, py = last[0], last[1]
+            if last is None or abs(psi - last[2]) > ANGLE_EPS:
                 n["robot"].wxyz = tuple(quat_yaw(psi))
+            else:
+                psi = last[2]
+            if last is None or abs(theta - last[3]) > ANGLE_EPS:
                 n["body"].wxyz = tuple(quat_pitch(theta))
+            else:
+                theta = last[3]
+            if last is None or abs(phi1 - last[4]) > ANGLE_EPS:
                 n["wheel_1"].wxyz = tuple(quat_pitch(phi1))
+            else:
+                phi1 = last[4]
+            if last is None or abs(phi2 - last[5]) > ANGLE_EPS:
                 n["wheel_2"].wxyz = tuple(quat_pitch(phi2))
-                self._last_pose = pose
+            else:
+                phi2 = last[5]
+            self._last_pose = (px, py, psi, theta, phi1, phi2)
             if frame.trace is not None:
-                self._update_trail(frame.trace)
+                self._update_trail(frame.trace, frame.epoch)
                 self._update_ghosts(frame.trace, robot, frame.epoch)
 
-    def _update_trail(self, trace: Trace) -> None:
+    def _update_trail(self, trace: Trace, epoch: int) -> None:
         n = self._nodes
         n["trail"].visible = self.show_trail
         if not self.show_trail or len(trace) == 0:
             return
         xs, ys = trace["x"], trace["y"]
+        # The path in the window did not change (a robot at rest, or paused): nothing to resend.
+        key = (epoch, len(xs), float(xs[0]), float(ys[0]), float(xs[-1]), float(ys[-1]))
+        if key == self._trail_key:
+            return
+        self._trail_key = key
         idx = np.linspace(0, len(xs) - 1, min(len(xs), TRAIL_SEGMENTS + 1)).round().astype(int)
         p = np.stack([xs[idx], ys[idx], np.full(len(idx), 0.004)], axis=1).astype(np.float32)
         seg = np.empty((TRAIL_SEGMENTS, 2, 3), dtype=np.float32)

@@ -6,8 +6,9 @@ import datetime
 import os
 import platform
 import time
-import types
 from collections.abc import Callable
+
+from smr_viz._jit import interpreted_kernels as interpreted_kernels
 
 
 def cpu_model() -> str:
@@ -49,39 +50,3 @@ def best_of(fn: Callable[[], object], repeats: int) -> tuple[float, float]:
         wall = min(wall, w1 - w0)
         cpu = min(cpu, c1 - c0)
     return wall, cpu
-
-
-def interpreted_kernels() -> types.SimpleNamespace:
-    """The kernels as plain Python: each compiled function and each compiled call inside it.
-
-    ``dispatcher.py_func`` alone would still call compiled callees. Here every function of
-    the kernel modules is rebuilt from its code with globals in which every compiled function
-    (and the kernels module itself) is replaced by its interpreted twin: the same scalar source,
-    run by the interpreter (what ``SMR_VIZ_NO_JIT=1`` gives, without a second process).
-    """
-    from smr_viz import kernels as K
-    from smr_viz.control import bounded
-
-    modules = [K, bounded]
-    names = {m.__name__ for m in modules}
-    new_globals = {m.__name__: dict(vars(m)) for m in modules}
-    clones: dict[int, types.FunctionType] = {}
-
-    def clone(disp: object) -> types.FunctionType:
-        fn = disp.py_func  # type: ignore[attr-defined]
-        if id(disp) not in clones:
-            g = new_globals[fn.__module__]
-            clones[id(disp)] = types.FunctionType(fn.__code__, g, fn.__name__, fn.__defaults__, fn.__closure__)
-        return clones[id(disp)]
-
-    for g in new_globals.values():
-        for name, value in list(g.items()):
-            py_func = getattr(value, "py_func", None)
-            if py_func is not None and py_func.__module__ in names:
-                g[name] = clone(value)
-    kernels_ns = types.SimpleNamespace(**new_globals[K.__name__])
-    for g in new_globals.values():
-        for name, value in list(g.items()):
-            if value is K:
-                g[name] = kernels_ns
-    return kernels_ns

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import types
 from collections.abc import Callable
 from typing import Any, TypeVar
 
@@ -140,3 +141,40 @@ def njit_parallel(fn: F) -> F:
 
 # Inside compiled code numba recognises ``numba.prange`` itself; outside it is ``range``.
 prange: Callable[..., range] = _numba.prange if _numba is not None else range
+
+
+def interpreted_kernels() -> types.SimpleNamespace:
+    """The compiled kernels as plain Python: every compiled function, and every compiled call inside one.
+
+    ``dispatcher.py_func`` alone would still call compiled callees; here each function of the
+    kernel modules (``smr_viz.kernels`` and ``smr_viz.control.bounded``) is rebuilt from its source
+    code with globals in which every compiled function (and the kernels module itself) is replaced by
+    its interpreted twin. Used by the tests and benchmarks that compare the fast path with the
+    same code interpreted (what ``SMR_VIZ_NO_JIT=1`` gives, without a second process).
+    """
+    from . import kernels as K
+    from .control import bounded
+
+    modules = [K, bounded]
+    names = {m.__name__ for m in modules}
+    new_globals = {m.__name__: dict(vars(m)) for m in modules}
+    clones: dict[int, types.FunctionType] = {}
+
+    def clone(disp: object) -> types.FunctionType:
+        fn = disp.py_func  # type: ignore[attr-defined]
+        if id(disp) not in clones:
+            g = new_globals[fn.__module__]
+            clones[id(disp)] = types.FunctionType(fn.__code__, g, fn.__name__, fn.__defaults__, fn.__closure__)
+        return clones[id(disp)]
+
+    for g in new_globals.values():
+        for name, value in list(g.items()):
+            py_func = getattr(value, "py_func", None)
+            if py_func is not None and py_func.__module__ in names:
+                g[name] = clone(value)
+    kernels_ns = types.SimpleNamespace(**new_globals[K.__name__])
+    for g in new_globals.values():
+        for name, value in list(g.items()):
+            if value is K:
+                g[name] = kernels_ns
+    return kernels_ns

@@ -20,45 +20,13 @@ from scipy.integrate import solve_ivp
 
 from smr_viz import dynamics
 from smr_viz import kernels as K
-from smr_viz.control import bounded
+from smr_viz._jit import interpreted_kernels
 from smr_viz.scenarios import load_scenario
 
 SCENARIOS = ("parallel-parking", "switching")
 HORIZON = 10.0  # s
 DT = 1e-3
 EVERY = 10  # steps per recorded row
-
-
-def interpreted_kernels() -> types.SimpleNamespace:
-    """The kernels as plain Python: every compiled function, and every compiled call inside one.
-
-    ``dispatcher.py_func`` alone would still call compiled callees; here each function of the
-    kernel modules is rebuilt from its source code with globals in which every compiled
-    function (and the kernels module itself) is replaced by its interpreted twin.
-    """
-    modules = [K, bounded]
-    names = {m.__name__ for m in modules}
-    new_globals = {m.__name__: dict(vars(m)) for m in modules}
-    clones: dict[int, types.FunctionType] = {}
-
-    def clone(disp: object) -> types.FunctionType:
-        fn = disp.py_func  # type: ignore[attr-defined]
-        if id(disp) not in clones:
-            g = new_globals[fn.__module__]
-            clones[id(disp)] = types.FunctionType(fn.__code__, g, fn.__name__, fn.__defaults__, fn.__closure__)
-        return clones[id(disp)]
-
-    for g in new_globals.values():
-        for name, value in list(g.items()):
-            py_func = getattr(value, "py_func", None)
-            if py_func is not None and py_func.__module__ in names:
-                g[name] = clone(value)
-    kernels_ns = types.SimpleNamespace(**new_globals[K.__name__])
-    for g in new_globals.values():
-        for name, value in list(g.items()):
-            if value is K:
-                g[name] = kernels_ns
-    return kernels_ns
 
 
 @pytest.fixture(scope="module")

@@ -1,9 +1,11 @@
 """One simulation loop per robot: it owns the simulator and reads a mailbox.
 
 GUI callbacks never touch the simulator. They :meth:`SimLoop.post` small command
-objects; the loop thread drains the mailbox at a step boundary, advances the
-simulator in real time (fixed physics step, wall-clock pacing times the chosen
-speed) and hands an immutable :class:`Frame` to its ``render`` callback. If the
+objects; at each of its iterations the loop drains the mailbox at a step boundary,
+advances the simulator in real time (fixed physics step, wall-clock pacing times the
+chosen speed) and hands an immutable :class:`Frame` to its ``render`` callback. The
+iterations of all running loops are run in turn by one shared stepping thread
+(:class:`_Ticker`), each loop at its own pace. If the
 machine cannot keep up, the loop drops the backlog (the simulation slows down and
 the achieved real-time factor in the frame says so); it never blocks the server.
 
@@ -18,8 +20,8 @@ import time
 import traceback
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from functools import cached_property
 from queue import Empty, SimpleQueue
+from typing import Any, Generic, TypeVar
 
 import numpy as np
 
@@ -124,6 +126,35 @@ Command = (
 
 
 # ---- what the loop publishes ----------------------------------------------------------------
+_T = TypeVar("_T")
+
+
+class _lazy(Generic[_T]):
+    """A property computed when first read and then kept in the instance's ``__dict__``.
+
+    Like ``functools.cached_property`` without its lock (in Python 3.11 one lock per property shared by
+    every instance: all the robots' loop threads queued on it). Two threads reading a fresh value at
+    once may both compute it; they get equal values.
+    """
+
+    def __init__(self, func: Callable[[Any], _T]) -> None:
+        self.func = func
+        self.name = func.__name__
+        self.__doc__ = func.__doc__
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self.name = name
+
+    def __get__(self, instance: Any, owner: type | None = None) -> _T:
+        if instance is None:
+            return self  # type: ignore[return-value]
+        try:
+            return instance.__dict__[self.name]
+        except KeyError:
+            value = instance.__dict__[self.name] = self.func(instance)
+            return value
+
+
 @dataclass(frozen=True)
 class Frame:
     """A snapshot of one robot for the scene, the plots and the status line.
@@ -156,11 +187,11 @@ class Frame:
     trace: Trace | None = None
     events: tuple[tuple[str, str], ...] = field(default=())
 
-    @cached_property
+    @_lazy
     def finite(self) -> bool:
         return bool(np.all(np.isfinite(self.state)))
 
-    @cached_property
+    @_lazy
     def inputs(self) -> tuple[float, float]:
         """(u1, u2) the controller applies at this state."""
         if not self.finite:
@@ -168,22 +199,22 @@ class Frame:
         u1, u2 = K.control(self.state, self.params)
         return float(u1), float(u2)
 
-    @cached_property
+    @_lazy
     def u_s(self) -> float:
         """The balance input u_s of eq. 19 at this state."""
         return float(K.balance_input(self.state, self.params)) if self.finite else math.nan
 
-    @cached_property
+    @_lazy
     def error(self) -> tuple[float, float]:
         """(distance, |heading error|) to the goal."""
         return posture_error(self.state, self.goal) if self.finite else (math.nan, math.nan)
 
-    @cached_property
+    @_lazy
     def stable(self) -> tuple[float, float] | None:
         """The interval of sigma with an asymptotically stable upright for these gains (linearization)."""
         return self.stable_of(self.robot, self.gains)
 
-    @cached_property
+    @_lazy
     def eq17(self) -> tuple[float, float]:
         return sigma_interval_eq17(self.robot)
 
@@ -196,10 +227,69 @@ class Frame:
 Render = Callable[[Frame], None]
 
 
+class _Ticker:
+    """The one thread that steps every running :class:`SimLoop` of the process, each at its own fps.
+
+    One thread per robot (the first design) made 30 robots 30 threads contending for the GIL at
+    60 Hz: each wake-up, each GIL-releasing kernel call and each cross-thread wake of viser's event
+    loop handed the GIL around, and a thread waiting for it lost up to a switch interval (5 ms).
+    Here the robots stay independent (own simulator, mailbox, pacing, real-time factor, error
+    handling) but are iterated in turn by one thread, which sleeps until the next loop is due and
+    exits when no loop is left.
+    """
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._loops: list[SimLoop] = []
+        self._thread: threading.Thread | None = None
+        self._wake = threading.Event()
+
+    def add(self, loop: SimLoop) -> None:
+        with self._lock:
+            self._loops.append(loop)
+            if self._thread is None:
+                self._thread = threading.Thread(target=self._run, name="sim-loops", daemon=True)
+                self._thread.start()
+        self._wake.set()
+
+    def remove(self, loop: SimLoop) -> None:
+        with self._lock:
+            if loop in self._loops:
+                self._loops.remove(loop)
+        self._wake.set()
+
+    @property
+    def loops(self) -> int:
+        """How many loops are running."""
+        with self._lock:
+            return len(self._loops)
+
+    def _run(self) -> None:
+        while True:
+            with self._lock:
+                loops = list(self._loops)
+                if not loops:
+                    self._thread = None
+                    return
+            for loop in loops:
+                if loop._next_tick <= time.perf_counter():
+                    with loop._busy:
+                        if loop._running:  # not stopped since the snapshot
+                            loop._iterate()
+            due = min(loop._next_tick for loop in loops)
+            delay = due - time.perf_counter()
+            if delay > 0:
+                self._wake.wait(delay)
+                self._wake.clear()
+
+
+_TICKER = _Ticker()
+
+
 class SimLoop:
     """The loop of one robot. Start it with :meth:`start`, stop it with :meth:`stop`.
 
-    ``render(frame)`` is called from the loop thread at ``fps`` (poses) with a trace
+    ``render(frame)`` is called from the stepping thread at ``fps`` (poses) with a trace
     every ``fps / plot_hz`` frames (plots). Exceptions raised by the simulator or by
     ``render`` are caught: the loop pauses and reports the error in the next
     frame's ``events`` (title, body), then carries on serving commands.
@@ -221,8 +311,10 @@ class SimLoop:
         self._plot_every = max(1, round(fps / plot_hz))
         self._compute_share = float(compute_share)
         self._name = name
-        self._thread: threading.Thread | None = None
-        self._stop = threading.Event()
+        self._running = False
+        self._busy = threading.RLock()  # held by the ticker during an iteration of this loop
+        self._last = self._next_tick = 0.0
+        self._carry = 0.0
         self._lock = threading.Lock()
         self._frame: Frame | None = None
         self._speed = 1.0
@@ -266,21 +358,28 @@ class SimLoop:
             return self._frame
 
     def start(self) -> None:
-        if self._thread is not None:
+        """Run the loop: its iterations join the shared stepping thread (see :class:`_Ticker`)."""
+        if self._running:
             raise RuntimeError("the simulation loop is already running")
-        self._stop.clear()
-        self._thread = threading.Thread(target=self._run, name=self._name, daemon=True)
-        self._thread.start()
+        now = time.perf_counter()
+        self._last = now
+        self._next_tick = now
+        self._carry = 0.0
+        self._running = True
+        _TICKER.add(self)
 
     def stop(self, timeout: float = 5.0) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout)
-            self._thread = None
+        """Stop the loop; returns once its iteration in progress (if any) has finished."""
+        if not self._running:
+            return
+        self._running = False
+        _TICKER.remove(self)
+        if self._busy.acquire(timeout=timeout):  # wait for the iteration in progress, if any
+            self._busy.release()
 
     @property
     def running(self) -> bool:
-        return self._thread is not None and self._thread.is_alive()
+        return self._running
 
     # ---- the loop -------------------------------------------------------------------------
     def _load(self, scenario: Scenario) -> None:
@@ -292,38 +391,32 @@ class SimLoop:
         self._reported = False
         self._epoch += 1
 
-    def _run(self) -> None:
+    def _iterate(self) -> None:
+        """One iteration (a frame): drain the mailbox, advance by the wall time since the last one, publish."""
         period = 1.0 / self._fps
-        last = time.perf_counter()
-        carry = 0.0
-        next_tick = last
-        while not self._stop.is_set():
-            now = time.perf_counter()
-            wall = now - last
-            last = now
-            try:
-                self._drain()
-                advanced = 0.0
-                if not self._paused and not self._sim.stopped:
-                    advanced, carry = self._advance(wall, carry, period)
-                else:
-                    carry = 0.0
-                if wall > 0:
-                    inst = advanced / wall
-                    self._rtf = inst if self._rtf == 0.0 else 0.9 * self._rtf + 0.1 * inst
-                if self._paused:
-                    self._rtf = 0.0
-                self._check_stopped()
-                self._publish()
-            except Exception as e:  # never let the loop die: report and pause
-                self._fail(e)
-            self._tick += 1
-            next_tick += period
-            delay = next_tick - time.perf_counter()
-            if delay < -period:  # far behind: do not try to catch up
-                next_tick = time.perf_counter()
-                delay = 0.0
-            self._stop.wait(max(0.0, delay))
+        now = time.perf_counter()
+        wall = now - self._last
+        self._last = now
+        try:
+            self._drain()
+            advanced = 0.0
+            if not self._paused and not self._sim.stopped:
+                advanced, self._carry = self._advance(wall, self._carry, period)
+            else:
+                self._carry = 0.0
+            if wall > 0:
+                inst = advanced / wall
+                self._rtf = inst if self._rtf == 0.0 else 0.9 * self._rtf + 0.1 * inst
+            if self._paused:
+                self._rtf = 0.0
+            self._check_stopped()
+            self._publish()
+        except Exception as e:  # never let the loop die: report and pause
+            self._fail(e)
+        self._tick += 1
+        self._next_tick += period
+        if self._next_tick < time.perf_counter() - period:  # far behind: do not try to catch up
+            self._next_tick = time.perf_counter()
 
     def _advance(self, wall: float, carry: float, period: float) -> tuple[float, float]:
         """Step the simulator by wall * speed seconds within a compute budget; returns (advanced, carry)."""

@@ -78,6 +78,16 @@ def quat_mul(q: np.ndarray, p: np.ndarray) -> np.ndarray:
     )
 
 
+def _yaw_wxyz(psi: float) -> tuple[float, float, float, float]:
+    """quat_yaw(psi) as a tuple of floats (the per-frame path: no array)."""
+    return (math.cos(0.5 * psi), 0.0, 0.0, math.sin(0.5 * psi))
+
+
+def _pitch_wxyz(a: float) -> tuple[float, float, float, float]:
+    """quat_pitch(a) as a tuple of floats."""
+    return (math.cos(0.5 * a), 0.0, math.sin(0.5 * a), 0.0)
+
+
 def wheel_angles(varphi: float, psi: float, robot: RobotParams) -> tuple[float, float]:
     """(phi1, phi2) = varphi +- (l / (2 r)) psi: the rolling angles of the right and left wheel (Lemma 1, eq. 2)."""
     d = 0.5 * robot.l / robot.r * psi
@@ -230,6 +240,39 @@ def setup_world(scene: Any, *, cheap_lighting: bool, extent: int = 8) -> None:
         scene.configure_default_lights(enabled=True, cast_shadow=True)
 
 
+def _pose_sender(handle: Any, field: str) -> Any:
+    """A function that sends a new position or wxyz of a scene node (the caller has checked that it changed).
+
+    viser's public setter (``handle.position = ...``) first compares the value with the current one
+    with ``np.allclose``, ~20 us a call: at 5 nodes x 60 Hz x 30 clients that was a quarter of the
+    server's busy time. This sends the same message through the same queue (viser 1.x's
+    ``_queue_scene_message``, which stamps the node's owner scope) and keeps the handle's value in
+    step; with a viser that lacks those internals it falls back to the public setter.
+    """
+    try:
+        from viser import _messages as vm
+
+        impl = handle._impl
+        queue = impl.api._queue_scene_message
+        current = getattr(impl, field)
+        make: Any = vm.SetPositionMessage if field == "position" else vm.SetOrientationMessage
+        assert isinstance(current, np.ndarray) and isinstance(impl.name, str)
+    except (ImportError, AttributeError, AssertionError):  # pragma: no cover - another viser
+
+        def public(value: tuple[float, ...]) -> None:
+            setattr(handle, field, value)
+
+        return public
+
+    def send(value: tuple[float, ...]) -> None:
+        if impl.removed:
+            raise RuntimeError(f"cannot move the removed scene node {impl.name!r}")
+        getattr(impl, field)[:] = value  # read each time: viser may rebind it (transform controls do)
+        queue(make(impl.name, value))
+
+    return send
+
+
 class RobotScene:
     """The nodes of one robot in a viser scene (``server.scene`` or a client's ``client.scene``)."""
 
@@ -302,6 +345,10 @@ class RobotScene:
             np.zeros((MAX_GHOSTS, 3)), batched_scales=np.zeros(MAX_GHOSTS), batched_colors=GHOST_COLOR,
             opacity=0.4, cast_shadow=False, receive_shadow=False, lod="off",
         )  # fmt: skip
+        self._send = {
+            "robot_position": _pose_sender(n["robot"], "position"),
+            **{f"{node}_wxyz": _pose_sender(n[node], "wxyz") for node in ("robot", "body", "wheel_1", "wheel_2")},
+        }
         self._robot = robot
         self._last_pose = None
         self._ghost_key = None
@@ -327,31 +374,31 @@ class RobotScene:
             return
         px, py, psi, varphi, theta = (float(v) for v in x[:5])
         phi1, phi2 = wheel_angles(varphi, psi, robot)
-        n = self._nodes
         ctx = self._atomic() if self._atomic is not None else _Null()
         with ctx:
             last = self._last_pose
             # One message per node whose pose changed visibly since it was last sent (a robot at rest, or a
             # wheel that did not turn, sends nothing): each message costs the server a queue push and the
             # event loop a serialization, 60 times a second for every client.
+            send = self._send
             if last is None or abs(px - last[0]) > POSE_EPS or abs(py - last[1]) > POSE_EPS:
-                n["robot"].position = (px, py, robot.r)
+                send["robot_position"]((px, py, robot.r))
             else:
                 px, py = last[0], last[1]
             if last is None or abs(psi - last[2]) > ANGLE_EPS:
-                n["robot"].wxyz = tuple(quat_yaw(psi))
+                send["robot_wxyz"](_yaw_wxyz(psi))
             else:
                 psi = last[2]
             if last is None or abs(theta - last[3]) > ANGLE_EPS:
-                n["body"].wxyz = tuple(quat_pitch(theta))
+                send["body_wxyz"](_pitch_wxyz(theta))
             else:
                 theta = last[3]
             if last is None or abs(phi1 - last[4]) > ANGLE_EPS:
-                n["wheel_1"].wxyz = tuple(quat_pitch(phi1))
+                send["wheel_1_wxyz"](_pitch_wxyz(phi1))
             else:
                 phi1 = last[4]
             if last is None or abs(phi2 - last[5]) > ANGLE_EPS:
-                n["wheel_2"].wxyz = tuple(quat_pitch(phi2))
+                send["wheel_2_wxyz"](_pitch_wxyz(phi2))
             else:
                 phi2 = last[5]
             self._last_pose = (px, py, psi, theta, phi1, phi2)

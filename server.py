@@ -1,5 +1,6 @@
 """Serve the live smr-viz app: ``python server.py [--host H] [--port P] [--scenario NAME|PATH] [--cheap-lighting] [--shared]``.
 
+``--plot-hz HZ`` sets the refresh rate of the plots, trail and markers (default 10).
 Prints the URL to open and runs until interrupted (Ctrl-C stops every simulation
 loop, frees the port and exits with status 0). Bad flags or a bad scenario print
 one line saying what is wrong and exit with status 2.
@@ -31,6 +32,16 @@ def _port(text: str) -> int:
     return port
 
 
+def _plot_hz(text: str) -> float:
+    try:
+        hz = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number of Hz in (0, 60], got {text!r}") from None
+    if not 0 < hz <= 60:
+        raise argparse.ArgumentTypeError(f"must be a number of Hz in (0, 60], got {hz:g}")
+    return hz
+
+
 def _check_host(host: str) -> str | None:
     """Why ``host`` cannot be listened on, or None (viser retries ports forever on a bad address)."""
     try:
@@ -59,6 +70,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument(
         "--shared", action="store_true", help="one robot for every client (a lecturer's demo) instead of one per tab"
     )
+    p.add_argument(
+        "--plot-hz", type=_plot_hz, default=10.0,
+        help="refresh rate of the plots, the trail and the markers (default 10; 5 halves their server cost)",
+    )  # fmt: skip
     return p.parse_args(argv)
 
 
@@ -76,7 +91,9 @@ def main(argv: list[str] | None = None) -> int:
     except ScenarioError as e:
         sys.stderr.write(f"server.py: error: --scenario: {e}\n")
         return 2
-    app = App(args.host, args.port, scenario, cheap_lighting=args.cheap_lighting, shared=args.shared)
+    app = App(
+        args.host, args.port, scenario, cheap_lighting=args.cheap_lighting, shared=args.shared, plot_hz=args.plot_hz
+    )
     done = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: done.set())
     try:

@@ -57,6 +57,7 @@ class Client:
     frames: int = 0
     poses: int = 0
     plot_updates: int = 0
+    status_updates: int = 0  # refreshes of the status line (every 6th frame of a 60 Hz loop: 10 per second)
     bytes: int = 0
     types: dict[str, int] = field(default_factory=dict)
     gui: dict[str, dict[str, Any]] = field(default_factory=dict)  # uuid -> the GUI element's add message
@@ -79,6 +80,8 @@ class Client:
                         updates = m.get("updates", {})
                         if "_markdown" in updates:
                             self.contents[m["uuid"]] = updates["_markdown"]
+                            if "real-time factor" in updates["_markdown"]:
+                                self.status_updates += 1
                         if "data" in updates:
                             self.plot_updates += 1
                     elif t == "GuiMarkdownMessage":

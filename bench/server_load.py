@@ -1,7 +1,7 @@
 """Server load: CPU per connected client at real time, how many clients one machine holds, and the
 delay from a GUI update message to the first simulation step that uses it.
 
-    python bench/server_load.py [--clients 1 5 10 20 30 40] [--window 8] [--latency-samples 20]
+    python bench/server_load.py [--clients 1 5 10 20 30 40] [--window 8] [--latency-samples 20] [--plot-hz 10]
 
 Load. Starts ``python server.py --port P --cheap-lighting`` (one robot per client: each tab gets
 its own simulation loop, poses at 60 Hz, plots at 10 Hz) and connects raw websocket clients
@@ -10,7 +10,11 @@ client count it waits for the new robots to settle, then measures over --window 
 the server process's CPU (from /proc), the simulated time each robot advanced (read from the
 status line its client receives), the pose and plot updates each client received, and this
 process's own CPU (the clients share the 2-core machine with the server). A count is "held" when
-every robot advances at >= 0.95x real time. Stops after the first count that is not held.
+every robot advances at >= 0.95x real time and every client gets its frames at full rate: at least
+0.95 x 10 status-line refreshes per second (the status line is refreshed every 6th frame of the
+60 Hz loop and its text always changes while the robot runs; pose messages are no measure of the
+frame rate, since a node whose pose did not change visibly is not sent). Stops after the first
+count that is not held.
 
 Latency. Runs the same app in this process (smr_viz.app.app.App, what server.py starts), connects
 one raw client over loopback and, --latency-samples times, sends a GuiUpdateMessage that moves the
@@ -39,12 +43,17 @@ from startup import cpu_seconds, free_port, wait_for_url
 ROOT = Path(__file__).resolve().parent.parent
 GOAL_CLIENTS = 30
 HELD_RTF = 0.95
+STATUS_HZ = 10.0  # status-line refreshes per second at the full 60 Hz frame rate
 
 
-async def measure_load(counts: list[int], window: float, settle: float) -> list[dict[str, float]]:
+def _held(row: dict[str, float]) -> bool:
+    return row["rtf_min"] >= HELD_RTF and row["status_hz_min"] >= HELD_RTF * STATUS_HZ
+
+
+async def measure_load(counts: list[int], window: float, settle: float, plot_hz: float) -> list[dict[str, float]]:
     port = free_port()
     proc = subprocess.Popen(
-        [sys.executable, "server.py", "--port", str(port), "--cheap-lighting"],
+        [sys.executable, "server.py", "--port", str(port), "--cheap-lighting", "--plot-hz", f"{plot_hz:g}"],
         cwd=ROOT,
         stdout=subprocess.PIPE,
         stderr=subprocess.DEVNULL,
@@ -70,6 +79,7 @@ async def measure_load(counts: list[int], window: float, settle: float) -> list[
             t_start = [c.sim_time() for c in clients]
             poses0 = [c.poses for c in clients]
             plots0 = [c.plot_updates for c in clients]
+            status0 = [c.status_updates for c in clients]
             bytes0 = sum(c.bytes for c in clients)
             s0, me0, w0 = cpu_seconds(proc.pid), time.process_time(), time.perf_counter()
             await asyncio.sleep(window)
@@ -91,14 +101,16 @@ async def measure_load(counts: list[int], window: float, settle: float) -> list[
                 "plots_hz": statistics.median(
                     (c.plot_updates - p) / wall for c, p in zip(clients, plots0, strict=True)
                 ),
+                "status_hz_min": min((c.status_updates - p) / wall for c, p in zip(clients, status0, strict=True)),
                 "mbit": (sum(c.bytes for c in clients) - bytes0) * 8 / wall / 1e6,
                 "load1": os.getloadavg()[0],
             }
             rows.append(row)
-            held = row["rtf_min"] >= HELD_RTF
+            held = _held(row)
             print(
                 f"{n:>7} {100 * server:>11.1f}% {100 * (server - idle) / n:>10.1f}% {100 * me:>10.1f}% "
-                f"{row['rtf_min']:>8.2f} {row['rtf_median']:>8.2f} {row['poses_hz']:>8.1f} {row['plots_hz']:>8.1f} "
+                f"{row['rtf_min']:>8.2f} {row['rtf_median']:>8.2f} {row['status_hz_min']:>8.1f} {row['poses_hz']:>8.1f} "
+                f"{row['plots_hz']:>8.1f} "
                 f"{row['mbit']:>8.1f} {row['load1']:>6.2f}  {'held' if held else 'NOT held'}",
                 flush=True,
             )
@@ -167,20 +179,20 @@ async def measure_latency(samples: int) -> list[float]:
 
 
 async def main_async(args: argparse.Namespace) -> None:
-    print(machine_header("server_load: one robot per client, poses 60 Hz, plots 10 Hz"))
+    print(machine_header(f"server_load: one robot per client, poses 60 Hz, plots {args.plot_hz:g} Hz"))
     print(
         f"\n{'clients':>7} {'server CPU':>12} {'per client':>11} {'bench CPU':>11} {'rtf min':>8} {'rtf med':>8} "
-        f"{'poses/s':>8} {'plots/s':>8} {'Mbit/s':>8} {'load':>6}"
+        f"{'status/s':>8} {'poses/s':>8} {'plots/s':>8} {'Mbit/s':>8} {'load':>6}"
     )
-    rows = await measure_load(args.clients, args.window, args.settle)
-    held = [int(r["clients"]) for r in rows[1:] if r["rtf_min"] >= HELD_RTF]
+    rows = await measure_load(args.clients, args.window, args.settle, args.plot_hz)
+    held = [int(r["clients"]) for r in rows[1:] if _held(r)]
     most = max(held, default=0)
     print(
-        f"\ngoal 4: the server held {most} clients at >= {HELD_RTF}x real time "
+        f"\ngoal 4: the server held {most} clients at >= {HELD_RTF}x real time and full frame rate "
         f"(goal {GOAL_CLIENTS}: {'met' if most >= GOAL_CLIENTS else 'NOT met'})"
     )
     if len(rows) > 2:
-        a, b = rows[1], rows[-1] if rows[-1]["rtf_min"] >= HELD_RTF else rows[-2]
+        a, b = rows[1], rows[-1] if _held(rows[-1]) else rows[-2]
         if b["clients"] > a["clients"]:
             marginal = (b["server_cpu"] - a["server_cpu"]) / (b["clients"] - a["clients"])
             print(f"marginal server CPU per client: {100 * marginal:.1f}% of a core")
@@ -201,6 +213,7 @@ def main() -> None:
     ap.add_argument("--window", type=float, default=8.0, help="seconds measured at each client count")
     ap.add_argument("--settle", type=float, default=3.0, help="seconds to wait after connecting new clients")
     ap.add_argument("--latency-samples", type=int, default=20)
+    ap.add_argument("--plot-hz", type=float, default=10.0, help="server.py --plot-hz (plots, trail, markers)")
     args = ap.parse_args()
     if any(n < 1 for n in args.clients) or args.clients != sorted(args.clients):
         raise SystemExit(f"--clients must be increasing positive counts, got {args.clients}")

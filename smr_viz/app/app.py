@@ -44,13 +44,14 @@ class Session:
         *,
         atomic: Callable[[], Any] | None = None,
         fps: float = 60.0,
+        plot_hz: float = 10.0,
     ) -> None:
         self._notify = notify
         self._count = 0
         self._closed = threading.Event()
         self._atomic = atomic if atomic is not None else contextlib.nullcontext
         self.scene = RobotScene(scene, scenario.robot, atomic=atomic)
-        self.loop = SimLoop(scenario, render=self._render, fps=fps)
+        self.loop = SimLoop(scenario, render=self._render, fps=fps, plot_hz=plot_hz)
         self.panel = Panel(gui, self.loop.post, scenario, self.scene)
 
     def _render(self, frame: Frame) -> None:
@@ -108,13 +109,17 @@ class App:
         cheap_lighting: bool = False,
         shared: bool = False,
         fps: float = 60.0,
+        plot_hz: float = 10.0,
     ) -> None:
+        if not (math.isfinite(plot_hz) and 0 < plot_hz <= fps):
+            raise ValueError(f"plot_hz = {plot_hz!r} is not allowed; choose a rate in (0, fps = {fps:g}] Hz")
         self.scenario = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
         self.host = host
         self.requested_port = port
         self.cheap_lighting = cheap_lighting
         self.shared = shared
         self.fps = fps
+        self.plot_hz = plot_hz
         self.server: viser.ViserServer | None = None
         self.sessions: dict[int, Session] = {}
         self.shared_session: Session | None = None
@@ -159,7 +164,13 @@ class App:
                     client.add_notification(title, body, color="red", auto_close_seconds=20.0)
 
             self.shared_session = Session(
-                server.scene, server.gui, self.scenario, notify_all, atomic=server.atomic, fps=self.fps
+                server.scene,
+                server.gui,
+                self.scenario,
+                notify_all,
+                atomic=server.atomic,
+                fps=self.fps,
+                plot_hz=self.plot_hz,
             )
             self.shared_session.start()
             return
@@ -169,7 +180,10 @@ class App:
             def notify(title: str, body: str) -> None:
                 client.add_notification(title, body, color="red", auto_close_seconds=20.0)
 
-            session = Session(client.scene, client.gui, self.scenario, notify, atomic=client.atomic, fps=self.fps)
+            session = Session(
+                client.scene, client.gui, self.scenario, notify, atomic=client.atomic, fps=self.fps,
+                plot_hz=self.plot_hz,
+            )  # fmt: skip
             with self._lock:
                 self.sessions[client.client_id] = session
             session.start()

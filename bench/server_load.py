@@ -29,7 +29,6 @@ from __future__ import annotations
 import argparse
 import asyncio
 import os
-import signal
 import statistics
 import subprocess
 import sys
@@ -38,7 +37,7 @@ from pathlib import Path
 
 import _viser_client as vc
 from _common import machine_header
-from startup import cpu_seconds, free_port, wait_for_url
+from startup import cpu_seconds, free_port, stop_server, wait_for_url
 
 ROOT = Path(__file__).resolve().parent.parent
 GOAL_CLIENTS = 30
@@ -121,12 +120,7 @@ async def measure_load(counts: list[int], window: float, settle: float, plot_hz:
             await c.ws.close()
         for r in readers:
             r.cancel()
-        proc.send_signal(signal.SIGTERM)
-        try:
-            proc.wait(15)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
+        stop_server(proc, 15)
     return rows
 
 

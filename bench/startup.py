@@ -71,12 +71,17 @@ async def one_start(cache_dir: str, timeout: float = 120.0) -> tuple[float, floa
         reader.cancel()
         return t_listen, t_frame, cpu
     finally:
-        proc.send_signal(signal.SIGTERM)
-        try:
-            proc.wait(10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
+        stop_server(proc, 10)
+
+
+def stop_server(proc: subprocess.Popen[str], timeout: float) -> None:
+    """SIGTERM (server.py's clean shutdown), then SIGKILL if it has not exited after ``timeout`` s."""
+    proc.send_signal(signal.SIGTERM)
+    try:
+        proc.wait(timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
 
 
 def wait_for_url(proc: subprocess.Popen[str], t0: float) -> float:

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import free_port, wait_for
 
 from smr_viz.app.app import App
 from smr_viz.app.loop import Frame, Kick, LoadScenario, Reset, SetGains, SetInitial, SetPaused, SetRobot, SimLoop, Step
@@ -24,12 +25,6 @@ from smr_viz.scenarios import load_scenario
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 def port_is_free(port: int) -> bool:
     with socket.socket() as s:
         s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
@@ -38,16 +33,6 @@ def port_is_free(port: int) -> bool:
         except OSError:
             return False
         return True
-
-
-def wait_for(pred, timeout: float = 30.0, what: str = "condition"):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        value = pred()
-        if value:
-            return value
-        time.sleep(0.02)
-    raise AssertionError(f"timed out waiting for {what}")
 
 
 # ---- the loop, driven synchronously -------------------------------------------------------------
@@ -184,7 +169,7 @@ def test_server_runs_a_few_hundred_steps_stops_and_frees_the_port() -> None:
             pass
         session = app.shared_session
         assert session is not None
-        wait_for(lambda: session.loop.sim.steps >= 300, what="300 simulation steps")
+        wait_for(lambda: session.loop.sim.steps >= 300, timeout=30, what="300 simulation steps")
         assert session.loop.frame().status in ("running", "converged")
     finally:
         app.stop()

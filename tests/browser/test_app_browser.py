@@ -12,13 +12,12 @@ import io
 import os
 import re
 import shutil
-import socket
-import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
 import pytest
+from helpers import free_port, wait_for
 from PIL import Image
 from playwright.sync_api import expect, sync_playwright
 
@@ -26,22 +25,6 @@ from smr_viz.app.app import App, Session
 from smr_viz.scenarios import load_scenario
 
 VIEWPORT = {"width": 1280, "height": 820}
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def wait_for(pred: Callable[[], Any], timeout: float = 20.0, what: str = "condition") -> Any:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        value = pred()
-        if value:
-            return value
-        time.sleep(0.03)
-    raise AssertionError(f"timed out after {timeout:g} s waiting for {what}")
 
 
 @pytest.fixture(scope="module")

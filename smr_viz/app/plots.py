@@ -21,6 +21,7 @@ import numpy as np
 from ..model import Posture
 from ..trace import TRACE_FIELDS, Trace
 from .loop import PLOT_WINDOW, Frame
+from .senders import prop_sender
 
 __all__ = ["Plots", "xy_ranges", "window", "thin"]
 
@@ -144,6 +145,9 @@ class Plots:
             legend={"show": True},
             aspect=1.6,
         )
+        # uPlot data go straight to viser's queue (its generic setter spent ~10 us per array on typing
+        # subscriptions): fresh C-contiguous float64 arrays, the dtype viser stores them in.
+        self._send = {name: prop_sender(getattr(self, name), "data") for name in ("theta", "inputs", "xy", "energy")}
 
     def _input_series(self) -> tuple[dict[str, Any], ...]:
         return (
@@ -185,11 +189,12 @@ class Plots:
 
         def cols(column: str, *names: str) -> tuple[np.ndarray, ...]:
             r = thin(rows, column)
-            return tuple(r[:, TRACE_FIELDS.index(n)] for n in ("t", *names))
+            # one gather, then each series is a contiguous row of the transposed copy
+            return tuple(np.ascontiguousarray(r[:, [TRACE_FIELDS.index(n) for n in ("t", *names)]].T, dtype=np.float64))
 
-        self.theta.data = cols("theta_dot", "theta", "theta_dot")
-        self.inputs.data = cols("u1", "u1", "u2", "tau1", "tau2")
-        self.energy.data = cols("E_c", "E_c")
+        self._send["theta"](cols("theta_dot", "theta", "theta_dot"))
+        self._send["inputs"](cols("u1", "u1", "u2", "tau1", "tau2"))
+        self._send["energy"](cols("E_c", "E_c"))
         self._update_xy(trace, frame.goal)
 
     def _update_xy(self, trace: Trace, goal: Posture) -> None:
@@ -206,9 +211,11 @@ class Plots:
         nan = np.full(len(xs), np.nan)
         # Sentinel rows at the x range's ends (NaN in every series): uPlot finds the drawn index range by
         # bisecting the x data as if sorted, which the sentinels make exact: first row = min, last = max.
-        self.xy.data = (
-            np.concatenate([[x0], xs, [goal.x, goal.x + stroke * math.cos(goal.psi), xs[-1]], [x1]]),
-            np.concatenate([[np.nan], ys, [np.nan, np.nan, np.nan], [np.nan]]),
-            np.concatenate([[np.nan], nan, [goal.y, goal.y + stroke * math.sin(goal.psi), np.nan], [np.nan]]),
-            np.concatenate([[np.nan], nan, [np.nan, np.nan, ys[-1]], [np.nan]]),
+        self._send["xy"](
+            (
+                np.concatenate([[x0], xs, [goal.x, goal.x + stroke * math.cos(goal.psi), xs[-1]], [x1]]),
+                np.concatenate([[np.nan], ys, [np.nan, np.nan, np.nan], [np.nan]]),
+                np.concatenate([[np.nan], nan, [goal.y, goal.y + stroke * math.sin(goal.psi), np.nan], [np.nan]]),
+                np.concatenate([[np.nan], nan, [np.nan, np.nan, ys[-1]], [np.nan]]),
+            )
         )

@@ -28,6 +28,7 @@ from trimesh.visual.material import PBRMaterial
 from ..params import RobotParams
 from ..trace import Trace
 from .loop import Frame
+from .senders import pose_sender, prop_sender
 
 __all__ = [
     "RobotScene",
@@ -240,39 +241,6 @@ def setup_world(scene: Any, *, cheap_lighting: bool, extent: int = 8) -> None:
         scene.configure_default_lights(enabled=True, cast_shadow=True)
 
 
-def _pose_sender(handle: Any, field: str) -> Any:
-    """A function that sends a new position or wxyz of a scene node (the caller has checked that it changed).
-
-    viser's public setter (``handle.position = ...``) first compares the value with the current one
-    with ``np.allclose``, ~20 us a call: at 5 nodes x 60 Hz x 30 clients that was a quarter of the
-    server's busy time. This sends the same message through the same queue (viser 1.x's
-    ``_queue_scene_message``, which stamps the node's owner scope) and keeps the handle's value in
-    step; with a viser that lacks those internals it falls back to the public setter.
-    """
-    try:
-        from viser import _messages as vm
-
-        impl = handle._impl
-        queue = impl.api._queue_scene_message
-        current = getattr(impl, field)
-        make: Any = vm.SetPositionMessage if field == "position" else vm.SetOrientationMessage
-        assert isinstance(current, np.ndarray) and isinstance(impl.name, str)
-    except (ImportError, AttributeError, AssertionError):  # pragma: no cover - another viser
-
-        def public(value: tuple[float, ...]) -> None:
-            setattr(handle, field, value)
-
-        return public
-
-    def send(value: tuple[float, ...]) -> None:
-        if impl.removed:
-            raise RuntimeError(f"cannot move the removed scene node {impl.name!r}")
-        getattr(impl, field)[:] = value  # read each time: viser may rebind it (transform controls do)
-        queue(make(impl.name, value))
-
-    return send
-
-
 class RobotScene:
     """The nodes of one robot in a viser scene (``server.scene`` or a client's ``client.scene``)."""
 
@@ -346,8 +314,13 @@ class RobotScene:
             opacity=0.4, cast_shadow=False, receive_shadow=False, lod="off",
         )  # fmt: skip
         self._send = {
-            "robot_position": _pose_sender(n["robot"], "position"),
-            **{f"{node}_wxyz": _pose_sender(n[node], "wxyz") for node in ("robot", "body", "wheel_1", "wheel_2")},
+            "robot_position": pose_sender(n["robot"], "position"),
+            **{f"{node}_wxyz": pose_sender(n[node], "wxyz") for node in ("robot", "body", "wheel_1", "wheel_2")},
+            "trail": prop_sender(n["trail"], "points"),
+            **{
+                prop: prop_sender(n["ghosts"], prop)
+                for prop in ("batched_wxyzs", "batched_positions", "batched_scales")
+            },
         }
         self._robot = robot
         self._last_pose = None
@@ -425,7 +398,7 @@ class RobotScene:
         if k > 0:
             seg[TRAIL_SEGMENTS - k :, 0] = p[:-1]
             seg[TRAIL_SEGMENTS - k :, 1] = p[1:]
-        n["trail"].points = seg
+        self._send["trail"](seg)
 
     def _update_ghosts(self, trace: Trace, robot: RobotParams, epoch: int) -> None:
         """Robot-like markers: the pose at every multiple of ``ghost_interval`` s.
@@ -456,9 +429,9 @@ class RobotScene:
             wxyz[:m] = [quat_mul(quat_yaw(a), quat_pitch(b)) for a, b in zip(psis, ths, strict=True)]
             pos[:m] = np.stack([trace["x"][first], trace["y"][first], np.full(m, robot.r)], axis=1)
             scales[:m] = 1.0
-        ghosts.batched_wxyzs = wxyz
-        ghosts.batched_positions = pos
-        ghosts.batched_scales = scales
+        self._send["batched_wxyzs"](wxyz)
+        self._send["batched_positions"](pos)
+        self._send["batched_scales"](scales)
 
     @staticmethod
     def _spread(trace: Trace, idx: np.ndarray, robot: RobotParams) -> np.ndarray:

@@ -334,7 +334,7 @@ class _FakeGui:
             value = kwargs.get("initial_value", args[1] if len(args) > 1 and method != "add_uplot" else None)
             if method == "add_markdown":
                 h = _FakeHandle()
-                h.content = label
+                h.content = "" if label is None else str(label)
                 return h
             return _FakeHandle(label, value, **kwargs)
 
@@ -360,3 +360,203 @@ def test_every_view_survives_a_run_of_a_bundled_scenario(name: str) -> None:
     assert session.panel.status.content.startswith(f"**{name}**")
     assert "budget u_max = 5 N m" in session.panel.budget.content
     assert all(title in ("The body fell", "The simulation diverged") for title, _ in notes)
+
+
+# ---- the per-client views' fast paths equal their plain versions --------------------------------
+def _trail_reference(xs: np.ndarray, ys: np.ndarray, segments: int) -> np.ndarray:
+    """The trail's segments as first written (np.linspace, np.stack)."""
+    idx = np.linspace(0, len(xs) - 1, min(len(xs), segments + 1)).round().astype(int)
+    p = np.stack([xs[idx], ys[idx], np.full(len(idx), 0.004)], axis=1).astype(np.float32)
+    seg = np.empty((segments, 2, 3), dtype=np.float32)
+    k = len(p) - 1
+    seg[:] = p[0]
+    if k > 0:
+        seg[segments - k :, 0] = p[:-1]
+        seg[segments - k :, 1] = p[1:]
+    return seg
+
+
+def _ghosts_reference(trace, interval: float, robot: RobotParams, max_ghosts: int) -> np.ndarray:
+    """The markers' rows as first written (np.unique over floor(t / interval), numpy scalars)."""
+    t = trace["t"]
+    k = np.floor(t / interval + 1e-9).astype(np.int64)
+    _, first = np.unique(k, return_index=True)
+    first = first[t[first] - k[first] * interval < 0.5 * interval]
+    gap = 0.5 * max(2 * robot.r, 0.2)
+    xs, ys, psis = trace["x"], trace["y"], trace["psi"]
+
+    def apart(i: int, j: int) -> bool:
+        turned = abs(math.remainder(float(psis[i] - psis[j]), 2 * math.pi)) > 0.35
+        return bool(math.hypot(float(xs[i] - xs[j]), float(ys[i] - ys[j])) > gap or turned)
+
+    keep: list[int] = []
+    for i in first:
+        if not keep or apart(int(i), keep[-1]):
+            keep.append(int(i))
+    while keep and not apart(keep[-1], len(xs) - 1):
+        keep.pop()
+    return np.asarray(keep, dtype=np.int64)[-max_ghosts:]
+
+
+def _recorded_runs():
+    """Traces of real runs every 0.5 s: driving (parallel parking, with a push), turning, at rest."""
+    from smr_viz.app.loop import TRAIL_WINDOW
+
+    for name, seconds in (
+        ("parallel-parking", 45.0),
+        ("attitude", 12.0),
+        ("switching", 12.0),
+        ("free-oscillation", 6.0),
+    ):
+        scn = load_scenario(name)
+        sim = scn.simulator(record_every=10, capacity=int(TRAIL_WINDOW / (10 * scn.config.dt)) + 8)
+        steps = round(0.5 / scn.config.dt)
+        while sim.t < seconds and not sim.stopped:
+            sim.step(steps)
+            if abs(sim.t - 7.0) < 0.26:
+                sim.kick(1.5)
+            yield sim.trace(since_t=sim.t - TRAIL_WINDOW), scn.robot
+
+
+def test_trail_segments_equal_the_plain_version() -> None:
+    from smr_viz.app.scene import TRAIL_SEGMENTS, trail_segments
+
+    rng = np.random.default_rng(3)
+    for n in (1, 2, 3, TRAIL_SEGMENTS, TRAIL_SEGMENTS + 1, TRAIL_SEGMENTS + 2, 1234, 3008):
+        xy = rng.normal(size=(n, 15)).cumsum(axis=0)  # strided columns, as the trace's are
+        np.testing.assert_array_equal(
+            trail_segments(xy[:, 1], xy[:, 2]), _trail_reference(xy[:, 1], xy[:, 2], TRAIL_SEGMENTS)
+        )
+    for trace, _ in _recorded_runs():
+        np.testing.assert_array_equal(
+            trail_segments(trace["x"], trace["y"]), _trail_reference(trace["x"], trace["y"], TRAIL_SEGMENTS)
+        )
+
+
+def test_marker_rows_equal_the_plain_version() -> None:
+    from smr_viz.app.scene import MAX_GHOSTS, ghost_rows
+
+    checked = 0
+    for trace, robot in _recorded_runs():
+        for interval in (0.25, 1.0, 2.5):
+            got = ghost_rows(trace, interval, robot)
+            np.testing.assert_array_equal(got, _ghosts_reference(trace, interval, robot, MAX_GHOSTS))
+            checked += len(got)
+    assert checked > 100  # markers were actually placed (and dropped) along the way
+
+
+def _xy_reference(trace, goal, max_points: int) -> tuple[np.ndarray, ...]:
+    """The x-y plot's series as first written (np.unique of the even indices, four concatenations)."""
+    from smr_viz.app.plots import xy_ranges
+
+    rows = trace.data
+    if len(rows) > max_points:
+        rows = rows[np.unique(np.linspace(0, len(rows) - 1, max_points).round().astype(int))]
+    xs, ys = rows[:, 1], rows[:, 2]
+    (x0, x1), _ = xy_ranges(xs, ys, goal)
+    stroke = min(0.4, 0.08 * (x1 - x0))
+    nan = np.full(len(xs), np.nan)
+    return (
+        np.concatenate([[x0], xs, [goal.x, goal.x + stroke * math.cos(goal.psi), xs[-1]], [x1]]),
+        np.concatenate([[np.nan], ys, [np.nan, np.nan, np.nan], [np.nan]]),
+        np.concatenate([[np.nan], nan, [goal.y, goal.y + stroke * math.sin(goal.psi), np.nan], [np.nan]]),
+        np.concatenate([[np.nan], nan, [np.nan, np.nan, ys[-1]], [np.nan]]),
+    )
+
+
+def test_xy_plot_series_equal_the_plain_version() -> None:
+    from smr_viz.app.plots import MAX_POINTS, Plots
+    from smr_viz.model import Posture
+
+    plots = Plots(_FakeGui())
+    for trace, _ in _recorded_runs():
+        for goal in (Posture(0.0, 0.0, 0.0), Posture(-2.5, 1.0, 7.0)):
+            got = plots._xy_data(trace, goal)
+            want = _xy_reference(trace, goal, MAX_POINTS)
+            assert len(got) == 4
+            for g, w in zip(got, want, strict=True):
+                np.testing.assert_array_equal(g, w)
+                assert g.dtype == np.float64 and g.flags.c_contiguous  # what viser stores and sends
+
+
+def test_the_frames_trace_is_the_last_trail_window_of_the_history() -> None:
+    from smr_viz.app.loop import TRAIL_WINDOW
+
+    loop = SimLoop(load_scenario("parallel-parking"))
+    for ticks in (1, 30, 600, 1500, 2100):
+        loop.run_ticks(ticks)
+        if ticks == 600:
+            loop.post(Kick(2.0))  # a row recorded at the push's instant, at the same t as the last one
+        sim = loop.sim
+        np.testing.assert_array_equal(loop._recent().data, sim.trace(since_t=sim.t - TRAIL_WINDOW).data)
+
+
+def _thin_reference(rows: np.ndarray, column: str, max_points: int) -> np.ndarray:
+    """The time plots' thinning written plainly: all rows up to max_points, else the first and the last
+    row and, per time bucket floor(t / width), the rows of the smallest and the largest value."""
+    from smr_viz.app.loop import PLOT_WINDOW
+    from smr_viz.trace import TRACE_FIELDS
+
+    n = len(rows)
+    if n <= max_points:
+        return rows
+    t, v = rows[:, 0], rows[:, TRACE_FIELDS.index(column)]
+    width = PLOT_WINDOW / (max_points // 2)
+    while t[-1] - t[0] < width * (max_points // 4):
+        width /= 2
+    keep = {0, n - 1}
+    a = 0
+    for i in range(1, n + 1):
+        if i == n or math.floor(t[i] / width) != math.floor(t[a] / width):
+            keep.update((a + int(np.argmin(v[a:i])), a + int(np.argmax(v[a:i]))))
+            a = i
+    return rows[sorted(keep)]
+
+
+def test_the_time_plots_thin_only_new_rows_and_keep_exactly_the_full_thinning() -> None:
+    """Plots fed by the loop through a push, a pause, a reset and another scenario: every update of each
+    time plot is exactly the full thinning of its window (the remembered buckets are right), and the
+    push's spike survives."""
+    from smr_viz.app.plots import MAX_POINTS, Plots, window
+    from smr_viz.trace import TRACE_FIELDS
+
+    plots = Plots(_FakeGui())
+    specs = {
+        "theta": ("theta_dot", ("t", "theta", "theta_dot")),
+        "inputs": ("u1", ("t", "u1", "u2", "tau1", "tau2")),
+        "energy": ("E_c", ("t", "E_c")),
+    }
+    checked = {"updates": 0, "thinned": 0, "spike": 0}
+
+    def render(frame: Frame) -> None:
+        plots.update(frame)
+        if frame.trace is None:
+            return
+        rows = window(frame.trace, float(frame.trace.data[-1, 0]))
+        for name, (column, columns) in specs.items():
+            want = _thin_reference(rows, column, MAX_POINTS)[:, [TRACE_FIELDS.index(c) for c in columns]].T
+            got = getattr(plots, name).data
+            assert len(got) == len(columns)
+            for g, w in zip(got, want, strict=True):
+                np.testing.assert_array_equal(g, w)
+                assert g.dtype == np.float64 and g.flags.c_contiguous
+        checked["updates"] += 1
+        checked["thinned"] += len(rows) > MAX_POINTS
+        theta_dot = rows[:, TRACE_FIELDS.index("theta_dot")]
+        if len(rows) > MAX_POINTS and theta_dot.max() > 1.0:  # the push is in the window: its peak is plotted
+            assert max(plots.theta.data[2]) == theta_dot.max()
+            checked["spike"] += 1
+
+    loop = SimLoop(load_scenario("parallel-parking"), render=render)
+    loop.run_ticks(60 * 12)
+    loop.post(Kick(3.0))
+    loop.run_ticks(60 * 14)  # past 20 s: the full window, the buckets slide
+    loop.post(SetPaused(True))
+    loop.run_ticks(30)
+    loop.post(SetPaused(False))
+    loop.run_ticks(60 * 3)
+    loop.post(Reset())  # a new epoch: the young run's narrower buckets again
+    loop.run_ticks(60 * 8)
+    loop.post(LoadScenario(load_scenario("switching")))
+    loop.run_ticks(60 * 6)
+    assert checked["updates"] > 400 and checked["thinned"] > 250 and checked["spike"] > 50, checked

@@ -37,6 +37,7 @@ from .loop import (
 )
 from .plots import Plots
 from .scene import RobotScene
+from .senders import markdown_sender
 
 __all__ = ["Panel", "yaw_of", "fmt_interval"]
 
@@ -81,6 +82,7 @@ class Panel:
         self._scene = scene
         self._scenario = scenario
         self._shown: dict[str, Any] = {}
+        self._md_send: dict[str, Callable[[str], None]] = {}
         self._last_paused = False  # what the user last asked for (or the loop last reported)
         self._frame_paused = False
         self.presets = presets if presets is not None else bundled_scenarios()
@@ -414,7 +416,10 @@ class Panel:
     def _show(self, key: str, handle: Any, content: str) -> None:
         if self._shown.get(key) != content:
             self._shown[key] = content
-            handle.content = content
+            send = self._md_send.get(key)
+            if send is None:
+                send = self._md_send[key] = markdown_sender(handle)
+            send(content)
 
     def show(self, frame: Frame) -> None:
         """Status line, stability readouts and the torque budget from a frame (cheap; call at a few Hz)."""

@@ -1,8 +1,12 @@
 """Live uPlot charts of one robot: they read the trace, never compute physics.
 
 Time plots show the last :data:`~smr_viz.app.loop.PLOT_WINDOW` seconds with the x
-axis in seconds (``time: False``); the data are thinned to at most ``MAX_POINTS``
-rows, because viser re-sends whole arrays on each update (~10 Hz).
+axis in seconds (``time: False``); the data are thinned to at most ~``MAX_POINTS``
+rows, because viser re-sends whole arrays on each update (~10 Hz): per time bucket
+(:func:`bucket_width`, anchored at t = 0) the rows with the smallest and the largest
+value of the plot's spikiest series, so a push survives. The buckets are anchored so
+that a bucket, once complete, never changes: :class:`WindowThinner` keeps them from one
+update to the next and thins only the new rows.
 
 The x-y plot draws the path, the goal (a dot and a short heading stroke) and the
 robot in one aligned uPlot: the extra rows carry NaN in the other series (the
@@ -13,6 +17,7 @@ the ends of the x range keep uPlot's sorted-x bisection exact.
 from __future__ import annotations
 
 import functools
+import itertools
 import math
 from typing import Any
 
@@ -23,7 +28,7 @@ from ..trace import TRACE_FIELDS, Trace
 from .loop import PLOT_WINDOW, Frame
 from .senders import prop_sender
 
-__all__ = ["Plots", "xy_ranges", "window", "thin"]
+__all__ = ["Plots", "xy_ranges", "window", "thin", "bucket_width", "bucket_starts", "WindowThinner"]
 
 MAX_POINTS = 400
 _X_SECONDS = {"time": False, "auto": True}
@@ -72,10 +77,102 @@ def thin(rows: np.ndarray, column: str, max_points: int = MAX_POINTS) -> np.ndar
     return rows[keep[first]]
 
 
+def bucket_width(span: float, max_points: int = MAX_POINTS) -> float:
+    """The time bucket (s) of the time plots' thinning for a window whose rows span ``span`` s.
+
+    PLOT_WINDOW / (max_points / 2) (a full window: max_points / 2 buckets, two rows each), halved while
+    the span holds fewer than max_points / 4 buckets (a young run), so a window keeps max_points / 2 to
+    max_points rows. It changes only while the run is younger than the window.
+    """
+    width = PLOT_WINDOW / (max_points // 2)
+    for _ in range(40):
+        if span >= width * (max_points // 4):
+            break
+        width /= 2
+    return width
+
+
+def bucket_starts(t: np.ndarray, width: float) -> tuple[np.ndarray, np.ndarray]:
+    """(first row of each bucket, its bucket number floor(t / width)) of non-decreasing times ``t``."""
+    ids = np.floor(t / width)
+    starts = np.flatnonzero(ids[1:] != ids[:-1]) + 1
+    starts = np.concatenate((np.zeros(1, dtype=starts.dtype), starts))
+    return starts, ids[starts]
+
+
+def _extremes(v: np.ndarray, a: int, b: int) -> list[int]:
+    """The rows of the smallest and the largest v in [a, b) (first occurrences), in order, once each."""
+    seg = v[a:b]
+    lo, hi = a + int(seg.argmin()), a + int(seg.argmax())
+    return [lo] if lo == hi else [min(lo, hi), max(lo, hi)]
+
+
+class WindowThinner:
+    """The thinned rows of a sliding plot window, computed from the new rows only.
+
+    :meth:`update` returns the window's ``columns`` (a C-contiguous [column, row] float64 block) at
+    the rows a full thinning keeps: all rows if there are at most ``max_points``, else the first and
+    the last row and, per bucket of :func:`bucket_width` s, the row of the smallest and of the
+    largest ``column`` (the first of equal ones). A bucket strictly between the window's first
+    (partly cut off) and last (still filling) bucket has all its rows in the window and never changes
+    (a trace's times never decrease), so its kept rows are remembered until it leaves the window; a
+    new epoch (reset, scenario) or bucket width starts over.
+    """
+
+    def __init__(self, column: str, columns: tuple[str, ...], max_points: int = MAX_POINTS) -> None:
+        self._col = TRACE_FIELDS.index(column)
+        self._cols = np.array([TRACE_FIELDS.index(c) for c in columns], dtype=np.intp)
+        self.max_points = max_points
+        self._key: tuple[int, float] | None = None
+        self._ids = np.zeros(0)  # bucket number of each remembered row (non-decreasing)
+        self._rows = np.zeros((0, len(self._cols)))  # the remembered rows' columns
+        self._done = -math.inf  # buckets up to this number are remembered (or were complete and dropped)
+
+    def update(self, rows: np.ndarray, epoch: int, buckets: tuple[float, np.ndarray, np.ndarray]) -> np.ndarray:
+        """``rows``: the window; ``buckets``: (width, first row, number) of its buckets (the same for every
+        plot of the window: :func:`bucket_width` of its span and :func:`bucket_starts`)."""
+        n = len(rows)
+        if n <= self.max_points:
+            self._key = None
+            return np.ascontiguousarray(rows[:, self._cols].T)
+        width, starts, ids = buckets
+        if (epoch, width) != self._key:
+            self._key = (epoch, width)
+            self._ids, self._rows, self._done = self._ids[:0], self._rows[:0], -math.inf
+        v = rows[:, self._col]
+        cols = self._cols
+        m = len(starts)
+        # remembered buckets that are now the first one (partly cut off) or gone
+        drop = int(self._ids.searchsorted(ids[0], side="right"))
+        if drop:
+            self._ids, self._rows = self._ids[drop:], self._rows[drop:]
+        # buckets completed since the last update (not the first, not the last)
+        j0 = max(1, int(ids.searchsorted(self._done, side="right")))
+        if j0 < m - 1:
+            new: list[int] = []
+            counts: list[int] = []
+            bounds = starts[j0:m].tolist()
+            for a, b in itertools.pairwise(bounds):
+                kept = _extremes(v, a, b)
+                new += kept
+                counts.append(len(kept))
+            self._rows = np.concatenate((self._rows, rows[new][:, cols]))
+            self._ids = np.concatenate((self._ids, np.repeat(ids[j0 : m - 1], counts)))
+        if m == 1:  # one bucket holds the whole window
+            return np.ascontiguousarray(rows[sorted({0, n - 1, *_extremes(v, 0, n)})][:, cols].T)
+        self._done = max(self._done, float(ids[m - 2]))
+        head = sorted({0, *_extremes(v, 0, int(starts[1]))})
+        tail = sorted({n - 1, *_extremes(v, int(starts[m - 1]), n)})
+        edges = rows[head + tail][:, cols]
+        out = np.concatenate((edges[: len(head)], self._rows, edges[len(head) :]))
+        return np.ascontiguousarray(out.T)
+
+
 @functools.lru_cache(maxsize=64)
 def _evenly(n: int, max_points: int) -> np.ndarray:
-    """max_points row indices spread evenly over n rows (first and last included, no repeats)."""
-    idx = np.unique(np.linspace(0, n - 1, max_points).round().astype(int))
+    """max_points row indices spread evenly over n > max_points rows (first and last included; the step
+    exceeds 1, so the rounded indices increase strictly: no repeats to drop)."""
+    idx = np.linspace(0, n - 1, max_points).round().astype(np.intp)
     idx.setflags(write=False)
     return idx
 
@@ -84,10 +181,8 @@ def xy_ranges(
     xs: np.ndarray, ys: np.ndarray, goal: Posture, margin: float = 0.5
 ) -> tuple[tuple[float, float], tuple[float, float]]:
     """Square plot ranges (rounded out to 0.5 m) that hold the path and the goal."""
-    xa = np.concatenate([xs, [goal.x]])
-    ya = np.concatenate([ys, [goal.y]])
-    x0, x1 = float(np.min(xa)) - margin, float(np.max(xa)) + margin
-    y0, y1 = float(np.min(ya)) - margin, float(np.max(ya)) + margin
+    x0, x1 = min(float(xs.min()), goal.x) - margin, max(float(xs.max()), goal.x) + margin
+    y0, y1 = min(float(ys.min()), goal.y) - margin, max(float(ys.max()), goal.y) + margin
     half = max(x1 - x0, y1 - y0, 2.0) / 2
     cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
 
@@ -148,6 +243,12 @@ class Plots:
         # uPlot data go straight to viser's queue (its generic setter spent ~10 us per array on typing
         # subscriptions): fresh C-contiguous float64 arrays, the dtype viser stores them in.
         self._send = {name: prop_sender(getattr(self, name), "data") for name in ("theta", "inputs", "xy", "energy")}
+        # the time plots' thinning: by their spikiest series (a push shows in theta_dot), remembered buckets
+        self._thinners = {
+            "theta": WindowThinner("theta_dot", ("t", "theta", "theta_dot")),
+            "inputs": WindowThinner("u1", ("t", "u1", "u2", "tau1", "tau2")),
+            "energy": WindowThinner("E_c", ("t", "E_c")),
+        }
 
     def _input_series(self) -> tuple[dict[str, Any], ...]:
         return (
@@ -186,36 +287,43 @@ class Plots:
             return  # paused: nothing new to send
         self._key = key
         rows = window(trace, float(trace.data[-1, 0]))
-
-        def cols(column: str, *names: str) -> tuple[np.ndarray, ...]:
-            r = thin(rows, column)
-            # one gather, then each series is a contiguous row of the transposed copy
-            return tuple(np.ascontiguousarray(r[:, [TRACE_FIELDS.index(n) for n in ("t", *names)]].T, dtype=np.float64))
-
-        self._send["theta"](cols("theta_dot", "theta", "theta_dot"))
-        self._send["inputs"](cols("u1", "u1", "u2", "tau1", "tau2"))
-        self._send["energy"](cols("E_c", "E_c"))
+        if len(rows) > MAX_POINTS:
+            t = rows[:, 0]
+            width = bucket_width(float(t[-1] - t[0]))
+            buckets = (width, *bucket_starts(t, width))
+        else:
+            buckets = (0.0, np.zeros(0, dtype=np.intp), np.zeros(0))
+        for name, thinner in self._thinners.items():
+            self._send[name](tuple(thinner.update(rows, frame.epoch, buckets)))
         self._update_xy(trace, frame.goal)
 
     def _update_xy(self, trace: Trace, goal: Posture) -> None:
+        self._send["xy"](self._xy_data(trace, goal))
+
+    def _xy_data(self, trace: Trace, goal: Posture) -> tuple[np.ndarray, ...]:
+        """The x-y plot's four series (path x, path y, goal, robot); sets the scales when the ranges change."""
         rows = trace.data
         if len(rows) > MAX_POINTS:
-            rows = rows[_evenly(len(rows), MAX_POINTS)]
-        xs, ys = rows[:, 1], rows[:, 2]
+            idx = _evenly(len(rows), MAX_POINTS)
+            xs, ys = rows[idx, 1], rows[idx, 2]
+        else:
+            xs, ys = rows[:, 1], rows[:, 2]
         ranges = xy_ranges(xs, ys, goal)
         if ranges != self._xy_scales:
             self._xy_scales = ranges
             self.xy.scales = self._xy_scale_props(ranges)
         (x0, x1), _ = ranges
         stroke = min(0.4, 0.08 * (x1 - x0))  # inside the 0.5 m margin of xy_ranges
-        nan = np.full(len(xs), np.nan)
         # Sentinel rows at the x range's ends (NaN in every series): uPlot finds the drawn index range by
         # bisecting the x data as if sorted, which the sentinels make exact: first row = min, last = max.
-        self._send["xy"](
-            (
-                np.concatenate([[x0], xs, [goal.x, goal.x + stroke * math.cos(goal.psi), xs[-1]], [x1]]),
-                np.concatenate([[np.nan], ys, [np.nan, np.nan, np.nan], [np.nan]]),
-                np.concatenate([[np.nan], nan, [goal.y, goal.y + stroke * math.sin(goal.psi), np.nan], [np.nan]]),
-                np.concatenate([[np.nan], nan, [np.nan, np.nan, ys[-1]], [np.nan]]),
-            )
-        )
+        # Columns: [x0 sentinel, path..., goal, goal heading stroke, robot, x1 sentinel]; one C-contiguous
+        # block, so each series is a contiguous row.
+        m = len(xs)
+        data = np.full((4, m + 5), np.nan)
+        data[0, 0], data[0, m + 4] = x0, x1
+        data[0, 1 : m + 1] = xs
+        data[0, m + 1 : m + 4] = (goal.x, goal.x + stroke * math.cos(goal.psi), xs[-1])
+        data[1, 1 : m + 1] = ys
+        data[2, m + 1 : m + 3] = (goal.y, goal.y + stroke * math.sin(goal.psi))
+        data[3, m + 3] = ys[-1]
+        return tuple(data)

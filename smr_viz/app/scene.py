@@ -17,6 +17,7 @@ at p_w + ell R_b e3 (PAPER-NOTES item 1), so theta > 0 tilts the body forwards.
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Any
 
@@ -39,6 +40,8 @@ __all__ = [
     "robot_meshes",
     "ghost_mesh",
     "setup_world",
+    "trail_segments",
+    "ghost_rows",
 ]
 
 TRAIL_SEGMENTS = 600
@@ -241,6 +244,65 @@ def setup_world(scene: Any, *, cheap_lighting: bool, extent: int = 8) -> None:
         scene.configure_default_lights(enabled=True, cast_shadow=True)
 
 
+@functools.lru_cache(maxsize=8)
+def _trail_index(n: int) -> np.ndarray:
+    """min(n, TRAIL_SEGMENTS + 1) row indices spread evenly over n rows (first and last included)."""
+    idx = np.linspace(0, n - 1, min(n, TRAIL_SEGMENTS + 1)).round().astype(int)
+    idx.setflags(write=False)
+    return idx
+
+
+def trail_segments(xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
+    """The trail as TRAIL_SEGMENTS line segments (float32, [segment, end, xyz]) through up to
+    TRAIL_SEGMENTS + 1 points spread evenly over the path; unused segments are degenerate at its start."""
+    idx = _trail_index(len(xs))
+    p = np.empty((len(idx), 3), dtype=np.float32)
+    p[:, 0] = xs[idx]
+    p[:, 1] = ys[idx]
+    p[:, 2] = 0.004
+    seg = np.empty((TRAIL_SEGMENTS, 2, 3), dtype=np.float32)
+    k = len(p) - 1
+    seg[:] = p[0]  # degenerate (invisible) segments fill the old end
+    if k > 0:
+        seg[TRAIL_SEGMENTS - k :, 0] = p[:-1]
+        seg[TRAIL_SEGMENTS - k :, 1] = p[1:]
+    return seg
+
+
+def ghost_rows(trace: Trace, interval: float, robot: RobotParams) -> np.ndarray:
+    """Row indices of the robot-like markers: the first row at (or within half an interval after) each
+    multiple of ``interval`` s, without markers that would overlap the previous one or the robot itself
+    (a robot at rest leaves one), the last MAX_GHOSTS of them.
+
+    Plain floats and one pass over the change points of ``floor(t / interval)`` (a trace's times never
+    decrease): this ran for every client at 10 Hz, and ``np.unique`` plus numpy scalars in the overlap
+    loop made it ~250 us a call.
+    """
+    t = trace["t"]
+    if len(t) == 0:
+        return np.zeros(0, dtype=np.int64)
+    k = np.floor(t / interval + 1e-9)
+    first = np.flatnonzero(k[1:] != k[:-1]) + 1
+    first = np.concatenate((np.zeros(1, dtype=first.dtype), first))
+    first = first[t[first] - k[first] * interval < 0.5 * interval]
+    gap = 0.5 * max(2 * robot.r, 0.2)
+    xs, ys, psis = trace["x"], trace["y"], trace["psi"]
+    cx, cy, cp = xs[first].tolist(), ys[first].tolist(), psis[first].tolist()
+    two_pi = 2 * math.pi
+
+    def apart(x1: float, y1: float, p1: float, x2: float, y2: float, p2: float) -> bool:
+        return math.hypot(x1 - x2, y1 - y2) > gap or abs(math.remainder(p1 - p2, two_pi)) > 0.35
+
+    keep: list[int] = []
+    for j in range(len(cx)):
+        if not keep or apart(cx[j], cy[j], cp[j], cx[keep[-1]], cy[keep[-1]], cp[keep[-1]]):
+            keep.append(j)
+    lx, ly, lp = float(xs[-1]), float(ys[-1]), float(psis[-1])
+    while keep and not apart(cx[keep[-1]], cy[keep[-1]], cp[keep[-1]], lx, ly, lp):
+        keep.pop()
+    return first[keep][-MAX_GHOSTS:].astype(np.int64)
+
+
 class RobotScene:
     """The nodes of one robot in a viser scene (``server.scene`` or a client's ``client.scene``)."""
 
@@ -390,14 +452,7 @@ class RobotScene:
         if key == self._trail_key:
             return
         self._trail_key = key
-        idx = np.linspace(0, len(xs) - 1, min(len(xs), TRAIL_SEGMENTS + 1)).round().astype(int)
-        p = np.stack([xs[idx], ys[idx], np.full(len(idx), 0.004)], axis=1).astype(np.float32)
-        seg = np.empty((TRAIL_SEGMENTS, 2, 3), dtype=np.float32)
-        k = len(p) - 1
-        seg[:] = p[0]  # degenerate (invisible) segments fill the old end
-        if k > 0:
-            seg[TRAIL_SEGMENTS - k :, 0] = p[:-1]
-            seg[TRAIL_SEGMENTS - k :, 1] = p[1:]
+        seg = trail_segments(xs, ys)
         self._send["trail"](seg)
 
     def _update_ghosts(self, trace: Trace, robot: RobotParams, epoch: int) -> None:
@@ -412,11 +467,8 @@ class RobotScene:
         if not self.show_ghosts or len(trace) == 0:
             return
         t = trace["t"]
-        k = np.floor(t / self.ghost_interval + 1e-9).astype(np.int64)
-        _, first = np.unique(k, return_index=True)
-        first = first[t[first] - k[first] * self.ghost_interval < 0.5 * self.ghost_interval]
-        first = self._spread(trace, first, robot)[-MAX_GHOSTS:]
-        key = (epoch, self.ghost_interval, tuple(float(v) for v in t[first]))
+        first = ghost_rows(trace, self.ghost_interval, robot)
+        key = (epoch, self.ghost_interval, tuple(t[first].tolist()))
         if key == self._ghost_key:
             return
         self._ghost_key = key
@@ -432,25 +484,6 @@ class RobotScene:
         self._send["batched_wxyzs"](wxyz)
         self._send["batched_positions"](pos)
         self._send["batched_scales"](scales)
-
-    @staticmethod
-    def _spread(trace: Trace, idx: np.ndarray, robot: RobotParams) -> np.ndarray:
-        """Drop markers that would overlap the previous one or the robot itself (a robot at rest leaves one)."""
-        gap = 0.5 * max(2 * robot.r, 0.2)
-        xs, ys, psis = trace["x"], trace["y"], trace["psi"]
-
-        def apart(i: int, j: int) -> bool:
-            turned = abs(math.remainder(float(psis[i] - psis[j]), 2 * math.pi)) > 0.35
-            return bool(math.hypot(float(xs[i] - xs[j]), float(ys[i] - ys[j])) > gap or turned)
-
-        keep: list[int] = []
-        for i in idx:
-            if not keep or apart(int(i), keep[-1]):
-                keep.append(int(i))
-        last = len(xs) - 1
-        while keep and not apart(keep[-1], last):
-            keep.pop()
-        return np.asarray(keep, dtype=np.int64)
 
     def remove(self) -> None:
         for handle in [*self._nodes.values(), self._goal_mesh, self._goal]:

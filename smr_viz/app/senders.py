@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["pose_sender", "prop_sender"]
+__all__ = ["pose_sender", "prop_sender", "markdown_sender"]
 
 
 def pose_sender(handle: Any, field: str) -> Callable[[tuple[float, ...]], None]:
@@ -80,3 +80,33 @@ def prop_sender(handle: Any, name: str) -> Callable[[Any], None]:
         queue(name, value)
 
     return send
+
+
+def markdown_sender(handle: Any) -> Callable[[str], None]:
+    """A function that sets the content of a markdown GUI element (the status lines, at 10 Hz).
+
+    viser's ``content`` setter keeps the text, rewrites image links to data URLs and assigns the
+    result to the ``_markdown`` prop through the generic setter. Text without an image link is sent as
+    it is (the rewrite would not change it) through :func:`prop_sender`; text with one goes through the
+    public setter.
+    """
+    try:
+        handle._content  # noqa: B018 - is this viser's markdown handle?
+        send = prop_sender(handle, "_markdown")
+    except AttributeError:  # pragma: no cover - another viser (or a test double)
+        send = None
+
+    def public(content: str) -> None:
+        handle.content = content
+
+    if send is None:
+        return public
+
+    def fast(content: str) -> None:
+        if "![" in content:
+            public(content)
+            return
+        handle._content = content
+        send(content)
+
+    return fast

@@ -61,6 +61,7 @@ def main() -> None:
 
     # compile (or load the cache) outside the timings
     K.run_batch(X0[:2].copy(), p, dt, 2, np.zeros(2, np.int64), np.zeros(2))
+    K.run_steps(X0[0].copy(), p, dt, 0, 2, 0, np.empty((1, K.N_COLS)))
     layer = numba.threading_layer()
     threads = numba.get_num_threads()
     print(

@@ -143,19 +143,33 @@ def njit_parallel(fn: F) -> F:
 prange: Callable[..., range] = _numba.prange if _numba is not None else range
 
 
+def _to_tuple_interpreted(a: Any, n: int) -> tuple[float, ...]:
+    return tuple(float(v) for v in a[:n])
+
+
+# to_tuple(a, n): the first n entries of the array a as a tuple (n a compile-time constant). Compiled
+# code keeps a tuple in registers, where an array's entries are loads from memory on every use.
+to_tuple: Callable[[Any, int], tuple[float, ...]] = _to_tuple_interpreted
+if _numba is not None:
+    from numba.np.unsafe.ndarray import to_fixed_tuple
+
+    to_tuple = to_fixed_tuple  # pyright: ignore[reportAssignmentType]
+
+
 def interpreted_kernels() -> types.SimpleNamespace:
     """The compiled kernels as plain Python: every compiled function, and every compiled call inside one.
 
     ``dispatcher.py_func`` alone would still call compiled callees; here each function of the
-    kernel modules (``smr_viz.kernels`` and ``smr_viz.control.bounded``) is rebuilt from its source
+    kernel modules (``smr_viz.kernels``, ``smr_viz.trig`` and ``smr_viz.control.bounded``) is rebuilt from its source
     code with globals in which every compiled function (and the kernels module itself) is replaced by
     its interpreted twin. Used by the tests and benchmarks that compare the fast path with the
     same code interpreted (what ``SMR_VIZ_NO_JIT=1`` gives, without a second process).
     """
     from . import kernels as K
+    from . import trig
     from .control import bounded
 
-    modules = [K, bounded]
+    modules = [K, trig, bounded]
     names = {m.__name__ for m in modules}
     new_globals = {m.__name__: dict(vars(m)) for m in modules}
     clones: dict[int, types.FunctionType] = {}
@@ -172,6 +186,8 @@ def interpreted_kernels() -> types.SimpleNamespace:
             py_func = getattr(value, "py_func", None)
             if py_func is not None and py_func.__module__ in names:
                 g[name] = clone(value)
+            elif value is to_tuple:
+                g[name] = _to_tuple_interpreted
     kernels_ns = types.SimpleNamespace(**new_globals[K.__name__])
     for g in new_globals.values():
         for name, value in list(g.items()):

@@ -18,7 +18,8 @@ import math
 
 import numpy as np
 
-from ._jit import njit, njit_inline, njit_parallel, njit_stepper, prange
+from ._jit import njit, njit_inline, njit_parallel, njit_stepper, prange, to_tuple
+from .trig import atan, sincos
 
 # ---- packed parameter vector layout ------------------------------------------------
 I_J, I_H, I_A, I_B, I_ELL, I_R, I_G, I_C3, I_C4, I_L = range(10)
@@ -42,8 +43,8 @@ N_COLS = 15
 
 # ---- dynamics ------------------------------------------------------------------------
 @njit_inline
-def forward_dynamics(x, u1, u2, p, out):
-    """x_dot for inputs (u1, u2): eq. 31 in its physically correct form, eq. 20.
+def state_derivative(x, u1, u2, p):
+    """x_dot for inputs (u1, u2), as a tuple: eq. 31 in its physically correct form, eq. 20.
 
     READING (PAPER-NOTES items 3-5): the psi_dot terms of lines 1 and 3 carry the
     factor ell, and line 3 has varphi_ddot (not varphi_dot):
@@ -64,23 +65,27 @@ def forward_dynamics(x, u1, u2, p, out):
     ell = p[I_ELL]
     r = p[I_R]
     g = p[I_G]
-    s = math.sin(th)
-    c = math.cos(th)
-    # kinematics, eq. 20 / constraint eq. 5
-    out[0] = r * phid * math.cos(psi)
-    out[1] = r * phid * math.sin(psi)
-    out[2] = psid
-    out[3] = phid
-    out[4] = thd
+    s, c = sincos(th)
+    spsi, cpsi = sincos(psi)
     # yaw, eq. 31 line 1
-    out[5] = (u2 - 2.0 * h * ell * psid * thd * s * c - h * r * psid * phid * s) / (J + h * ell * s * s)
+    psidd = (u2 - 2.0 * h * ell * psid * thd * s * c - h * r * psid * phid * s) / (J + h * ell * s * s)
     # wheel and pitch, eq. 31 lines 2-3: [[a, hrc], [hrc, b]] [phi_dd, th_dd] = [f1, f2]
     f1 = u1 + h * r * s * (psid * psid + thd * thd)
     f2 = -u1 + h * ell * psid * psid * s * c + h * g * s
     m12 = h * r * c
     det = a * b - m12 * m12
-    out[6] = (b * f1 - m12 * f2) / det
-    out[7] = (a * f2 - m12 * f1) / det
+    phidd = (b * f1 - m12 * f2) / det
+    thdd = (a * f2 - m12 * f1) / det
+    # kinematics, eq. 20 / constraint eq. 5
+    return r * phid * cpsi, r * phid * spsi, psid, phid, thd, psidd, phidd, thdd
+
+
+@njit_inline
+def forward_dynamics(x, u1, u2, p, out):
+    """:func:`state_derivative` written to the array out."""
+    d = state_derivative(x, u1, u2, p)
+    for i in range(8):
+        out[i] = d[i]
 
 
 @njit
@@ -102,8 +107,7 @@ def energies(x, p):
     r = p[I_R]
     g = p[I_G]
     sigma = p[I_SIGMA]
-    s = math.sin(th)
-    c = math.cos(th)
+    s, c = sincos(th)
     V = h * g * c
     T = 0.5 * ((J + h * ell * s * s) * psid * psid + a * phid * phid + 2.0 * h * r * c * phid * thd + b * thd * thd)
     rho = -(1.0 + h * r * c / a) / sigma
@@ -123,8 +127,7 @@ def cl_input(theta, theta_dot, p):
     r = p[I_R]
     g = p[I_G]
     isg = 1.0 / p[I_SIGMA]
-    s = math.sin(theta)
-    c = math.cos(theta)
+    s, c = sincos(theta)
     hrc = h * r * c
     num = isg * s * (h * g * (a + hrc) - (b + hrc) * h * r * theta_dot * theta_dot)
     k = 1.0 + hrc / a
@@ -140,7 +143,7 @@ def dissipation_input(theta, varphi_dot, theta_dot, p):
     b = p[I_B]
     r = p[I_R]
     sigma = p[I_SIGMA]
-    c = math.cos(theta)
+    c = sincos(theta)[1]
     hrc = h * r * c
     det = a * b - hrc * hrc
     # w = M^-1 [1, -1]^T with M = [[a, hrc], [hrc, b]] (eq. 7)
@@ -164,27 +167,31 @@ def balance_input(x, p):
 
 
 # ---- posture: SE(2) logarithmic feedback + backstepping ------------------------------
-@njit
+@njit_inline
 def wrap_angle(a):
     """a wrapped to (-pi, pi]."""
-    w = a - 2.0 * math.pi * math.ceil((a - math.pi) / (2.0 * math.pi))
+    w = a - 2.0 * math.pi * np.ceil((a - math.pi) / (2.0 * math.pi))  # np.ceil: a float (math.ceil gives an int)
     if w > math.pi:  # rounding can land one ulp above pi (e.g. a = -pi + 1 ulp)
         w -= 2.0 * math.pi
     return w
 
 
-@njit
-def alpha_and_derivative(psi):
-    """alpha(psi) = (psi/2) cot(psi/2) of eq. 21 and d alpha / d psi; NaN-free at 0."""
-    if abs(psi) < 0.05:
-        p2 = psi * psi
-        alpha = 1.0 - p2 / 12.0 - p2 * p2 / 720.0 - p2 * p2 * p2 / 30240.0
-        dalpha = -psi / 6.0 - psi * p2 / 180.0 - psi * p2 * p2 / 5040.0 - psi * p2 * p2 * p2 / 151200.0
-        return alpha, dalpha
+@njit_inline
+def alpha_and_derivative(psi, sz, cz):
+    """alpha(psi) = (psi/2) cot(psi/2) of eq. 21 and d alpha / d psi, given (sz, cz) = sincos(psi/2).
+
+    NaN-free at 0 (a series below |psi| = 0.05).
+    """
+    p2 = psi * psi
+    series_alpha = 1.0 - p2 / 12.0 - p2 * p2 / 720.0 - p2 * p2 * p2 / 30240.0
+    series_dalpha = -psi / 6.0 - psi * p2 / 180.0 - psi * p2 * p2 / 5040.0 - psi * p2 * p2 * p2 / 151200.0
     z = 0.5 * psi
-    sz = math.sin(z)
-    cot = math.cos(z) / sz
-    return z * cot, 0.5 * cot - 0.5 * z / (sz * sz)
+    small = abs(psi) < 0.05
+    s = 1.0 if small else sz  # both forms are computed (a select, not a branch); no 0 / 0 at psi = 0
+    cot = cz / s
+    if small:
+        return series_alpha, series_dalpha
+    return z * cot, 0.5 * cot - 0.5 * z / (s * s)
 
 
 @njit_inline
@@ -197,8 +204,7 @@ def posture_error(x, y, psi, p):
     gpsi = p[I_GPSI]
     dx = x - p[I_GX]
     dy = y - p[I_GY]
-    cg = math.cos(gpsi)
-    sg = math.sin(gpsi)
+    sg, cg = sincos(gpsi)
     return wrap_angle(psi - gpsi), cg * dx + sg * dy, -sg * dx + cg * dy
 
 
@@ -222,7 +228,11 @@ def posture_terms(x, p):
     eps2 = p[I_EPS] * p[I_EPS]
     psi, xe, ye = posture_error(x[0], x[1], x[2], p)
     half = 0.5 * psi
-    alpha, dalpha = alpha_and_derivative(psi)
+    sz, cz = sincos(half)
+    alpha, dalpha = alpha_and_derivative(psi, sz, cz)
+    # sin and cos of psi_e from those of psi_e / 2 (one sincos less per evaluation)
+    spsi = 2.0 * sz * cz
+    cpsi = 1.0 - 2.0 * sz * sz
     # s = A^-1(psi) p, eq. 21, and its partials w.r.t. (psi, x_e, y_e)
     sx = alpha * xe + half * ye
     sy = -half * xe + alpha * ye
@@ -242,7 +252,7 @@ def posture_terms(x, p):
         if sx == 0.0:
             raw = -math.copysign(0.5 * math.pi, sy)
         else:
-            raw = -math.atan(sy / sx)
+            raw = -atan(sy / sx)
         den = ss + eps2
         # d(w psi~) = w d psi~ + psi~ dw; w d psi~ = -(sx dsy - sy dsx) / den
         q = raw * 2.0 * eps2 / (den * den)
@@ -256,8 +266,8 @@ def posture_terms(x, p):
     # its rate along the motion: psi_e' = psi_dot, p_e' = r varphi_dot [cos psi_e, sin psi_e]
     psid = x[5]
     v = r * x[6]
-    dxe = v * math.cos(psi)
-    dye = v * math.sin(psi)
+    dxe = v * cpsi
+    dye = v * spsi
     sx_dot = dsx_p * psid + dsx_x * dxe + dsx_y * dye
     pt_dot = dpt_p * psid + dpt_x * dxe + dpt_y * dye
     xb1_dot = -sx_dot / r
@@ -268,7 +278,7 @@ def posture_terms(x, p):
     dF_x = 2.0 * (sx * dsx_x + sy * dsy_x) + 2.0 * kF1 * pt * dpt_x
     dF_y = 2.0 * (sx * dsx_y + sy * dsy_y) + 2.0 * kF1 * pt * dpt_y
     # (dF/dP) B with B of eq. 27: columns varphi_dot and psi_dot
-    g1 = r * (dF_x * math.cos(psi) + dF_y * math.sin(psi))
+    g1 = r * (dF_x * cpsi + dF_y * spsi)
     g2 = dF_p
     return xb1, xb2, xb1_dot, xb2_dot, g1, g2, F
 
@@ -305,21 +315,26 @@ def control(x, p):
     mode = p[I_MODE]
     if mode == MODE_NONE:
         return 0.0, 0.0
-    us = balance_input(x, p)
     if mode == MODE_BALANCE:
-        u1 = us
+        u1 = balance_input(x, p)
         u2 = 0.0
     elif p[I_SAT] == SAT_AWARE:
-        u1, u2 = aware_inputs(x, p, us)
+        u1, u2 = aware_inputs(x, p, balance_input(x, p))
     else:
-        ub1, ub2 = backstepping_input(x, p)
-        u1 = us + p[I_SIGN] * ub1
-        u2 = ub2
+        u1, u2 = paper_inputs(x, p)
     umax = p[I_UMAX]
     if umax < math.inf:
         u1 = clip(u1, umax)
         u2 = clip(u2, umax)
     return u1, u2
+
+
+@njit_inline
+def paper_inputs(x, p):
+    """The paper's controller before saturation: u1 = u_s + sign * u_b1, u2 = u_b2 (eqs. 19, 28)."""
+    us = balance_input(x, p)
+    ub1, ub2 = backstepping_input(x, p)
+    return us + p[I_SIGN] * ub1, ub2
 
 
 @njit_inline
@@ -369,7 +384,7 @@ MAX_PITCH_STEP = 0.5
 @njit_inline
 def check_status(xn, x, theta_limit):
     """Status of the step x -> xn: diverged (non-finite, or a pitch jump), fallen, or ok."""
-    for i in range(xn.shape[0]):
+    for i in range(len(xn)):
         if not math.isfinite(xn[i]):
             return STATUS_DIVERGED
     if abs(xn[4] - x[4]) > MAX_PITCH_STEP:
@@ -397,6 +412,13 @@ def record_row(x, p, t, row):
     row[14] = Ec
 
 
+# _PARAMETERS_AS_VALUES: the step loops pass the parameters to the kernels as a tuple, not as
+# the packed array. Read from an array, every parameter is a memory load that LLVM must repeat
+# after each store to the state (the two might alias), and so is every expression of parameters
+# alone (a b, h r, 1/sigma, the goal's sincos, ...); as a tuple they are values, and those
+# expressions are computed once per call instead of once per right-hand side.
+
+
 @njit
 def run_steps(x, p, dt, step0, n_steps, record_every, rec):
     """Advance x in place by up to n_steps RK4 steps; record every record_every-th step.
@@ -417,9 +439,10 @@ def run_steps_into(x, p, dt, step0, n_steps, record_every, rec, work):
     n = x.shape[0]
     xn, k, tmp = work[0], work[1], work[2]
     theta_limit = p[I_THLIM]
+    P = to_tuple(p, N_PARAMS)  # values, not memory: see _PARAMETERS_AS_VALUES
     rows = 0
     for i in range(n_steps):
-        rk4_step(x, p, dt, xn, k, tmp)
+        rk4_step(x, P, dt, xn, k, tmp)
         status = check_status(xn, x, theta_limit)
         if status != STATUS_OK:
             # The step that falls or diverges is not taken: x keeps the last good state,
@@ -429,7 +452,7 @@ def run_steps_into(x, p, dt, step0, n_steps, record_every, rec, work):
             x[j] = xn[j]
         step = step0 + i + 1
         if record_every > 0 and step % record_every == 0 and rows < rec.shape[0]:
-            record_row(x, p, step * dt, rec[rows])
+            record_row(x, P, step * dt, rec[rows])
             rows += 1
     return STATUS_OK, n_steps, rows
 
@@ -443,9 +466,10 @@ def advance(x, p, dt, n_steps, work):
     """
     xn, k, tmp = work[0], work[1], work[2]
     theta_limit = p[I_THLIM]
+    P = to_tuple(p, N_PARAMS)  # values, not memory: see _PARAMETERS_AS_VALUES
     mt = abs(x[4])
     for i in range(n_steps):
-        rk4_step(x, p, dt, xn, k, tmp)
+        rk4_step(x, P, dt, xn, k, tmp)
         st = check_status(xn, x, theta_limit)
         if st != STATUS_OK:
             return st, i, mt  # as run_steps: the failing step is not taken
@@ -457,15 +481,147 @@ def advance(x, p, dt, n_steps, work):
     return STATUS_OK, n_steps, mt
 
 
+# ---- batched stepping: blocks of robots, vectorized across the robots of a block ----------
+# run_batch steps LANES robots together, one RK4 stage at a time for all of them, with each
+# state entry of the block stored contiguously (entry j of robot i at j * LANES + i). The loop
+# over the robots of a block then has no dependences between its iterations and calls nothing
+# opaque (the trigonometry is smr_viz.trig, not libm), so LLVM vectorizes it: several robots per
+# SIMD instruction (four doubles to an AVX2 register). The arithmetic is the scalar path's, operation for operation (no fastmath,
+# so no reassociation and no fused multiply-adds), hence the results are bit-identical with
+# run_steps / advance robot by robot (tests/test_fast_path.py).
+LANES = 64
+
+
+@njit_inline
+def _lane_state(S, i):
+    """Robot i of a block buffer S (entry j at j * LANES + i) as a state tuple."""
+    return (
+        S[i],
+        S[LANES + i],
+        S[2 * LANES + i],
+        S[3 * LANES + i],
+        S[4 * LANES + i],
+        S[5 * LANES + i],
+        S[6 * LANES + i],
+        S[7 * LANES + i],
+    )
+
+
+@njit_inline
+def _lane_accumulate(X, A, T, i, k, h, stage):
+    """rk4_step's stage update for robot i: A accumulates k1 + 2 k2 + 2 k3 + k4, T = x + h k."""
+    for j in range(8):
+        o = j * LANES + i
+        a = A[o]  # read unconditionally (not used at stage 0): a plain vector load, not a masked one
+        A[o] = k[j] if stage == 0 else (a + k[j] if stage == 3 else a + 2.0 * k[j])
+        T[o] = X[o] + h * k[j]
+
+
+@njit_stepper
+def _lane_stage_full(X, A, T, p, h, stage):
+    """One RK4 stage of every robot of a block, the full controller of sec. 5.2 (clipped at u_max)."""
+    for i in range(LANES):
+        x = _lane_state(T, i)
+        u1, u2 = paper_inputs(x, p)
+        k = state_derivative(x, clip(u1, p[I_UMAX]), clip(u2, p[I_UMAX]), p)
+        _lane_accumulate(X, A, T, i, k, h, stage)
+
+
+@njit_stepper
+def _lane_stage_balance(X, A, T, p, h, stage):
+    """One RK4 stage of every robot of a block, the balance law alone (clipped at u_max)."""
+    for i in range(LANES):
+        x = _lane_state(T, i)
+        k = state_derivative(x, clip(balance_input(x, p), p[I_UMAX]), 0.0, p)
+        _lane_accumulate(X, A, T, i, k, h, stage)
+
+
+@njit_stepper
+def _lane_commit(X, A, T, dt, theta_limit, status, max_abs_theta):
+    """End of an RK4 step for every robot of a block: x + dt/6 A, checked as in run_steps.
+
+    A robot whose step falls or diverges gets its status and keeps its last good state (its
+    lane is still computed, its result never taken). Returns the number of robots still running.
+    """
+    running = 0
+    for i in range(LANES):
+        x = _lane_state(X, i)
+        a = _lane_state(A, i)
+        xn = (
+            x[0] + dt / 6.0 * a[0],
+            x[1] + dt / 6.0 * a[1],
+            x[2] + dt / 6.0 * a[2],
+            x[3] + dt / 6.0 * a[3],
+            x[4] + dt / 6.0 * a[4],
+            x[5] + dt / 6.0 * a[5],
+            x[6] + dt / 6.0 * a[6],
+            x[7] + dt / 6.0 * a[7],
+        )
+        st = check_status(xn, x, theta_limit)
+        take = status[i] == STATUS_OK and st == STATUS_OK
+        if status[i] == STATUS_OK:
+            status[i] = st
+        for j in range(8):
+            o = j * LANES + i
+            v = xn[j] if take else x[j]
+            X[o] = v
+            T[o] = v
+        m = abs(xn[4])
+        if take and m > max_abs_theta[i]:
+            max_abs_theta[i] = m
+        running += 1 if take else 0
+    return running
+
+
+@njit_stepper
+def _lane_advance(X, A, T, p, dt, n_steps, full, status, max_abs_theta):
+    """Advance the robots of a block (state in X, scratch A and T) like :func:`advance` each."""
+    theta_limit = p[I_THLIM]
+    for _step in range(n_steps):
+        for stage in range(4):
+            h = dt if stage == 2 else 0.5 * dt
+            if full:
+                _lane_stage_full(X, A, T, p, h, stage)
+            else:
+                _lane_stage_balance(X, A, T, p, h, stage)
+        if _lane_commit(X, A, T, dt, theta_limit, status, max_abs_theta) == 0:
+            break
+
+
 @njit_parallel
 def run_batch(X, p, dt, n_steps, status, max_abs_theta):
     """Advance N robots (rows of X, in place) by n_steps with the same parameters.
 
     Each robot stops at its own fall or divergence; status[i] and max_abs_theta[i]
-    are written. Robots run in parallel threads (numba prange); each thread steps
-    its robot to the end in one compiled call (:func:`advance`).
+    are written (as :func:`advance` robot by robot, bit for bit). The paper's controller and
+    the balance law alone run in blocks of LANES robots, vectorized; the saturation-aware
+    layer and the uncontrolled robot run one robot per call of :func:`advance`. Blocks (or
+    robots) run in parallel threads (numba prange).
     """
     N = X.shape[0]
+    mode = p[I_MODE]
+    if (mode == MODE_FULL and p[I_SAT] != SAT_AWARE) or mode == MODE_BALANCE:
+        P = to_tuple(p, N_PARAMS)
+        full = mode == MODE_FULL
+        for b in prange((N + LANES - 1) // LANES):
+            i0 = b * LANES
+            m = min(LANES, N - i0)
+            S = np.zeros((3, 8 * LANES))
+            st = np.zeros(LANES, dtype=np.int64)
+            mt = np.empty(LANES)
+            for i in range(LANES):
+                src = i0 + (i if i < m else 0)  # pad the last block with copies of its first robot
+                for j in range(8):
+                    S[0, j * LANES + i] = X[src, j]
+                    S[2, j * LANES + i] = X[src, j]
+                mt[i] = abs(X[src, 4])
+            _lane_advance(S[0], S[1], S[2], P, dt, n_steps, full, st, mt)
+            for i in range(m):
+                for j in range(8):
+                    X[i0 + i, j] = S[0, j * LANES + i]
+                status[i0 + i] = st[i]
+                max_abs_theta[i0 + i] = mt[i]
+        return
     for i in prange(N):
         x = X[i].copy()
         work = np.empty((3, 8))

@@ -70,6 +70,9 @@ def test_interpreted_kernels_are_really_interpreted(py_kernels: types.SimpleName
     assert isinstance(py_kernels.control, types.FunctionType)
     assert isinstance(py_kernels.control.__globals__["backstepping_input"], types.FunctionType)
     assert isinstance(py_kernels.posture_terms.__globals__["alpha_and_derivative"], types.FunctionType)
+    assert isinstance(py_kernels.posture_terms.__globals__["sincos"], types.FunctionType)  # smr_viz.trig too
+    assert isinstance(py_kernels.state_derivative.__globals__["sincos"], types.FunctionType)
+    assert not hasattr(py_kernels.run_steps.__globals__["to_tuple"], "_defn")  # not numba's intrinsic
     x = load_scenario("switching").initial.to_array()
     p = load_scenario("switching").simulator().params
     # the interpreted controller equals the compiled one at a state (same arithmetic, same bits or nearly)

@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from smr_viz import kernels as K
-from smr_viz import se2
+from smr_viz import se2, trig
 from smr_viz.model import Posture, pack
 from smr_viz.params import Gains, RobotParams, SimConfig
 
@@ -195,7 +195,7 @@ def test_vectorised_over_leading_axes() -> None:
 def test_kernel_alpha_agrees_with_se2_and_finite_differences() -> None:
     h = 1e-6
     for psi in np.concatenate([np.linspace(-3.1, 3.1, 63), [0.0, 1e-9, -0.049, 0.051, 0.0499999, 0.0500001]]):
-        a_k, da_k = K.alpha_and_derivative(float(psi))
+        a_k, da_k = K.alpha_and_derivative(float(psi), *trig.sincos(0.5 * float(psi)))
         assert a_k == pytest.approx(float(se2.alpha(psi)), rel=1e-14, abs=1e-15)
         fd = (float(se2.alpha(psi + h)) - float(se2.alpha(psi - h))) / (2 * h)
         assert da_k == pytest.approx(fd, abs=1e-8)

@@ -6,6 +6,9 @@ robots whose body calls libm runs one robot at a time; these functions are plain
 arithmetic with no branches (only selects), so the batched stepper
 (:func:`smr_viz.kernels.run_batch`) runs several robots per SIMD instruction. The scalar
 path calls the very same functions, so batched and one-by-one runs stay bit-identical.
+They are plain ``njit`` functions, not numba-inlined ones: LLVM inlines them into the
+vectorized loops all the same, and numba's IR-level inlining of them at every call site
+made the first (cold) compile of the kernels 4x longer (55 s instead of 13 s).
 
 Both are the FreeBSD/Sun fdlibm algorithms (``k_sin.c``, ``k_cos.c``, ``e_rem_pio2.c``,
 ``s_atan.c``; "Developed at SunPro ... Permission to use, copy, modify, and distribute
@@ -31,7 +34,7 @@ import math
 
 import numpy as np
 
-from ._jit import njit, njit_inline
+from ._jit import njit
 
 __all__ = ["atan", "cos", "sin", "sincos"]
 
@@ -56,7 +59,7 @@ _C5 = 2.08757232129817482790e-09
 _C6 = -1.13596475577881948265e-11
 
 
-@njit_inline
+@njit
 def sincos(x):
     """(sin x, cos x)."""
     # x = n pi/2 + (y0 + y1)
@@ -120,7 +123,7 @@ _AT9 = -3.65315727442169155270e-02
 _AT10 = 1.62858201153657823623e-02
 
 
-@njit_inline
+@njit
 def atan(x):
     """atan x."""
     a = abs(x)

@@ -98,6 +98,10 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, lambda *_: done.set())
     try:
         try:
+            print(
+                "smr-viz: loading the simulator (the first start on a machine compiles it, ~20-60 s; later starts ~1 s)",
+                flush=True,
+            )
             app.start()
         except OSError as e:
             sys.stderr.write(f"server.py: error: cannot listen on {args.host}:{args.port}: {e}\n")

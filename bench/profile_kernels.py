@@ -7,7 +7,8 @@
    measured and subtracted. Inside the RK4 step the kernels are inlined, so the sum of the parts
    is an upper bound of the step's cost.
 2. The math library calls the closed loop makes per right-hand-side evaluation, counted from the
-   compiled code (sincos, atan, ...), and their cost.
+   compiled code (none: the kernels use smr_viz.trig), and the cost of libm's sin/cos/atan and of
+   smr_viz.trig's.
 3. Whether the kernels release the GIL (a 1 ms ticker thread during a long run_steps).
 4. cProfile of the Python wrapper (Simulator.step) in the app's pattern: 17 steps per call (one
    60 Hz frame of real time at dt = 1 ms), to show the share of dispatch, history and tracing.
@@ -28,6 +29,7 @@ import numpy as np
 from _common import machine_header
 
 from smr_viz import kernels as K
+from smr_viz import trig
 from smr_viz.scenarios import load_scenario
 
 
@@ -158,6 +160,25 @@ def _loop_atan(X, calls, w):
     return acc
 
 
+@_timing_loop
+def _loop_trig_sincos(X, calls, w):
+    acc = 0.0
+    m = X.shape[0]
+    for i in range(calls):
+        s, c = trig.sincos(X[i % m, 2])
+        acc += s * c
+    return acc
+
+
+@_timing_loop
+def _loop_trig_atan(X, calls, w):
+    acc = 0.0
+    m = X.shape[0]
+    for i in range(calls):
+        acc += trig.atan(X[i % m, 2] + 0.5)
+    return acc
+
+
 LOOPS = [
     ("forward_dynamics (eq. 31, 20)", _loop_forward, True),
     ("balance_input (eqs. 15, 18, 19)", _loop_balance, True),
@@ -169,6 +190,8 @@ LOOPS = [
     ("record_row (one trace row, every 10 steps)", _loop_record, True),
     ("libm sin + cos of one angle (-> sincos)", _loop_sincos, False),
     ("libm atan", _loop_atan, False),
+    ("smr_viz.trig sincos (what the kernels call)", _loop_trig_sincos, False),
+    ("smr_viz.trig atan (what the kernels call)", _loop_trig_atan, False),
 ]
 
 
@@ -224,7 +247,10 @@ def main() -> None:
         print(f"{label:<46} {per_call_ns(fn, X, p, args.calls, with_p, empty_ns):>12.1f}")
     print(f"(loop overhead {empty_ns:.1f} ns per iteration, subtracted)")
     print(f"\nlibm call sites in the compiled closed_loop_rhs: {count_libm_calls()}")
-    print("(each call site runs at most once per evaluation; the mode branches skip some)")
+    print(
+        "(each call site runs at most once per evaluation; none: the kernels call smr_viz.trig, which"
+        " vectorizes in run_batch)"
+    )
 
     # the GIL: a thread ticking every 1 ms keeps running while run_steps computes (nogil kernels)
     ticks: list[float] = []

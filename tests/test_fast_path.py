@@ -182,12 +182,22 @@ def test_pure_step_equals_run_steps() -> None:
     assert np.array_equal(x, sim.state)
 
 
-@pytest.mark.parametrize("name", ["switching", "switching-saturated"])
-def test_run_batch_equals_run_steps_robot_by_robot(name: str) -> None:
+@pytest.mark.parametrize(
+    ("name", "aware", "n_robots", "n_steps"),
+    [
+        ("switching", False, 24, 1500),  # one block, padded
+        ("switching", False, 150, 600),  # two full blocks of 64 and a padded one
+        ("switching-saturated", False, 150, 600),  # clipped at u_max = 5 N m, in the blocks
+        ("switching-saturated", True, 40, 600),  # the saturation-aware layer: the per-robot path
+        ("free-oscillation", False, 70, 600),  # the balance law alone, in the blocks
+    ],
+)
+def test_run_batch_equals_run_steps_robot_by_robot(name: str, aware: bool, n_robots: int, n_steps: int) -> None:
     sc = load_scenario(name)
-    p = sc.simulator().params
+    p = sc.simulator().params.copy()
+    if aware:
+        p[K.I_SAT] = K.SAT_AWARE
     rng = np.random.default_rng(4)
-    n_robots, n_steps = 24, 1500
     X0 = np.tile(sc.initial.to_array(), (n_robots, 1))
     X0[:, 4] = rng.uniform(-0.8, 0.8, n_robots)  # some of these fall
     X0[:, 7] = rng.uniform(-2.0, 2.0, n_robots)

@@ -121,8 +121,10 @@ class History:
         return self._buf[(self._start + self._len - 1) % self.capacity].copy()
 
     def rows(self, since_t: float | None = None) -> np.ndarray:
-        idx = (self._start + np.arange(self._len)) % self.capacity
-        out = self._buf[idx]
+        """The rows, oldest first (a copy), optionally only those at t >= since_t."""
+        # at most two slices of the ring (no index array: this runs for every client at 10 Hz)
+        a, b, cap = self._start, self._start + self._len, self.capacity
+        out = self._buf[a:b].copy() if b <= cap else np.concatenate((self._buf[a:], self._buf[: b - cap]))
         if since_t is not None:
             out = out[out[:, 0] >= since_t]
         return out

@@ -52,6 +52,27 @@ def test_ring_buffer_wraps_in_order():
     assert len(h) == 4 and h.rows()[-1, 0] == 9 * len(TRACE_FIELDS)
 
 
+def test_ring_buffer_equals_a_list_of_its_last_rows():
+    """Random extends (empty, shorter and longer than the capacity): rows() is always the last
+    `capacity` rows in order, rows(since_t) their tail, and a copy the caller may change."""
+    rng = np.random.default_rng(7)
+    for cap in (1, 3, 8):
+        h, kept, t = History(cap), [], 0
+        for _ in range(60):
+            n = int(rng.integers(0, 2 * cap + 2))
+            rows = np.repeat(np.arange(t, t + n, dtype=float)[:, None], len(TRACE_FIELDS), axis=1)
+            t += n
+            h.extend(rows)
+            kept = (kept + rows.tolist())[-cap:]
+            want = np.array(kept).reshape(-1, len(TRACE_FIELDS))
+            got = h.rows()
+            np.testing.assert_array_equal(got, want)
+            cut = float(rng.integers(0, t + 1))
+            np.testing.assert_array_equal(h.rows(since_t=cut), want[want[:, 0] >= cut])
+            got[:] = -1.0  # a copy: the history is unchanged
+            np.testing.assert_array_equal(h.rows(), want)
+
+
 def test_gain_and_goal_changes_take_effect_at_the_next_step_without_reset():
     sim = load_scenario("parallel-parking").simulator(record_every=1)
     sim.step(100)

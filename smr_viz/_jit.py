@@ -95,6 +95,19 @@ def njit(fn: F) -> F:
     return _numba.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")(fn)  # type: ignore[no-any-return]
 
 
+def njit_holding_gil(fn: F) -> F:
+    """Like :func:`njit`, but a call from Python keeps the GIL (``nogil=False``).
+
+    For short calls from a thread that shares the GIL with busy ones (the app's per-frame steps,
+    ~10 us): releasing the GIL hands it to a waiting thread, and getting it back waits until that
+    thread lets go, up to the interpreter's switch interval (5 ms). With 30 robots stepped 60 times
+    a second in one thread that cost ~150 us of wall time per frame (``bench/server_load.py``).
+    """
+    if _numba is None:
+        return fn
+    return _numba.njit(cache=True, nogil=False, fastmath=False, error_model="numpy")(fn)  # type: ignore[no-any-return]
+
+
 def njit_inline(fn: F) -> F:
     """Like :func:`njit`, and inlined into its compiled callers by numba (``inline="always"``).
 

@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 
-from ._jit import njit, njit_inline, njit_parallel, njit_stepper, prange, to_tuple
+from ._jit import njit, njit_holding_gil, njit_inline, njit_parallel, njit_stepper, prange, to_tuple
 from .trig import atan, sincos
 
 # ---- packed parameter vector layout ------------------------------------------------
@@ -430,6 +430,14 @@ def run_steps(x, p, dt, step0, n_steps, record_every, rec):
     and steps_done counts only the steps taken. Returns (status, steps_done, rows_written).
     """
     work = np.empty((3, x.shape[0]))  # one allocation per call for the RK4 stages
+    return run_steps_into(x, p, dt, step0, n_steps, record_every, rec, work)
+
+
+@njit_holding_gil
+def run_steps_holding_gil(x, p, dt, step0, n_steps, record_every, rec):
+    """:func:`run_steps` without releasing the GIL, for short calls (a frame's worth of steps) from a
+    thread that shares the GIL with busy ones (see :func:`smr_viz._jit.njit_holding_gil`)."""
+    work = np.empty((3, x.shape[0]))
     return run_steps_into(x, p, dt, step0, n_steps, record_every, rec, work)
 
 

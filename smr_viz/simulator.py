@@ -29,6 +29,7 @@ from .trace import History, Trace
 
 __all__ = ["step", "Simulator", "RunResult", "posture_error", "simulate", "STATUS_NAMES"]
 
+GIL_RELEASE_STEPS = 2000  # Simulator.step(n) releases the GIL for n above this (~1 ms of compute)
 STATUS_NAMES = {K.STATUS_OK: "ok", K.STATUS_FALLEN: "fallen", K.STATUS_DIVERGED: "diverged"}
 
 CONVERGED_POSITION = 0.02  # m
@@ -47,7 +48,9 @@ def step(x: np.ndarray, p: np.ndarray, dt: float) -> np.ndarray:
 def posture_error(x: np.ndarray, goal: Posture) -> tuple[float, float]:
     """(distance to the goal position in m, |heading error| in rad, wrapped to (-pi, pi])."""
     dist = math.hypot(float(x[0]) - goal.x, float(x[1]) - goal.y)
-    return dist, abs(float(K.wrap_angle(float(x[2]) - goal.psi)))
+    # math.remainder, not the compiled K.wrap_angle: this runs in the app's frames, where each call
+    # into a GIL-releasing compiled function hands the GIL to another thread and waits to get it back
+    return dist, abs(math.remainder(float(x[2]) - goal.psi, 2.0 * math.pi))
 
 
 @dataclass(frozen=True)
@@ -207,7 +210,10 @@ class Simulator:
         if self._status != K.STATUS_OK or n == 0:
             return self.status
         rec = np.empty((n // self.record_every + 2, K.N_COLS))
-        status, done, rows = K.run_steps(self._x, self._p, self._dt, self._steps, n, self.record_every, rec)
+        # A short call keeps the GIL (handing it over and back costs more than the call itself when
+        # other threads are busy, as the app's are); a long one releases it for the other threads.
+        run = K.run_steps if n > GIL_RELEASE_STEPS else K.run_steps_holding_gil
+        status, done, rows = run(self._x, self._p, self._dt, self._steps, n, self.record_every, rec)
         self._steps += int(done)
         self.history.extend(rec[:rows])
         if status != K.STATUS_OK:

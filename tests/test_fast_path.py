@@ -250,3 +250,38 @@ def test_vectorized_plot_thinning_equals_the_loop(n: int) -> None:
             expected = _thin_reference(rows, column, max_points)
             got = thin(rows, column, max_points)
             assert np.array_equal(got, expected, equal_nan=True), (n, column, max_points)
+
+
+def test_short_steps_keep_the_gil_and_long_ones_release_it() -> None:
+    """Simulator.step(n) calls the kernel that keeps the GIL for n <= GIL_RELEASE_STEPS (the app's
+    frames) and the one that releases it above; the two are the same code, bit for bit."""
+    from smr_viz import simulator as S
+
+    if hasattr(K.run_steps, "targetoptions"):  # compiled (numba present and not SMR_VIZ_NO_JIT)
+        assert K.run_steps.targetoptions["nogil"] is True
+        assert K.run_steps_holding_gil.targetoptions["nogil"] is False
+    sc = load_scenario("switching")
+    used: list[str] = []
+    a = sc.simulator(record_every=7)
+    b = sc.simulator(record_every=7)
+    real = {name: getattr(K, name) for name in ("run_steps", "run_steps_holding_gil")}
+
+    def spy(name: str):
+        def call(*args):
+            used.append(name)
+            return real[name](*args)
+
+        return call
+
+    try:
+        for name in real:
+            setattr(K, name, spy(name))
+        for _ in range(3):
+            a.step(S.GIL_RELEASE_STEPS)  # kept
+        b.step(3 * S.GIL_RELEASE_STEPS)  # released
+    finally:
+        for name, fn in real.items():
+            setattr(K, name, fn)
+    assert used == ["run_steps_holding_gil"] * 3 + ["run_steps"]
+    assert np.array_equal(a.state, b.state)
+    np.testing.assert_array_equal(a.trace().data, b.trace().data)

@@ -441,6 +441,21 @@ def run_steps_holding_gil(x, p, dt, step0, n_steps, record_every, rec):
     return run_steps_into(x, p, dt, step0, n_steps, record_every, rec, work)
 
 
+@njit_holding_gil
+def copy_ring(buf, start, n, out):
+    """out[i] = buf[(start + i) % len(buf)] for i < n: the rows of a ring buffer in order.
+
+    Compiled and holding the GIL: numpy releases the GIL to copy a block this large (the app's
+    recent history, ~3000 x 15 doubles, for every client at 10 Hz), and each release hands it to
+    a busy thread and waits to get it back.
+    """
+    cap = buf.shape[0]
+    for i in range(n):
+        j = (start + i) % cap
+        for c in range(buf.shape[1]):
+            out[i, c] = buf[j, c]
+
+
 @njit_stepper
 def run_steps_into(x, p, dt, step0, n_steps, record_every, rec, work):
     """:func:`run_steps` with the caller's (3, n) scratch array ``work`` (no allocation)."""

@@ -10,6 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
+from . import kernels as K
+
 __all__ = ["TRACE_FIELDS", "Trace", "History"]
 
 TRACE_FIELDS: tuple[str, ...] = (
@@ -36,6 +38,19 @@ class Trace:
         data = np.array(self.data, dtype=np.float64, copy=True).reshape(-1, len(TRACE_FIELDS))
         data.setflags(write=False)
         object.__setattr__(self, "data", data)
+
+    @classmethod
+    def adopt(cls, data: np.ndarray) -> Trace:
+        """A trace over ``data`` itself, not a copy: for a fresh float64 array of trace rows that the
+        caller hands over (it becomes read-only). Saves the copy for every client at 10 Hz."""
+        if data.dtype != np.float64 or data.ndim != 2 or data.shape[1] != len(TRACE_FIELDS):
+            raise ValueError(
+                f"a trace adopts a float64 array of shape (n, {len(TRACE_FIELDS)}), got {data.dtype} {data.shape}"
+            )
+        trace = object.__new__(cls)
+        data.setflags(write=False)
+        object.__setattr__(trace, "data", data)
+        return trace
 
     def __len__(self) -> int:
         return int(self.data.shape[0])
@@ -122,12 +137,12 @@ class History:
 
     def rows(self, since_t: float | None = None) -> np.ndarray:
         """The rows, oldest first (a copy), optionally only those at t >= since_t."""
-        # at most two slices of the ring (no index array: this runs for every client at 10 Hz)
-        a, b, cap = self._start, self._start + self._len, self.capacity
-        out = self._buf[a:b].copy() if b <= cap else np.concatenate((self._buf[a:], self._buf[: b - cap]))
+        # a compiled copy that keeps the GIL (see kernels.copy_ring): this runs for every client at 10 Hz
+        out = np.empty((self._len, self._buf.shape[1]))
+        K.copy_ring(self._buf, self._start, self._len, out)
         if since_t is not None:
             out = out[out[:, 0] >= since_t]
         return out
 
     def trace(self, since_t: float | None = None) -> Trace:
-        return Trace(self.rows(since_t))
+        return Trace.adopt(self.rows(since_t))  # rows() is a fresh copy

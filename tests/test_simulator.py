@@ -150,3 +150,13 @@ def test_importing_the_core_does_not_import_viser():
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip() == "False"
+
+
+def test_a_trace_adopts_an_array_of_trace_rows_without_copying_it():
+    rows = np.zeros((3, len(TRACE_FIELDS)))
+    tr = Trace.adopt(rows)
+    assert tr.data is rows and not rows.flags.writeable and len(tr) == 3
+    with pytest.raises(ValueError, match=r"float64 array of shape \(n, 15\), got float64 \(3, 4\)"):
+        Trace.adopt(np.zeros((3, 4)))
+    with pytest.raises(ValueError, match="got float32"):
+        Trace.adopt(np.zeros((3, len(TRACE_FIELDS)), dtype=np.float32))

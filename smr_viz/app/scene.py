@@ -26,6 +26,7 @@ import trimesh
 from trimesh.visual import TextureVisuals
 from trimesh.visual.material import PBRMaterial
 
+from .._jit import njit_holding_gil
 from ..params import RobotParams
 from ..trace import Trace
 from .loop import Frame
@@ -256,17 +257,27 @@ def trail_segments(xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
     """The trail as TRAIL_SEGMENTS line segments (float32, [segment, end, xyz]) through up to
     TRAIL_SEGMENTS + 1 points spread evenly over the path; unused segments are degenerate at its start."""
     idx = _trail_index(len(xs))
-    p = np.empty((len(idx), 3), dtype=np.float32)
-    p[:, 0] = xs[idx]
-    p[:, 1] = ys[idx]
-    p[:, 2] = 0.004
     seg = np.empty((TRAIL_SEGMENTS, 2, 3), dtype=np.float32)
-    k = len(p) - 1
-    seg[:] = p[0]  # degenerate (invisible) segments fill the old end
-    if k > 0:
-        seg[TRAIL_SEGMENTS - k :, 0] = p[:-1]
-        seg[TRAIL_SEGMENTS - k :, 1] = p[1:]
+    _fill_trail(xs, ys, idx, seg)
     return seg
+
+
+@njit_holding_gil
+def _fill_trail(xs, ys, idx, seg):
+    """seg[s] = the segment from point k - 1 to point k of the points (xs[idx], ys[idx], 0.004), the
+    last k segments; the first ones degenerate at point 0. Compiled and holding the GIL: numpy
+    releases it for arrays this size, and each release waits to get it back from a busy thread."""
+    k = len(idx) - 1
+    m = seg.shape[0]
+    z = np.float32(0.004)
+    x0, y0 = np.float32(xs[idx[0]]), np.float32(ys[idx[0]])
+    for s in range(m - k):
+        for e in range(2):
+            seg[s, e, 0], seg[s, e, 1], seg[s, e, 2] = x0, y0, z
+    for j in range(k):
+        s = m - k + j
+        seg[s, 0, 0], seg[s, 0, 1], seg[s, 0, 2] = np.float32(xs[idx[j]]), np.float32(ys[idx[j]]), z
+        seg[s, 1, 0], seg[s, 1, 1], seg[s, 1, 2] = np.float32(xs[idx[j + 1]]), np.float32(ys[idx[j + 1]]), z
 
 
 def ghost_rows(trace: Trace, interval: float, robot: RobotParams) -> np.ndarray:

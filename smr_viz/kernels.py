@@ -456,6 +456,20 @@ def copy_ring(buf, start, n, out):
             out[i, c] = buf[j, c]
 
 
+@njit_holding_gil
+def first_row_at_or_after(rows, t):
+    """The first row i with rows[i, 0] >= t, for rows sorted by their first column (time): numpy's
+    searchsorted(rows[:, 0], t, side="left"), which copies the column and releases the GIL."""
+    lo, hi = 0, rows.shape[0]
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if rows[mid, 0] < t:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
 @njit_stepper
 def run_steps_into(x, p, dt, step0, n_steps, record_every, rec, work):
     """:func:`run_steps` with the caller's (3, n) scratch array ``work`` (no allocation)."""

@@ -578,7 +578,7 @@ class SimLoop:
         """The last TRAIL_WINDOW s of the history: ``sim.trace(since_t=t - TRAIL_WINDOW)``, with the cut found by
         bisection (a history's times never decrease) instead of a boolean mask (one copy of ~3000 rows less)."""
         rows = self._sim.history.rows()  # a fresh copy, which the trace adopts
-        cut = int(np.searchsorted(rows[:, 0], self._sim.t - TRAIL_WINDOW, side="left"))
+        cut = K.first_row_at_or_after(rows, self._sim.t - TRAIL_WINDOW)
         return Trace.adopt(rows[cut:])
 
     def _publish(self) -> None:

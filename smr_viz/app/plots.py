@@ -23,6 +23,8 @@ from typing import Any
 
 import numpy as np
 
+from .. import kernels as K
+from .._jit import njit_holding_gil
 from ..model import Posture
 from ..trace import TRACE_FIELDS, Trace
 from .loop import PLOT_WINDOW, Frame
@@ -37,7 +39,7 @@ _X_SECONDS = {"time": False, "auto": True}
 def window(trace: Trace, t_end: float, span: float = PLOT_WINDOW) -> np.ndarray:
     """Rows of ``trace`` in [t_end - span, t_end] (a view: a trace's times never decrease)."""
     rows = trace.data
-    return rows[int(np.searchsorted(rows[:, 0], t_end - span - 1e-9, side="left")) :]
+    return rows[K.first_row_at_or_after(rows, t_end - span - 1e-9) :]
 
 
 @functools.lru_cache(maxsize=64)
@@ -94,17 +96,61 @@ def bucket_width(span: float, max_points: int = MAX_POINTS) -> float:
 
 def bucket_starts(t: np.ndarray, width: float) -> tuple[np.ndarray, np.ndarray]:
     """(first row of each bucket, its bucket number floor(t / width)) of non-decreasing times ``t``."""
-    ids = np.floor(t / width)
-    starts = np.flatnonzero(ids[1:] != ids[:-1]) + 1
-    starts = np.concatenate((np.zeros(1, dtype=starts.dtype), starts))
-    return starts, ids[starts]
+    return _bucket_starts(t, width)
+
+
+@njit_holding_gil
+def _bucket_starts(t, width):
+    # one compiled pass that keeps the GIL (numpy's floor, compare and flatnonzero over a window
+    # each released it, and every release waits to get it back from viser's busy event loop)
+    starts = np.empty(len(t), dtype=np.intp)
+    ids = np.empty(len(t))
+    m = 0
+    for i in range(len(t)):
+        b = np.floor(t[i] / width)
+        if m == 0 or b != ids[m - 1]:
+            starts[m] = i
+            ids[m] = b
+            m += 1
+    return starts[:m].copy(), ids[:m].copy()
 
 
 def _extremes(v: np.ndarray, a: int, b: int) -> list[int]:
     """The rows of the smallest and the largest v in [a, b) (first occurrences), in order, once each."""
-    seg = v[a:b]
-    lo, hi = a + int(seg.argmin()), a + int(seg.argmax())
+    lo, hi = _argmin_argmax(v, a, b)
     return [lo] if lo == hi else [min(lo, hi), max(lo, hi)]
+
+
+@njit_holding_gil
+def _argmin_argmax(v, a, b):
+    """(a + argmin, a + argmax) of v[a:b], first occurrences; NaN wins as in numpy (it is the first
+    NaN for both). Compiled and holding the GIL: numpy's argmin releases it even for 10 numbers."""
+    lo = hi = a
+    for i in range(a + 1, b):
+        x = v[i]
+        if np.isnan(v[lo]):
+            break
+        if np.isnan(x):
+            lo = hi = i
+            break
+        if x < v[lo]:
+            lo = i
+        if x > v[hi]:
+            hi = i
+    return lo, hi
+
+
+@njit_holding_gil
+def _bisect_right(a, x):
+    """np.searchsorted(a, x, side="right") for a sorted 1-d array (without releasing the GIL)."""
+    lo, hi = 0, len(a)
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if x < a[mid]:
+            hi = mid
+        else:
+            lo = mid + 1
+    return lo
 
 
 class WindowThinner:
@@ -134,7 +180,7 @@ class WindowThinner:
         n = len(rows)
         if n <= self.max_points:
             self._key = None
-            return np.ascontiguousarray(rows[:, self._cols].T)
+            return _gather_columns(rows, self._cols)
         width, starts, ids = buckets
         if (epoch, width) != self._key:
             self._key = (epoch, width)
@@ -143,11 +189,11 @@ class WindowThinner:
         cols = self._cols
         m = len(starts)
         # remembered buckets that are now the first one (partly cut off) or gone
-        drop = int(self._ids.searchsorted(ids[0], side="right"))
+        drop = _bisect_right(self._ids, ids[0])
         if drop:
             self._ids, self._rows = self._ids[drop:], self._rows[drop:]
         # buckets completed since the last update (not the first, not the last)
-        j0 = max(1, int(ids.searchsorted(self._done, side="right")))
+        j0 = max(1, _bisect_right(ids, self._done))
         if j0 < m - 1:
             new: list[int] = []
             counts: list[int] = []
@@ -156,7 +202,7 @@ class WindowThinner:
                 kept = _extremes(v, a, b)
                 new += kept
                 counts.append(len(kept))
-            self._rows = np.concatenate((self._rows, rows[new][:, cols]))
+            self._rows = _concat_rows(self._rows, rows[new][:, cols])
             self._ids = np.concatenate((self._ids, np.repeat(ids[j0 : m - 1], counts)))
         if m == 1:  # one bucket holds the whole window
             return np.ascontiguousarray(rows[sorted({0, n - 1, *_extremes(v, 0, n)})][:, cols].T)
@@ -164,8 +210,46 @@ class WindowThinner:
         head = sorted({0, *_extremes(v, 0, int(starts[1]))})
         tail = sorted({n - 1, *_extremes(v, int(starts[m - 1]), n)})
         edges = rows[head + tail][:, cols]
-        out = np.concatenate((edges[: len(head)], self._rows, edges[len(head) :]))
-        return np.ascontiguousarray(out.T)
+        return _columns_of(edges[: len(head)], self._rows, edges[len(head) :])
+
+
+# Compiled array plumbing of WindowThinner that keeps the GIL: numpy's concatenate and transposed
+# copies of a few thousand numbers each released it, and each release waited to get it back from
+# viser's busy event loop (the thinning runs for every client at 10 Hz).
+@njit_holding_gil
+def _gather_columns(rows, cols):
+    """np.ascontiguousarray(rows[:, cols].T)."""
+    out = np.empty((len(cols), rows.shape[0]))
+    for c in range(len(cols)):
+        for i in range(rows.shape[0]):
+            out[c, i] = rows[i, cols[c]]
+    return out
+
+
+@njit_holding_gil
+def _concat_rows(a, b):
+    """np.concatenate((a, b)) of two (n, k) arrays."""
+    out = np.empty((a.shape[0] + b.shape[0], a.shape[1]))
+    out[: a.shape[0]] = a
+    out[a.shape[0] :] = b
+    return out
+
+
+@njit_holding_gil
+def _columns_of(a, b, c):
+    """np.ascontiguousarray(np.concatenate((a, b, c)).T) of three (n, k) arrays."""
+    out = np.empty((a.shape[1], a.shape[0] + b.shape[0] + c.shape[0]))
+    _put_transposed(out, a, 0)
+    _put_transposed(out, b, a.shape[0])
+    _put_transposed(out, c, a.shape[0] + b.shape[0])
+    return out
+
+
+@njit_holding_gil
+def _put_transposed(out, part, j0):
+    for i in range(part.shape[0]):
+        for col in range(part.shape[1]):
+            out[col, j0 + i] = part[i, col]
 
 
 @functools.lru_cache(maxsize=64)

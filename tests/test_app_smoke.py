@@ -488,7 +488,16 @@ def test_the_frames_trace_is_the_last_trail_window_of_the_history() -> None:
         if ticks == 600:
             loop.post(Kick(2.0))  # a row recorded at the push's instant, at the same t as the last one
         sim = loop.sim
-        np.testing.assert_array_equal(loop._recent().data, sim.trace(since_t=sim.t - TRAIL_WINDOW).data)
+        rows = sim.history.rows()
+        window = rows[rows[:, 0] >= sim.t - TRAIL_WINDOW]  # the plain boolean-mask cut
+        np.testing.assert_array_equal(sim.trace(since_t=sim.t - TRAIL_WINDOW).data, window)
+        for _ in range(60):  # on to the next frame that carries a trace (plots at 10 Hz of 60)
+            frame = loop.run_ticks(1)
+            if frame.trace is not None:
+                break
+        assert frame.trace is not None
+        rows = loop.sim.history.rows()
+        np.testing.assert_array_equal(frame.trace.data, rows[rows[:, 0] >= loop.sim.t - TRAIL_WINDOW])
 
 
 def _thin_reference(rows: np.ndarray, column: str, max_points: int) -> np.ndarray:

@@ -54,20 +54,21 @@ def test_ring_buffer_wraps_in_order():
 
 def test_ring_buffer_equals_a_list_of_its_last_rows():
     """Random extends (empty, shorter and longer than the capacity): rows() is always the last
-    `capacity` rows in order, rows(since_t) their tail, and a copy the caller may change."""
+    `capacity` rows in order, rows(since_t) the ones at t >= since_t, and a copy the caller may change."""
     rng = np.random.default_rng(7)
     for cap in (1, 3, 8):
         h, kept, t = History(cap), [], 0
         for _ in range(60):
             n = int(rng.integers(0, 2 * cap + 2))
-            rows = np.repeat(np.arange(t, t + n, dtype=float)[:, None], len(TRACE_FIELDS), axis=1)
+            # times that never decrease and repeat (a push records a row at the last row's t)
+            rows = np.repeat(np.floor(np.arange(t, t + n) / 2.0)[:, None], len(TRACE_FIELDS), axis=1)
             t += n
             h.extend(rows)
             kept = (kept + rows.tolist())[-cap:]
             want = np.array(kept).reshape(-1, len(TRACE_FIELDS))
             got = h.rows()
             np.testing.assert_array_equal(got, want)
-            cut = float(rng.integers(0, t + 1))
+            cut = float(rng.integers(0, t // 2 + 2))
             np.testing.assert_array_equal(h.rows(since_t=cut), want[want[:, 0] >= cut])
             got[:] = -1.0  # a copy: the history is unchanged
             np.testing.assert_array_equal(h.rows(), want)

@@ -574,17 +574,10 @@ class SimLoop:
             events=events,
         )
 
-    def _recent(self) -> Trace:
-        """The last TRAIL_WINDOW s of the history: ``sim.trace(since_t=t - TRAIL_WINDOW)``, with the cut found by
-        bisection (a history's times never decrease) instead of a boolean mask (one copy of ~3000 rows less)."""
-        rows = self._sim.history.rows()  # a fresh copy, which the trace adopts
-        cut = K.first_row_at_or_after(rows, self._sim.t - TRAIL_WINDOW)
-        return Trace.adopt(rows[cut:])
-
     def _publish(self) -> None:
         trace = None
         if self._tick % self._plot_every == 0:
-            trace = self._recent()
+            trace = self._sim.trace(since_t=self._sim.t - TRAIL_WINDOW)
         frame = self._make_frame(trace)
         with self._lock:
             self._frame = frame

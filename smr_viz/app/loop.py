@@ -189,7 +189,7 @@ class Frame:
 
     @_lazy
     def finite(self) -> bool:
-        return bool(np.all(np.isfinite(self.state)))
+        return all(map(math.isfinite, self.state.tolist()))  # plain floats: 0.5 us, np.isfinite 3.6 us
 
     @_lazy
     def inputs(self) -> tuple[float, float]:

@@ -415,10 +415,9 @@ class RobotScene:
         if frame.robot != self._robot:
             self._build(frame.robot)
         robot = frame.robot
-        x = frame.state.tolist()  # plain floats: this runs 60 times a second for every client
-        if not all(map(math.isfinite, x)):
+        if not frame.finite:
             return
-        px, py, psi, varphi, theta = x[:5]
+        px, py, psi, varphi, theta = frame.state[:5].tolist()  # plain floats: 60 times a second per client
         phi1, phi2 = wheel_angles(varphi, psi, robot)
         ctx = self._atomic() if self._atomic is not None else _Null()
         with ctx:

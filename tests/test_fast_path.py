@@ -11,7 +11,6 @@ No timings here; speed is measured by bench/.
 
 from __future__ import annotations
 
-import itertools
 import types
 
 import numpy as np
@@ -217,39 +216,6 @@ def test_run_batch_equals_run_steps_robot_by_robot(name: str, aware: bool, n_rob
         assert max_theta[i] == max(abs(X0[i, 4]), float(np.max(np.abs(rec[:rows, 5]))))
         if st == K.STATUS_OK:
             assert done == n_steps
-
-
-def _thin_reference(rows: np.ndarray, column: str, max_points: int) -> np.ndarray:
-    """The plots' extreme-preserving thinning written as the plain per-bucket loop."""
-    from smr_viz.trace import TRACE_FIELDS
-
-    n = len(rows)
-    if n <= max_points:
-        return rows
-    v = rows[:, TRACE_FIELDS.index(column)]
-    edges = np.linspace(0, n, max_points // 2 + 1).astype(int)
-    keep = [0, n - 1]
-    for a, b in itertools.pairwise(edges):
-        if b > a:
-            keep += [a + int(np.argmin(v[a:b])), a + int(np.argmax(v[a:b]))]
-    return rows[np.unique(keep)]
-
-
-@pytest.mark.parametrize("n", [5, 400, 401, 799, 2000, 2003, 3001])
-def test_vectorized_plot_thinning_equals_the_loop(n: int) -> None:
-    """The app's plot thinning (vectorized for the server's CPU budget) keeps exactly the loop's rows."""
-    from smr_viz.app.plots import MAX_POINTS, thin
-
-    rng = np.random.default_rng(n)
-    rows = rng.standard_normal((n, K.N_COLS))
-    rows[:, 0] = np.arange(n) * 0.01
-    rows[rng.integers(0, n, 2), 8] = np.nan  # theta_dot with gaps
-    rows[n // 3 : n // 2, 9] = 1.5  # u1 flat (ties: the first occurrence is kept)
-    for column in ("theta_dot", "u1", "E_c"):
-        for max_points in (MAX_POINTS, 50):
-            expected = _thin_reference(rows, column, max_points)
-            got = thin(rows, column, max_points)
-            assert np.array_equal(got, expected, equal_nan=True), (n, column, max_points)
 
 
 def test_short_steps_keep_the_gil_and_long_ones_release_it() -> None:

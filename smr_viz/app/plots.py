@@ -30,7 +30,7 @@ from ..trace import TRACE_FIELDS, Trace
 from .loop import PLOT_WINDOW, Frame
 from .senders import prop_sender
 
-__all__ = ["Plots", "xy_ranges", "window", "thin", "bucket_width", "bucket_starts", "WindowThinner"]
+__all__ = ["Plots", "xy_ranges", "window", "bucket_width", "bucket_starts", "WindowThinner"]
 
 MAX_POINTS = 400
 _X_SECONDS = {"time": False, "auto": True}
@@ -40,43 +40,6 @@ def window(trace: Trace, t_end: float, span: float = PLOT_WINDOW) -> np.ndarray:
     """Rows of ``trace`` in [t_end - span, t_end] (a view: a trace's times never decrease)."""
     rows = trace.data
     return rows[K.first_row_at_or_after(rows, t_end - span - 1e-9) :]
-
-
-@functools.lru_cache(maxsize=64)
-def _buckets(n: int, max_points: int) -> tuple[np.ndarray, np.ndarray]:
-    """(first row of each non-empty bucket, [bucket, k] -> row index padded with the bucket's last row)."""
-    edges = np.linspace(0, n, max_points // 2 + 1).astype(int)
-    a, b = edges[:-1], edges[1:]
-    a, b = a[b > a], b[b > a]
-    idx = np.minimum(a[:, None] + np.arange(int(np.max(b - a)))[None, :], (b - 1)[:, None])
-    a.setflags(write=False)
-    idx.setflags(write=False)
-    return a, idx
-
-
-def thin(rows: np.ndarray, column: str, max_points: int = MAX_POINTS) -> np.ndarray:
-    """At most ~max_points rows that keep the extremes of ``column``: the min and the max row of each of
-    max_points / 2 buckets (so a short spike, e.g. a push, survives), plus the first and the last row."""
-    n = len(rows)
-    if n <= max_points:
-        return rows
-    v = rows[:, TRACE_FIELDS.index(column)]
-    # All buckets at once (one numpy call instead of two per bucket: this ran at 10 Hz x 3 plots x
-    # every client and was the app's largest CPU cost): pad each bucket to the longest by repeating
-    # its last row; argmin/argmax return the first occurrence, so the padding never wins. The bucket
-    # layout depends only on n (cached), and the kept indices come out sorted (buckets in order, the
-    # smaller of each bucket's two first), so dropping repeats replaces np.unique's sort.
-    a, idx = _buckets(n, max_points)
-    vals = v[idx]
-    lo = a + np.argmin(vals, axis=1)
-    hi = a + np.argmax(vals, axis=1)
-    keep = np.empty(2 * len(a) + 2, dtype=np.int64)
-    keep[0], keep[-1] = 0, n - 1
-    keep[1:-1:2] = np.minimum(lo, hi)
-    keep[2:-1:2] = np.maximum(lo, hi)
-    first = np.ones(len(keep), dtype=bool)
-    first[1:] = keep[1:] != keep[:-1]
-    return rows[keep[first]]
 
 
 def bucket_width(span: float, max_points: int = MAX_POINTS) -> float:

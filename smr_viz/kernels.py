@@ -457,13 +457,14 @@ def copy_ring(buf, start, n, out):
 
 
 @njit_holding_gil
-def first_row_at_or_after(rows, t):
-    """The first row i with rows[i, 0] >= t, for rows sorted by their first column (time): numpy's
-    searchsorted(rows[:, 0], t, side="left"), which copies the column and releases the GIL."""
-    lo, hi = 0, rows.shape[0]
+def searchsorted(a, x, right):
+    """np.searchsorted(a, x, side="right" if right else "left") for a sorted 1-d array a (a column
+    view is fine): compiled and holding the GIL, where numpy copies a strided column and releases
+    the GIL (the app cuts each client's plot window with it at 10 Hz)."""
+    lo, hi = 0, len(a)
     while lo < hi:
         mid = (lo + hi) // 2
-        if rows[mid, 0] < t:
+        if a[mid] < x or (right and a[mid] == x):
             lo = mid + 1
         else:
             hi = mid

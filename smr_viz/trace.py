@@ -141,7 +141,7 @@ class History:
         out = np.empty((self._len, self._buf.shape[1]))
         K.copy_ring(self._buf, self._start, self._len, out)
         if since_t is not None:
-            out = out[K.first_row_at_or_after(out, since_t) :]  # a history's times never decrease
+            out = out[K.searchsorted(out[:, 0], since_t, False) :]  # a history's times never decrease
         return out
 
     def trace(self, since_t: float | None = None) -> Trace:

@@ -39,7 +39,7 @@ _X_SECONDS = {"time": False, "auto": True}
 def window(trace: Trace, t_end: float, span: float = PLOT_WINDOW) -> np.ndarray:
     """Rows of ``trace`` in [t_end - span, t_end] (a view: a trace's times never decrease)."""
     rows = trace.data
-    return rows[K.first_row_at_or_after(rows, t_end - span - 1e-9) :]
+    return rows[K.searchsorted(rows[:, 0], t_end - span - 1e-9, False) :]
 
 
 def bucket_width(span: float, max_points: int = MAX_POINTS) -> float:
@@ -103,19 +103,6 @@ def _argmin_argmax(v, a, b):
     return lo, hi
 
 
-@njit_holding_gil
-def _bisect_right(a, x):
-    """np.searchsorted(a, x, side="right") for a sorted 1-d array (without releasing the GIL)."""
-    lo, hi = 0, len(a)
-    while lo < hi:
-        mid = (lo + hi) // 2
-        if x < a[mid]:
-            hi = mid
-        else:
-            lo = mid + 1
-    return lo
-
-
 class WindowThinner:
     """The thinned rows of a sliding plot window, computed from the new rows only.
 
@@ -152,11 +139,11 @@ class WindowThinner:
         cols = self._cols
         m = len(starts)
         # remembered buckets that are now the first one (partly cut off) or gone
-        drop = _bisect_right(self._ids, ids[0])
+        drop = K.searchsorted(self._ids, ids[0], True)
         if drop:
             self._ids, self._rows = self._ids[drop:], self._rows[drop:]
         # buckets completed since the last update (not the first, not the last)
-        j0 = max(1, _bisect_right(ids, self._done))
+        j0 = max(1, K.searchsorted(ids, self._done, True))
         if j0 < m - 1:
             new: list[int] = []
             counts: list[int] = []

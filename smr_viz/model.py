@@ -20,10 +20,37 @@ STATE_FIELDS: tuple[str, ...] = ("x", "y", "psi", "varphi", "theta", "psi_dot", 
 POSTURE_EPS = 0.01
 
 
-def _finite(name: str, value: object) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ValueError(f"{name} must be a finite number, got {value!r}")
-    return float(value)
+# Allowed values of the state and posture fields: (lo, hi, unit, what). Wide enough for any
+# manoeuvre a user can ask for, narrow enough that every derived quantity (the SE(2) log, the
+# energies, the plots' ranges) stays finite.
+_POSITION = (-1e4, 1e4, "m", "positions are within 10 km of the origin")
+_ANGLE = (-1e4, 1e4, "rad", "angles are within 1e4 rad")
+_RATE = (-1e3, 1e3, "rad/s", "rates are within 1000 rad/s")
+_RANGES: dict[str, tuple[float, float, str, str]] = {
+    "x": _POSITION,
+    "y": _POSITION,
+    "psi": _ANGLE,
+    "varphi": (-1e7, 1e7, "rad", "the wheel angle is within 1e7 rad"),
+    "theta": (-math.pi, math.pi, "rad", "the pitch is within [-pi, pi] (pi: hanging straight down)"),
+    "psi_dot": _RATE,
+    "varphi_dot": _RATE,
+    "theta_dot": _RATE,
+}
+
+
+def _checked(owner: str, name: str, value: object) -> float:
+    """value as a float if it is a number in the allowed range of field ``name``, else ValueError."""
+    lo, hi, unit, what = _RANGES[name]
+    allowed = f"[{lo:g}, {hi:g}] {unit}" if name != "theta" else "[-3.14159, 3.14159] rad"
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ValueError(f"{owner}.{name} must be a number in {allowed}, got {value!r}")
+    try:
+        v = float(value)
+    except OverflowError:  # an int too large for a float
+        raise ValueError(f"{owner}.{name} = {value!r:.40} is not allowed: {what}; allowed {allowed}") from None
+    if not (math.isfinite(v) and lo <= v <= hi):
+        raise ValueError(f"{owner}.{name} = {v!r} is not allowed: {what}; allowed {allowed}")
+    return v
 
 
 @dataclass(frozen=True)
@@ -41,7 +68,7 @@ class State:
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
-            object.__setattr__(self, f.name, _finite(f.name, getattr(self, f.name)))
+            object.__setattr__(self, f.name, _checked("initial", f.name, getattr(self, f.name)))
 
     def to_array(self) -> np.ndarray:
         return np.array([getattr(self, n) for n in STATE_FIELDS], dtype=np.float64)
@@ -64,7 +91,7 @@ class Posture:
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
-            object.__setattr__(self, f.name, _finite(f.name, getattr(self, f.name)))
+            object.__setattr__(self, f.name, _checked("goal", f.name, getattr(self, f.name)))
 
     def replace(self, **changes: float) -> Posture:
         return dataclasses.replace(self, **changes)

@@ -8,7 +8,7 @@ import platform
 import time
 from collections.abc import Callable
 
-from smr_viz._jit import interpreted_kernels as interpreted_kernels
+from smr_viz.kernels.interpreted import interpreted_kernels as interpreted_kernels
 
 
 def cpu_model() -> str:

@@ -6,7 +6,7 @@ N robots with the scenario's parameters and initial posture, and initial lean an
 spread over theta in [-0.6, 0.6] rad, theta_dot in [-2, 2] rad/s (some of them fall and stop
 early, as in a region-of-attraction map), are advanced by --steps RK4 steps of 1 ms:
 
-  run_batch     smr_viz.kernels.run_batch, numba prange over robots, all threads (NUMBA_NUM_THREADS);
+  run_batch     smr_viz.kernels.batch.run_batch, numba prange over robots, all threads (NUMBA_NUM_THREADS);
   run_batch/1   the same on one thread (numba.set_num_threads(1)), for the parallel speed-up;
   one by one    a Python loop calling the compiled run_steps once per robot (no trace);
   Simulator     one Simulator per robot, run_until, a trace row every 10 steps (the plain API),
@@ -26,10 +26,12 @@ import numba
 import numpy as np
 from _common import machine_header
 
-from smr_viz import kernels as K
+from smr_viz.kernels.interpreted import compiled_kernels
 from smr_viz.model import State
 from smr_viz.scenarios import load_scenario
 from smr_viz.simulator import Simulator
+
+K = compiled_kernels()
 
 GOAL = 1e7
 

@@ -7,8 +7,8 @@
    measured and subtracted. Inside the RK4 step the kernels are inlined, so the sum of the parts
    is an upper bound of the step's cost.
 2. The math library calls the closed loop makes per right-hand-side evaluation, counted from the
-   compiled code (none: the kernels use smr_viz.trig), and the cost of libm's sin/cos/atan and of
-   smr_viz.trig's.
+   compiled code (none: the kernels use smr_viz.kernels.trig), and the cost of libm's sin/cos/atan and of
+   smr_viz.kernels.trig's.
 3. Whether the kernels release the GIL (a 1 ms ticker thread during a long run_steps).
 4. cProfile of the Python wrapper (Simulator.step) in the app's pattern: 17 steps per call (one
    60 Hz frame of real time at dt = 1 ms), to show the share of dispatch, history and tracing.
@@ -28,8 +28,7 @@ import numba
 import numpy as np
 from _common import machine_header
 
-from smr_viz import kernels as K
-from smr_viz import trig
+from smr_viz.kernels import balance, control, dynamics, integrate, posture, record, trig
 from smr_viz.scenarios import load_scenario
 
 
@@ -40,12 +39,12 @@ def _states(x0, p, n):
     x = x0.copy()
     work = np.empty((3, 8))
     for i in range(n):
-        K.advance(x, p, 1e-3, 5, work)
+        integrate.advance(x, p, 1e-3, 5, work)
         X[i] = x
     return X
 
 
-# The timing loops are compiled like the real step loops (smr_viz._jit.njit_stepper): without
+# The timing loops are compiled like the real step loops (smr_viz.kernels._jit.njit_stepper): without
 # numba's reference counting, scratch arrays passed in.
 _timing_loop = numba.njit(cache=False, _nrt=False)
 
@@ -55,7 +54,7 @@ def _loop_empty(X, p, calls, w):
     acc = 0.0
     m = X.shape[0]
     for i in range(calls):
-        acc += X[i % m, 4] * p[0]
+        acc += X[i % m, 4] * p.sigma
     return acc
 
 
@@ -65,7 +64,7 @@ def _loop_forward(X, p, calls, w):
     acc = 0.0
     m = X.shape[0]
     for i in range(calls):
-        K.forward_dynamics(X[i % m], 0.1, 0.2, p, out)
+        dynamics.forward_dynamics(X[i % m], 0.1, 0.2, p, out)
         acc += out[7]
     return acc
 
@@ -75,7 +74,7 @@ def _loop_balance(X, p, calls, w):
     acc = 0.0
     m = X.shape[0]
     for i in range(calls):
-        acc += K.balance_input(X[i % m], p)
+        acc += balance.balance_input(X[i % m], p)
     return acc
 
 
@@ -84,7 +83,7 @@ def _loop_posture(X, p, calls, w):
     acc = 0.0
     m = X.shape[0]
     for i in range(calls):
-        r = K.posture_terms(X[i % m], p)
+        r = posture.posture_terms(X[i % m], p)
         acc += r[0] + r[3]
     return acc
 
@@ -94,7 +93,7 @@ def _loop_backstepping(X, p, calls, w):
     acc = 0.0
     m = X.shape[0]
     for i in range(calls):
-        a, b = K.backstepping_input(X[i % m], p)
+        a, b = posture.backstepping_input(X[i % m], p)
         acc += a + b
     return acc
 
@@ -104,7 +103,7 @@ def _loop_control(X, p, calls, w):
     acc = 0.0
     m = X.shape[0]
     for i in range(calls):
-        a, b = K.control(X[i % m], p)
+        a, b = control.control(X[i % m], p)
         acc += a + b
     return acc
 
@@ -115,7 +114,7 @@ def _loop_rhs(X, p, calls, w):
     acc = 0.0
     m = X.shape[0]
     for i in range(calls):
-        K.closed_loop_rhs(X[i % m], p, out)
+        control.closed_loop_rhs(X[i % m], p, out)
         acc += out[7]
     return acc
 
@@ -126,7 +125,7 @@ def _loop_record(X, p, calls, w):
     acc = 0.0
     m = X.shape[0]
     for i in range(calls):
-        K.record_row(X[i % m], p, 0.0, row)
+        integrate.record_row(X[i % m], p, 0.0, row)
         acc += row[14]
     return acc
 
@@ -136,7 +135,7 @@ def _loop_rk4(X, p, calls, w):
     acc = 0.0
     m = X.shape[0]
     for i in range(calls):
-        K.rk4_step(X[i % m], p, 1e-3, w[0], w[1], w[2])
+        integrate.rk4_step(X[i % m], p, 1e-3, w[0], w[1], w[2])
         acc += w[0, 7]
     return acc
 
@@ -190,13 +189,13 @@ LOOPS = [
     ("record_row (one trace row, every 10 steps)", _loop_record, True),
     ("libm sin + cos of one angle (-> sincos)", _loop_sincos, False),
     ("libm atan", _loop_atan, False),
-    ("smr_viz.trig sincos (what the kernels call)", _loop_trig_sincos, False),
-    ("smr_viz.trig atan (what the kernels call)", _loop_trig_atan, False),
+    ("smr_viz.kernels.trig sincos (what the kernels call)", _loop_trig_sincos, False),
+    ("smr_viz.kernels.trig atan (what the kernels call)", _loop_trig_atan, False),
 ]
 
 
 def per_call_ns(fn, X, p, calls, with_p: bool, empty_ns: float) -> float:
-    w = np.empty((3, K.N_COLS))
+    w = np.empty((3, record.N_COLS))
     args = (X, p) if with_p else (X,)
     fn(*args, 10, w)  # compile
     best = math.inf
@@ -213,7 +212,7 @@ def count_libm_calls() -> dict[str, int]:
 
     @numba.njit(cache=False)
     def rhs(x, p, out):
-        return K.closed_loop_rhs(x, p, out)
+        return control.closed_loop_rhs(x, p, out)
 
     sc = load_scenario("switching")
     x = sc.initial.to_array()
@@ -237,7 +236,7 @@ def main() -> None:
     sc = load_scenario("switching")
     p = sc.simulator().params
     X = _states(sc.initial.to_array(), p, 4000)  # 20 s of the switching run, every 5 ms
-    w = np.empty((3, K.N_COLS))
+    w = np.empty((3, record.N_COLS))
     _loop_empty(X, p, 10, w)
     t0 = time.thread_time()
     _loop_empty(X, p, args.calls, w)
@@ -248,7 +247,7 @@ def main() -> None:
     print(f"(loop overhead {empty_ns:.1f} ns per iteration, subtracted)")
     print(f"\nlibm call sites in the compiled closed_loop_rhs: {count_libm_calls()}")
     print(
-        "(each call site runs at most once per evaluation; none: the kernels call smr_viz.trig, which"
+        "(each call site runs at most once per evaluation; none: the kernels call smr_viz.kernels.trig, which"
         " vectorizes in run_batch)"
     )
 
@@ -266,7 +265,7 @@ def main() -> None:
     time.sleep(0.05)
     x = sc.initial.to_array()
     t0 = time.perf_counter()
-    K.run_steps(x, p, 1e-3, 0, 200_000, 0, np.empty((1, K.N_COLS)))
+    integrate.run_steps(x, p, 1e-3, 0, 200_000, 0, np.empty((1, record.N_COLS)))
     t1 = time.perf_counter()
     stop.set()
     th.join()

@@ -5,7 +5,7 @@
 For each scenario (the paper's full loop: CL balance + SE(2) posture + backstepping) it times,
 side by side in this process:
 
-  fast      the simulator the app and the CLI use (compiled RK4, smr_viz.kernels.run_steps,
+  fast      the simulator the app and the CLI use (compiled RK4, smr_viz.kernels.integrate.run_steps,
             a trace row every 10 steps), over the whole scenario;
   kernel    the same without recording (run_steps, record_every = 0);
   solve_ivp scipy.integrate.solve_ivp, RK45, rtol 1e-6, atol 1e-9, over the whole scenario, on
@@ -30,8 +30,10 @@ from _common import best_of, interpreted_kernels, machine_header
 from scipy.integrate import solve_ivp
 
 from smr_viz import dynamics
-from smr_viz import kernels as K
+from smr_viz.kernels.interpreted import compiled_kernels
 from smr_viz.scenarios import load_scenario
+
+K = compiled_kernels()
 
 GOAL_REALTIME = 1000.0
 GOAL_VS_IVP = 20.0

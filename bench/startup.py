@@ -12,7 +12,7 @@ spawn of the process:
 
 cold: numba's cache directory is empty (NUMBA_CACHE_DIR set to a new temporary directory), so the
 kernels are compiled; warm: the same directory again, so they are loaded from the on-disk cache.
-The normal cache (__pycache__ next to smr_viz/kernels.py, or NUMBA_CACHE_DIR if you set it) is
+The normal cache (__pycache__ next to the sources in smr_viz/kernels/, or NUMBA_CACHE_DIR if you set it) is
 not touched. Loopback only; each server is stopped with SIGTERM. Exit status 0 always.
 """
 

@@ -1,8 +1,9 @@
 """Analyses a control engineer asks for: stability in sigma and the paper's Table 2.
 
-Everything here reads the same compiled kernels as the simulator; nothing computes
-physics of its own except the closed-form linearization of the balance loop, which
-the tests check against a finite-difference Jacobian of the kernels.
+Everything here reads the same compiled kernels as the simulator, with kernel parameters built
+by the same function (:func:`smr_viz.model.kernel_params`); the stability in sigma uses the
+closed-form linearization of :mod:`smr_viz.control.linear`, which the tests check against a
+finite-difference Jacobian of the kernels.
 """
 
 from __future__ import annotations
@@ -12,14 +13,15 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from . import kernels as K
-from ._jit import njit
-from .model import State, pack
-from .params import Gains, RobotParams, SimConfig, sigma_interval_eq17
+from .control.linear import balance_linearization
+from .kernels.batch import run_batch
+from .kernels.control import closed_loop_rates
+from .kernels.integrate import record_row, run_steps
+from .kernels.record import N_COLS, STATUS_FALLEN, STATUS_OK
+from .model import State, kernel_params
+from .params import Gains, RobotParams, SimConfig
 
 __all__ = [
-    "balance_linearization",
-    "balance_eigenvalues",
     "stable_sigma_interval",
     "Table2Row",
     "table2",
@@ -30,41 +32,6 @@ __all__ = [
 
 
 # ---- stability of the balance loop in sigma -------------------------------------------
-def balance_linearization(robot: RobotParams, gains: Gains) -> np.ndarray:
-    """A of z_dot = A z for z = (theta, varphi_dot, theta_dot) under u1 = u_s (eq. 19), at the upright.
-
-    varphi itself is cyclic (no term depends on it) and is left out. Linearizing eq. 15
-    at theta = 0 gives u_c = K_c theta with K_c = h g (a + h r) / (sigma D0),
-    D0 = b + a (1 + h r / a)^2 / sigma - h^2 r^2 / a; eq. 18 is linear in the rates with
-    coefficients taken at theta = 0; eq. 31 lines 2-3 give
-    M0 [varphi_dd, theta_dd] = [u, -u + h g theta] with M0 = [[a, h r], [h r, b]].
-    """
-    a, b, h, r, g = robot.a, robot.b, robot.h, robot.r, robot.g
-    sigma, k_c, k_d = gains.sigma, gains.k_c, gains.k_d
-    hr = h * r
-    D0 = b + a * (1.0 + hr / a) ** 2 / sigma - hr * hr / a
-    Kc = h * g * (a + hr) / (sigma * D0)
-    det = a * b - hr * hr
-    w1, w2 = (b + hr) / det, -(a + hr) / det
-    rho = -(1.0 + hr / a) / sigma
-    mc12 = hr + a * rho
-    mc22 = b + (sigma + 1.0) * a * rho * rho + 2.0 * rho * hr
-    v1, v2 = a * w1 + mc12 * w2, mc12 * w1 + mc22 * w2
-    # u = du_th theta + du_pd varphi_dot + du_td theta_dot
-    du = np.array([k_c * Kc, -k_d * v1, -k_d * v2])
-    Minv = np.array([[b, -hr], [-hr, a]]) / det
-    # [varphi_dd, theta_dd] = Minv @ ([1, -1] u + [0, h g theta])
-    grav = np.array([h * g, 0.0, 0.0])  # d(-u + h g theta)/dz adds h g in the theta column
-    rows = Minv @ np.vstack([du, -du + grav])
-    return np.array([[0.0, 0.0, 1.0], rows[0], rows[1]])
-
-
-def balance_eigenvalues(robot: RobotParams, gains: Gains) -> np.ndarray:
-    """Eigenvalues of :func:`balance_linearization`, sorted by real part (largest first)."""
-    ev = np.linalg.eigvals(balance_linearization(robot, gains))
-    return ev[np.argsort(-ev.real)]
-
-
 def _hurwitz_stable(robot: RobotParams, gains: Gains, sigma: float) -> bool:
     """Routh-Hurwitz test of the cubic det(sI - A) = s^3 + c2 s^2 + c1 s + c0.
 
@@ -172,23 +139,10 @@ def holding_torque(robot: RobotParams, theta0: float) -> float:
     """u* = a h g sin th0 / (a + h r cos th0): the least |u1| that holds the body at rest at th0.
 
     From eq. 31 lines 2-3 with theta_dd = 0 and the wheel free to accelerate
-    (PAPER-NOTES "Table 2").
+    (docs/paper-notes.md "Table 2").
     """
     a, h, r, g = robot.a, robot.h, robot.r, robot.g
     return abs(a * h * g * math.sin(theta0) / (a + h * r * math.cos(theta0)))
-
-
-@njit
-def _rates(rows, p, out):
-    """Closed-loop x_dot for each recorded row (columns 1..8 are the state)."""
-    x = np.empty(8)
-    xd = np.empty(8)
-    for i in range(rows.shape[0]):
-        for j in range(8):
-            x[j] = rows[i, 1 + j]
-        K.closed_loop_rhs(x, p, xd)
-        for j in range(8):
-            out[i, j] = xd[j]
 
 
 def _peak(values: np.ndarray) -> float:
@@ -215,13 +169,13 @@ def _free_oscillation(
 ):
     gains = Gains(sigma=sigma, k_c=1.0, k_d=0.0)
     config = SimConfig(dt=dt, duration=duration, controller="balance", u_max=u_max, theta_limit=theta_limit)
-    p = pack(robot, gains, config)
+    p = kernel_params(robot, gains, config)
     x = State(theta=theta0).to_array()
     n = round(duration / dt)
-    rec = np.empty((n + 1 if record else 0, K.N_COLS))
+    rec = np.empty((n + 1 if record else 0, N_COLS))
     if record:
-        K.record_row(x, p, 0.0, rec[0])
-    status, _done, rows = K.run_steps(x, p, dt, 0, n, 1 if record else 0, rec[1:] if record else rec)
+        record_row(x, p, 0.0, rec[0])
+    status, _done, rows = run_steps(x, p, dt, 0, n, 1 if record else 0, rec[1:] if record else rec)
     return int(status), rec[: rows + 1] if record else rec, p
 
 
@@ -247,19 +201,19 @@ def table2(
             raise ValueError(f"theta0 = {theta0!r} rad is not allowed: it must be in (-pi, pi) and non-zero")
         limit = abs(theta0) + FALL_MARGIN
         status, rows, p = _free_oscillation(robot, sigma, theta0, duration, None, limit, TABLE2_DT, True)
-        if status != K.STATUS_OK:
+        if status != STATUS_OK:
             raise ValueError(
                 f"the free oscillation from theta0 = {theta0} rad does not stay bounded for sigma = {sigma} "
-                f"(it {'fell' if status == K.STATUS_FALLEN else 'diverged'}); choose sigma inside eq. 17's interval"
+                f"(it {'fell' if status == STATUS_FALLEN else 'diverged'}); choose sigma inside eq. 17's interval"
             )
         rates = np.empty((rows.shape[0], 8))
-        _rates(rows, p, rates)
+        closed_loop_rates(rows, p, rates)
         max_input = _peak(rows[:, 9])
         max_accel = _peak(robot.r * rates[:, 6])
 
         def falls(u: float, theta0: float = theta0, limit: float = limit) -> bool:
             st, _, _ = _free_oscillation(robot, sigma, theta0, FALL_HORIZON, u, limit, 1e-3, False)
-            return st != K.STATUS_OK
+            return st != STATUS_OK
 
         lo, hi = 0.0, max_input * 1.01  # falls(lo) is certain; hi holds (it never saturates)
         if falls(hi):
@@ -286,9 +240,6 @@ def table2(
             )
         )
     return out
-
-
-__all__ += ["sigma_interval_eq17"]
 
 
 # ---- region of attraction ------------------------------------------------------------------
@@ -354,7 +305,7 @@ def roa_map(
     *,
     duration: float = 5.0,
 ) -> RoaMap:
-    """Region of attraction of the upright from batched simulation (kernels.run_batch).
+    """Region of attraction of the upright from batched simulation (kernels.batch.run_batch).
 
     Every grid point is one robot, all run in parallel with the same parameters; the
     controller and fall angle come from ``config`` (default: the balance law u_s alone).
@@ -372,12 +323,12 @@ def roa_map(
     X = np.zeros((TH.size, 8))
     X[:, 4] = TH.ravel()
     X[:, 7] = TD.ravel()
-    p = pack(robot, gains, config)
+    p = kernel_params(robot, gains, config)
     status = np.zeros(TH.size, dtype=np.int64)
     max_abs = np.zeros(TH.size)
-    K.run_batch(X, p, config.dt, round(duration / config.dt), status, max_abs)
+    run_batch(X, p, config.dt, round(duration / config.dt), status, max_abs)
     settled = (np.abs(X[:, 4]) < ROA_SETTLED_THETA) & (np.abs(X[:, 7]) < ROA_SETTLED_RATE)
-    code = np.where(status != K.STATUS_OK, ROA_FELL, np.where(settled, ROA_SETTLED, ROA_UP))
+    code = np.where(status != STATUS_OK, ROA_FELL, np.where(settled, ROA_SETTLED, ROA_UP))
     return RoaMap(
         th, td, code.reshape(TH.shape), max_abs.reshape(TH.shape), duration, config.controller, config.balance
     )

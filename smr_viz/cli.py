@@ -14,7 +14,8 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
-from .analysis import FALL_HORIZON, FALL_MARGIN, balance_eigenvalues, roa_map, stable_sigma_interval, table2
+from .analysis import FALL_HORIZON, FALL_MARGIN, roa_map, stable_sigma_interval, table2
+from .control.linear import balance_eigenvalues
 from .model import Posture, State
 from .params import Gains, RobotParams, SimConfig, sigma_interval_eq17
 from .scenarios import Scenario, ScenarioError, bundled_scenarios, load_scenario

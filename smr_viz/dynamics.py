@@ -3,8 +3,8 @@
 M_bar(q) zeta_dot + C_bar(q, zeta) zeta + dV_bar(q) = B_bar u   (eq. 30)
 
 with zeta = [psi_dot, varphi_dot, theta_dot], u = [u1, u2], and the kinematics of
-eq. 20. This is the physically correct form of PAPER-NOTES.md (items 3-5). The
-compiled kernels (smr_viz.kernels) implement the same equations in scalar form; the
+eq. 20. This is the physically correct form of docs/paper-notes.md (items 3-5). The
+compiled kernels (smr_viz.kernels.dynamics) implement the same equations in scalar form; the
 tests check the two against each other and against a sympy derivation from eq. 29.
 Dynamics functions take (t, x, u, params) in that order.
 """
@@ -25,6 +25,7 @@ __all__ = [
     "kinetic_energy",
     "potential_energy",
     "total_energy",
+    "shaped_mass",
     "shaped_energy",
     "input_power",
 ]
@@ -91,12 +92,24 @@ def total_energy(x: np.ndarray, robot: RobotParams) -> float:
     return kinetic_energy(x, robot) + potential_energy(x, robot)
 
 
+def shaped_mass(theta: float, robot: RobotParams, sigma: float) -> tuple[float, float, float]:
+    """(rho, M_c12, M_c22) of the shaped mass matrix of eq. 10 at pitch theta.
+
+    M_c = [[a, h r c + a rho], [h r c + a rho, b + (sigma + 1) a rho^2 + 2 rho h r c]] with
+    rho = -(1 + h r cos(theta) / a) / sigma (the choice after eq. 14).
+    """
+    a = robot.a
+    hrc = robot.h * robot.r * math.cos(theta)
+    rho = -(1.0 + hrc / a) / sigma
+    return rho, hrc + a * rho, robot.b + (sigma + 1.0) * a * rho * rho + 2.0 * rho * hrc
+
+
 def shaped_energy(x: np.ndarray, robot: RobotParams, sigma: float) -> float:
     """E_c of eq. 16: a^-1 J_phi^2 / 2 + (b - a^-1 h^2 r^2 c^2 + sigma a rho^2) th_dot^2 / 2 + h g c."""
     th, phid, thd = x[4], x[6], x[7]
     a, b, h, r = robot.a, robot.b, robot.h, robot.r
     c = math.cos(th)
-    rho = -(1.0 + h * r * c / a) / sigma
+    rho = shaped_mass(th, robot, sigma)[0]
     J_phi = a * phid + (a * rho + h * r * c) * thd
     return 0.5 * J_phi**2 / a + 0.5 * (b - h * h * r * r * c * c / a + sigma * a * rho * rho) * thd**2 + h * robot.g * c
 

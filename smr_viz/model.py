@@ -1,4 +1,4 @@
-"""States, postures and the packing of parameters for the compiled kernels."""
+"""States, postures, and the record of parameters the compiled kernels read."""
 
 from __future__ import annotations
 
@@ -8,15 +8,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import kernels as K
+from .control.baseline import lqr_gain
+from .control.budget import motion_budget
+from .kernels.record import BALANCE_CODE, CONTROLLER_CODE, SATURATION_CODE, KernelParams
 from .params import Gains, RobotParams, SimConfig
 
-__all__ = ["State", "Posture", "STATE_FIELDS", "pack", "POSTURE_EPS"]
+__all__ = ["State", "Posture", "STATE_FIELDS", "kernel_params", "POSTURE_EPS"]
 
 STATE_FIELDS: tuple[str, ...] = ("x", "y", "psi", "varphi", "theta", "psi_dot", "varphi_dot", "theta_dot")
 
 # Radius (m) inside which the heading term psi~ of eq. 22 is blended out, see
-# kernels.posture_terms. Well below the 0.02 m at which a run counts as converged.
+# kernels.posture.posture_terms. Well below the 0.02 m at which a run counts as converged.
 POSTURE_EPS = 0.01
 
 
@@ -97,45 +99,53 @@ class Posture:
         return dataclasses.replace(self, **changes)
 
 
-def pack(
-    robot: RobotParams,
-    gains: Gains,
-    config: SimConfig,
-    goal: Posture = Posture(),
-    aware: np.ndarray | None = None,
-) -> np.ndarray:
-    """The packed float64 parameter vector read by :mod:`smr_viz.kernels`."""
-    p = np.zeros(K.N_PARAMS)
-    p[K.I_J] = robot.J
-    p[K.I_H] = robot.h
-    p[K.I_A] = robot.a
-    p[K.I_B] = robot.b
-    p[K.I_ELL] = robot.ell
-    p[K.I_R] = robot.r
-    p[K.I_G] = robot.g
-    p[K.I_C3] = robot.c3
-    p[K.I_C4] = robot.c4
-    p[K.I_L] = robot.l
-    p[K.I_SIGMA] = gains.sigma
-    p[K.I_KAPPA] = gains.kappa
-    p[K.I_KD] = gains.k_d
-    p[K.I_KC] = gains.k_c
-    p[K.I_KB] = gains.k_b
-    p[K.I_KF] = gains.k_F
-    p[K.I_UMAX] = math.inf if config.u_max is None else config.u_max
-    p[K.I_GPSI] = goal.psi
-    p[K.I_GX] = goal.x
-    p[K.I_GY] = goal.y
-    p[K.I_MODE] = {"none": K.MODE_NONE, "balance": K.MODE_BALANCE, "full": K.MODE_FULL}[config.controller]
-    p[K.I_SIGN] = -1.0 if config.posture_sign == "working" else 1.0
-    p[K.I_EPS] = POSTURE_EPS
-    p[K.I_SAT] = K.SAT_AWARE if config.saturation == "aware" else K.SAT_CLIP
-    p[K.I_THLIM] = config.theta_limit
-    if config.balance == "lqr":
-        from .control.baseline import lqr_gain
+_ORIGIN = Posture()
 
-        p[K.I_BAL] = K.BAL_LQR
-        p[K.I_LQR0 : K.I_LQR0 + 3] = lqr_gain(robot)
-    if aware is not None:
-        p[K.I_AW0 : K.I_AW0 + len(aware)] = aware
-    return p
+
+def kernel_params(robot: RobotParams, gains: Gains, config: SimConfig, goal: Posture = _ORIGIN) -> KernelParams:
+    """The one record the compiled kernels read, built from the parameter dataclasses.
+
+    Every caller (the simulator, the batched analyses, the sweeps) builds its kernel parameters
+    here, so none can forget a part: the saturation-aware layer's caps (computed when that layer
+    can run: ``saturation = "aware"`` with the full controller; zero otherwise) and the LQR row
+    (when ``balance = "lqr"``) come with the rest.
+    """
+    caps = (0.0, 0.0, 0.0)
+    if config.saturation == "aware" and config.controller == "full":
+        budget = motion_budget(robot, gains, config.u_max, config.balance)
+        caps = (budget.v_max, budget.omega_max, budget.e_max)
+    lqr = tuple(float(k) for k in lqr_gain(robot)) if config.balance == "lqr" else (0.0, 0.0, 0.0)
+    return KernelParams(
+        J=robot.J,
+        h=robot.h,
+        a=robot.a,
+        b=robot.b,
+        ell=robot.ell,
+        r=robot.r,
+        g=robot.g,
+        c3=robot.c3,
+        c4=robot.c4,
+        l=robot.l,
+        sigma=gains.sigma,
+        kappa=gains.kappa,
+        k_d=gains.k_d,
+        k_c=gains.k_c,
+        k_b=gains.k_b,
+        k_F=gains.k_F,
+        u_max=math.inf if config.u_max is None else config.u_max,
+        controller=CONTROLLER_CODE[config.controller],
+        posture_sign=-1.0 if config.posture_sign == "working" else 1.0,
+        saturation=SATURATION_CODE[config.saturation],
+        balance=BALANCE_CODE[config.balance],
+        theta_limit=config.theta_limit,
+        posture_eps=POSTURE_EPS,
+        goal_psi=goal.psi,
+        goal_x=goal.x,
+        goal_y=goal.y,
+        v_max=caps[0],
+        omega_max=caps[1],
+        e_max=caps[2],
+        lqr_theta=lqr[0],
+        lqr_varphi_dot=lqr[1],
+        lqr_theta_dot=lqr[2],
+    )

@@ -187,7 +187,7 @@ class RobotParams:
     # Derived constants (Table 1, Lemma 1). Computed, never stored.
     @property
     def m(self) -> float:
-        """Total mass m = 2 m_w + m_b (PAPER-NOTES item 2)."""
+        """Total mass m = 2 m_w + m_b (docs/paper-notes.md item 2)."""
         return 2.0 * self.m_w + self.m_b
 
     @property
@@ -283,7 +283,7 @@ class SimConfig:
 
     ``controller``: ``full`` = u_s + posture (sec. 5.2), ``balance`` = u_s only,
     ``none`` = zero input. ``posture_sign``: ``working`` uses u1 = u_s - u_b1, the
-    reading that works (PAPER-NOTES "The posture controller"); ``printed`` uses
+    reading that works (docs/paper-notes.md "The posture controller"); ``printed`` uses
     u1 = u_s + u_b1 exactly as in sec. 5.2, which drives the robot away.
     ``u_max``: bound on |u1| and |u2| in N m, ``None`` = unbounded. ``saturation``:
     ``clip`` clips the total inputs (as the paper does); ``aware`` is the

@@ -26,6 +26,7 @@ any leading axes; they return float64 arrays of the same leading shape.
 from __future__ import annotations
 
 import math
+from typing import overload
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -57,11 +58,24 @@ def _as_triples(a: ArrayLike, name: str) -> FloatArray:
     return arr
 
 
-def wrap_angle(a: ArrayLike) -> FloatArray:
-    """An angle wrapped to (-pi, pi] (so -pi maps to +pi)."""
-    a = np.asarray(a, dtype=np.float64)
-    w = a - 2.0 * math.pi * np.ceil((a - math.pi) / (2.0 * math.pi))
-    # rounding in the division can land one ulp outside (e.g. a = -pi + 1 ulp gives pi + 1 ulp): fold back
+@overload
+def wrap_angle(a: float) -> float: ...
+@overload
+def wrap_angle(a: ArrayLike) -> FloatArray: ...
+def wrap_angle(a: ArrayLike | float) -> FloatArray | float:
+    """An angle wrapped to (-pi, pi] (so -pi maps to +pi); a float for a float, else an array.
+
+    w = a - 2 pi ceil((a - pi) / 2 pi), folded back once where the division's rounding lands one ulp
+    outside. The one angle wrap of the project (:func:`smr_viz.kernels.posture.wrap_angle` is its
+    compiled twin, the same formula, tested equal bit for bit).
+    """
+    if isinstance(a, float):
+        w = a - 2.0 * math.pi * math.ceil((a - math.pi) / (2.0 * math.pi)) if math.isfinite(a) else math.nan
+        if w > math.pi:
+            return w - 2.0 * math.pi
+        return w + 2.0 * math.pi if w <= -math.pi else w
+    arr = np.asarray(a, dtype=np.float64)
+    w = arr - 2.0 * math.pi * np.ceil((arr - math.pi) / (2.0 * math.pi))
     w = np.where(w > math.pi, w - 2.0 * math.pi, w)
     return np.where(w <= -math.pi, w + 2.0 * math.pi, w)
 
@@ -84,7 +98,7 @@ def alpha(psi: ArrayLike) -> FloatArray:
     small = np.abs(psi) < _SMALL
     half = 0.5 * np.where(small, 1.0, psi)
     p2 = psi * psi
-    series = 1.0 - p2 / 12.0 - p2 * p2 / 720.0 - p2 * p2 * p2 / 30240.0 - p2**4 / 1209600.0
+    series = 1.0 - p2 / 12.0 - p2 * p2 / 720.0 - p2 * p2 * p2 / 30240.0
     return np.where(small, series, half * np.cos(half) / np.sin(half))
 
 

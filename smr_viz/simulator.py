@@ -8,7 +8,7 @@ bound, controller options) take effect at the next step; nothing is reset.
 A run stops with a status instead of raising:
   ``fallen``   |theta| reached ``SimConfig.theta_limit`` (default pi/2: body horizontal),
   ``diverged`` the state became non-finite (inf or NaN) or theta jumped by more than
-               ``kernels.MAX_PITCH_STEP`` in one step (a numerical blow-up, not a fall),
+               ``kernels.integrate.MAX_PITCH_STEP`` in one step (a numerical blow-up, not a fall),
 in both cases within the step after the last state kept (the failing step is not taken,
 so the state and the trace stay physical and finite),
   ``converged`` (reported by :meth:`Simulator.converged` only) the posture error is
@@ -18,39 +18,56 @@ so the state and the trace stay physical and finite),
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
-from . import kernels as K
-from .model import Posture, State, pack
+from .kernels.control import input_parts
+from .kernels.integrate import MAX_PITCH_STEP, record_row, rk4_step, run_steps, run_steps_holding_gil
+from .kernels.record import N_COLS, STATUS_DIVERGED, STATUS_FALLEN, STATUS_OK, KernelParams
+from .model import Posture, State, kernel_params
 from .params import Gains, RobotParams, SimConfig
+from .se2 import wrap_angle
 from .trace import History, Trace
 
-__all__ = ["step", "Simulator", "RunResult", "posture_error", "simulate", "STATUS_NAMES"]
+__all__ = ["step", "stepper", "Simulator", "RunResult", "posture_error", "inputs_at", "simulate", "STATUS_NAMES"]
 
-GIL_RELEASE_STEPS = 2000  # Simulator.step(n) releases the GIL for n above this (~1 ms of compute)
-STATUS_NAMES = {K.STATUS_OK: "ok", K.STATUS_FALLEN: "fallen", K.STATUS_DIVERGED: "diverged"}
+# Simulator.step(n) releases the GIL for n above this: a longer call is worth handing the GIL over
+# and back for (smr_viz.kernels._jit.njit_holding_gil); a frame's worth of steps is not.
+GIL_RELEASE_STEPS = 2000
+STATUS_NAMES = {STATUS_OK: "ok", STATUS_FALLEN: "fallen", STATUS_DIVERGED: "diverged"}
 
 CONVERGED_POSITION = 0.02  # m
 CONVERGED_HEADING = 0.02  # rad
 
 
-def step(x: np.ndarray, p: np.ndarray, dt: float) -> np.ndarray:
-    """The pure step: x(t + dt) from x(t) for the packed parameters p (one RK4 step)."""
+def step(x: np.ndarray, p: KernelParams, dt: float) -> np.ndarray:
+    """The pure step: x(t + dt) from x(t) for the kernel parameters p (one RK4 step)."""
     x = np.asarray(x, dtype=np.float64)
     out = np.empty(8)
     work = [np.empty(8) for _ in range(2)]
-    K.rk4_step(x, p, dt, out, *work)
+    rk4_step(x, p, dt, out, *work)
     return out
+
+
+def stepper(n: int) -> Callable[..., tuple[int, int, int]]:
+    """The step loop for a call of n steps: :func:`~smr_viz.kernels.integrate.run_steps_holding_gil` for a
+    frame's worth (n <= GIL_RELEASE_STEPS), :func:`~smr_viz.kernels.integrate.run_steps` (which releases
+    the GIL) for longer calls. The same code either way, bit for bit."""
+    return run_steps if n > GIL_RELEASE_STEPS else run_steps_holding_gil
+
+
+def inputs_at(x: np.ndarray, p: KernelParams) -> tuple[float, float, float]:
+    """(u1, u2, u_s): the inputs the controller applies at state x and the balance input u_s (eq. 19) in them."""
+    u1, u2, us = input_parts(x, p)
+    return float(u1), float(u2), float(us)
 
 
 def posture_error(x: np.ndarray, goal: Posture) -> tuple[float, float]:
     """(distance to the goal position in m, |heading error| in rad, wrapped to (-pi, pi])."""
     dist = math.hypot(float(x[0]) - goal.x, float(x[1]) - goal.y)
-    # math.remainder, not the compiled K.wrap_angle: this runs in the app's frames, where each call
-    # into a GIL-releasing compiled function hands the GIL to another thread and waits to get it back
-    return dist, abs(math.remainder(float(x[2]) - goal.psi, 2.0 * math.pi))
+    return dist, abs(wrap_angle(float(x[2]) - goal.psi))
 
 
 @dataclass(frozen=True)
@@ -67,7 +84,9 @@ class Simulator:
     """The stateful wrapper: owns the state, the parameters and a bounded history.
 
     ``record_every`` steps make one history row; ``capacity`` rows are kept (the
-    oldest are dropped), ``None`` keeps enough for ``config.duration``.
+    oldest are dropped), ``None`` keeps enough for ``config.duration``. ``make_params``
+    builds the kernels' record from the parameter dataclasses (default
+    :func:`smr_viz.model.kernel_params`; a test can give one that alters the result).
     """
 
     def __init__(
@@ -80,7 +99,9 @@ class Simulator:
         *,
         record_every: int = 10,
         capacity: int | None = None,
+        make_params: Callable[[RobotParams, Gains, SimConfig, Posture], KernelParams] = kernel_params,
     ) -> None:
+        self._make_params = make_params
         self.robot = robot or RobotParams()
         self.gains = gains or Gains()
         self.config = config or SimConfig()
@@ -93,36 +114,34 @@ class Simulator:
             capacity = math.ceil(self.config.duration / self.config.dt / self.record_every) + 2
         self.history = History(capacity)
         self._dt = self.config.dt
-        self._p = self._pack()
+        self._p = self._kernel_params()
         self.reset()
 
     # ---- parameters (take effect at the next step) ------------------------------------
-    def _pack(self) -> np.ndarray:
-        from .control.bounded import aware_params
-
-        return pack(self.robot, self.gains, self.config, self.goal, aware_params(self.robot, self.gains, self.config))
+    def _kernel_params(self) -> KernelParams:
+        return self._make_params(self.robot, self.gains, self.config, self.goal)
 
     @property
-    def params(self) -> np.ndarray:
-        """The packed parameter vector in force (a copy)."""
-        return self._p.copy()
+    def params(self) -> KernelParams:
+        """The kernel parameters in force (an immutable record)."""
+        return self._p
 
     def set_gains(self, gains: Gains) -> None:
         self.gains = gains
-        self._p = self._pack()
+        self._p = self._kernel_params()
 
     def set_goal(self, goal: Posture) -> None:
         self.goal = goal
-        self._p = self._pack()
+        self._p = self._kernel_params()
 
     def set_robot(self, robot: RobotParams) -> None:
         self.robot = robot
-        self._p = self._pack()
+        self._p = self._kernel_params()
 
     def set_config(self, config: SimConfig) -> None:
         """New options; a new dt applies from the next reset (the step count is kept)."""
         self.config = config
-        self._p = self._pack()
+        self._p = self._kernel_params()
 
     # ---- state ---------------------------------------------------------------------
     def reset(self, initial: State | None = None) -> None:
@@ -131,7 +150,7 @@ class Simulator:
         self._dt = self.config.dt
         self._x = self.initial.to_array()
         self._steps = 0
-        self._status = K.STATUS_OK
+        self._status = STATUS_OK
         self._status_t = 0.0
         self.history.clear()
         self._append_row()
@@ -159,37 +178,34 @@ class Simulator:
 
     @property
     def stopped(self) -> bool:
-        return self._status != K.STATUS_OK
-
-    def inputs(self) -> tuple[float, float]:
-        """(u1, u2) that the controller applies at the current state."""
-        u1, u2 = K.control(self._x, self._p)
-        return float(u1), float(u2)
+        return self._status != STATUS_OK
 
     def converged(self) -> bool:
         dist, head = posture_error(self._x, self.goal)
         x = self._x
         at_rest = abs(x[4]) < 0.02 and abs(x[5]) < 0.02 and abs(self.robot.r * x[6]) < 0.02 and abs(x[7]) < 0.05
-        return self._status == K.STATUS_OK and dist < CONVERGED_POSITION and head < CONVERGED_HEADING and at_rest
+        return self._status == STATUS_OK and dist < CONVERGED_POSITION and head < CONVERGED_HEADING and at_rest
 
     def message(self) -> str:
         """A sentence saying how the run stands."""
-        if self._status == K.STATUS_FALLEN:
+        if self._status == STATUS_FALLEN:
             return f"the body fell: |theta| reached {self.config.theta_limit:.3g} rad at t = {self._status_t:.3f} s"
-        if self._status == K.STATUS_DIVERGED:
+        if self._status == STATUS_DIVERGED:
             return (
                 f"the simulation diverged at t = {self._status_t:.3f} s: the state became non-finite or the pitch "
-                f"jumped by more than {K.MAX_PITCH_STEP:g} rad in one step (the control law is singular there, "
+                f"jumped by more than {MAX_PITCH_STEP:g} rad in one step (the control law is singular there, "
                 "e.g. sigma outside its stable range, or dt is too large)"
             )
         dist, head = posture_error(self._x, self.goal)
         return f"t = {self.t:.2f} s, posture error {dist:.3f} m / {head:.3f} rad"
 
     def kick(self, theta_dot_delta: float) -> None:
-        """A push: add theta_dot_delta (rad/s) to the pitch rate, now."""
+        """A push: add theta_dot_delta (rad/s) to the pitch rate, now; the pushed state is recorded at the
+        same instant, so the history shows the jump."""
         if not math.isfinite(theta_dot_delta):
             raise ValueError(f"the kick must be a finite pitch-rate change in rad/s, got {theta_dot_delta!r}")
         self._x[7] += theta_dot_delta
+        self._append_row()
 
     def set_state(self, x: np.ndarray) -> None:
         x = np.asarray(x, dtype=np.float64)
@@ -199,24 +215,21 @@ class Simulator:
 
     # ---- stepping ------------------------------------------------------------------
     def _append_row(self) -> None:
-        row = np.empty((1, K.N_COLS))
-        K.record_row(self._x, self._p, self.t, row[0])
+        row = np.empty((1, N_COLS))
+        record_row(self._x, self._p, self.t, row[0])
         self.history.extend(row)
 
     def step(self, n: int = 1) -> str:
         """Advance n steps (fewer if the run stops); returns the status."""
         if n < 0:
             raise ValueError(f"cannot step a negative number of steps ({n})")
-        if self._status != K.STATUS_OK or n == 0:
+        if self._status != STATUS_OK or n == 0:
             return self.status
-        rec = np.empty((n // self.record_every + 2, K.N_COLS))
-        # A short call keeps the GIL (handing it over and back costs more than the call itself when
-        # other threads are busy, as the app's are); a long one releases it for the other threads.
-        run = K.run_steps if n > GIL_RELEASE_STEPS else K.run_steps_holding_gil
-        status, done, rows = run(self._x, self._p, self._dt, self._steps, n, self.record_every, rec)
+        rec = np.empty((n // self.record_every + 2, N_COLS))
+        status, done, rows = stepper(n)(self._x, self._p, self._dt, self._steps, n, self.record_every, rec)
         self._steps += int(done)
         self.history.extend(rec[:rows])
-        if status != K.STATUS_OK:
+        if status != STATUS_OK:
             # The kernels stop before the failing step: the state is the last good one, at
             # self.t; the fall (or divergence) happens within the next step.
             self._status = int(status)
@@ -233,7 +246,7 @@ class Simulator:
     def run_until(self, t_end: float, chunk: int = 100_000) -> str:
         """Advance until t >= t_end (to the nearest step) or the run stops."""
         target = round(t_end / self._dt)
-        while self._steps < target and self._status == K.STATUS_OK:
+        while self._steps < target and self._status == STATUS_OK:
             self.step(min(chunk, target - self._steps))
         self._end_history()  # always end the history at the final time
         return self.status

@@ -2,7 +2,7 @@
 
 For every bound and for both ways of meeting it ("clip": the paper's controller with
 its total inputs clipped; "aware": the saturation-aware motion layer of
-:mod:`smr_viz.control.bounded`) the scenario is run for its own duration and reported:
+:mod:`smr_viz.kernels.bounded`) the scenario is run for its own duration and reported:
 
 ``reached``        the run ends upright (status ``ok``) within ``REACH_POSITION`` = 0.05 m
                    and ``REACH_HEADING`` = 0.05 rad of the goal posture (the issue's criterion);
@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from .scenarios import Scenario, ScenarioError, load_scenario
+from .se2 import wrap_angle
 
 __all__ = [
     "REACH_POSITION",
@@ -75,7 +76,7 @@ def run_bounded(scenario: Scenario | str, u_max: float, mode: str, record_every:
     tr = sim.trace()
     t = tr["t"]
     dist = np.hypot(tr["x"] - sc.goal.x, tr["y"] - sc.goal.y)
-    head = np.abs(np.remainder(tr["psi"] - sc.goal.psi + math.pi, 2.0 * math.pi) - math.pi)
+    head = np.abs(wrap_angle(tr["psi"] - sc.goal.psi))
     outside = (dist > REACH_POSITION) | (head > REACH_HEADING)
     reached = sim.status == "ok" and not bool(outside[-1])
     settling = (float(t[outside].max()) if outside.any() else 0.0) if reached else None

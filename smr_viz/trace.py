@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import kernels as K
+from .arrays import copy_ring, searchsorted
 
 __all__ = ["TRACE_FIELDS", "Trace", "History"]
 
@@ -42,7 +42,7 @@ class Trace:
     @classmethod
     def adopt(cls, data: np.ndarray) -> Trace:
         """A trace over ``data`` itself, not a copy: for a fresh float64 array of trace rows that the
-        caller hands over (it becomes read-only). Saves the copy for every client at 10 Hz."""
+        caller hands over (it becomes read-only), such as :meth:`History.rows` makes."""
         if data.dtype != np.float64 or data.ndim != 2 or data.shape[1] != len(TRACE_FIELDS):
             raise ValueError(
                 f"a trace adopts a float64 array of shape (n, {len(TRACE_FIELDS)}), got {data.dtype} {data.shape}"
@@ -136,12 +136,15 @@ class History:
         return self._buf[(self._start + self._len - 1) % self.capacity].copy()
 
     def rows(self, since_t: float | None = None) -> np.ndarray:
-        """The rows, oldest first (a copy), optionally only those at t >= since_t."""
-        # a compiled copy that keeps the GIL (see kernels.copy_ring): this runs for every client at 10 Hz
+        """The rows, oldest first (a copy), optionally only those at t >= since_t.
+
+        The live app reads its recent history this way for every frame it plots: the copy and the cut
+        are compiled and keep the GIL (smr_viz.arrays).
+        """
         out = np.empty((self._len, self._buf.shape[1]))
-        K.copy_ring(self._buf, self._start, self._len, out)
+        copy_ring(self._buf, self._start, self._len, out)
         if since_t is not None:
-            out = out[K.searchsorted(out[:, 0], since_t, False) :]  # a history's times never decrease
+            out = out[searchsorted(out[:, 0], since_t, False) :]  # a history's times never decrease
         return out
 
     def trace(self, since_t: float | None = None) -> Trace:

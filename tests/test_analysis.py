@@ -5,9 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from smr_viz import kernels as K
-from smr_viz.analysis import PAPER_TABLE2, balance_linearization, holding_torque, stable_sigma_interval, table2
-from smr_viz.model import pack
+from smr_viz.analysis import PAPER_TABLE2, holding_torque, stable_sigma_interval, table2
+from smr_viz.control.linear import balance_linearization
 from smr_viz.params import Gains, RobotParams, SimConfig, sigma_interval_eq17
 
 
@@ -54,26 +53,6 @@ def test_table2_rejects_a_bad_theta0():
 def test_table2_rejects_an_unstable_sigma():
     with pytest.raises(ValueError, match="does not stay bounded for sigma = -4"):
         table2([0.5], sigma=-4.0)
-
-
-def fd_jacobian(gains):
-    p = pack(RobotParams(), gains, SimConfig(controller="balance"))
-
-    def f(z):
-        x = np.zeros(8)
-        x[4], x[6], x[7] = z
-        out = np.empty(8)
-        K.closed_loop_rhs(x, p, out)
-        return out[[4, 6, 7]]
-
-    h = 1e-6
-    return np.array([(f(h * e) - f(-h * e)) / (2 * h) for e in np.eye(3)]).T
-
-
-@pytest.mark.parametrize("gains", [Gains(), Gains(k_c=1, k_d=0), Gains(sigma=-0.6, k_c=3, k_d=2)])
-def test_linearization_equals_a_finite_difference_jacobian_of_the_kernels(gains):
-    A = balance_linearization(RobotParams(), gains)
-    assert np.allclose(A, fd_jacobian(gains), rtol=1e-6, atol=1e-6)
 
 
 def test_paper_gains_are_stable_only_for_sigma_above_minus_0_767():

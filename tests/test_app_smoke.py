@@ -574,8 +574,8 @@ def test_the_time_plots_thin_only_new_rows_and_keep_exactly_the_full_thinning() 
 def test_compiled_plot_plumbing_equals_numpy() -> None:
     """The thinning's compiled helpers (they keep the GIL) against the numpy calls they replace:
     argmin/argmax with ties and NaN, bisection, bucket starts, column gathers and concatenations."""
-    from smr_viz import kernels as K
     from smr_viz.app import plots as PL
+    from smr_viz.arrays import searchsorted
 
     rng = np.random.default_rng(11)
     for _ in range(2000):
@@ -590,8 +590,8 @@ def test_compiled_plot_plumbing_equals_numpy() -> None:
         s = np.sort(rng.integers(0, 6, size=n).astype(float))
         x = float(rng.integers(-1, 7))
         for side in ("left", "right"):
-            assert K.searchsorted(s, x, side == "right") == int(np.searchsorted(s, x, side=side))
-        assert K.searchsorted(np.repeat(s[:, None], 3, axis=1)[:, 1], x, False) == int(np.searchsorted(s, x))
+            assert searchsorted(s, x, side == "right") == int(np.searchsorted(s, x, side=side))
+        assert searchsorted(np.repeat(s[:, None], 3, axis=1)[:, 1], x, False) == int(np.searchsorted(s, x))
         t = np.sort(rng.uniform(0.0, 3.0, size=n))
         starts, ids = PL.bucket_starts(t, 0.25)
         k = np.floor(t / 0.25)

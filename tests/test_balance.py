@@ -14,8 +14,11 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from smr_viz import analysis, dynamics, kernels
-from smr_viz.model import State, pack
+from smr_viz import analysis, dynamics
+from smr_viz.kernels.balance import cl_input, dissipation_input
+from smr_viz.kernels.control import closed_loop_rhs
+from smr_viz.kernels.dynamics import energies
+from smr_viz.model import State, kernel_params
 from smr_viz.params import Gains, RobotParams, SimConfig, sigma_interval_eq17
 from smr_viz.scenarios import load_scenario
 from smr_viz.simulator import Simulator
@@ -71,7 +74,7 @@ def test_shaped_energy_and_momentum_are_conserved_without_dissipation(initial: S
 
 @pytest.mark.parametrize("k_d", [0.05, 0.8, 3.0])
 def test_shaped_energy_does_not_increase_with_dissipation(k_d: float) -> None:
-    """k_c = 1, k_d > 0: E_c is non-increasing along the closed loop (PAPER-NOTES item 7).
+    """k_c = 1, k_d > 0: E_c is non-increasing along the closed loop (docs/paper-notes.md item 7).
 
     This does not make the upright attractive: E_c is a saddle at the upright (a maximum in
     (theta, theta_dot), eq. 16's Hessian; a minimum along J_phi), so draining it lets the oscillation
@@ -104,21 +107,21 @@ def shaped_energy_gradient() -> Callable[..., Any]:
 
 
 def test_shaped_energy_rate_is_minus_k_d_times_u_d_squared(shaped_energy_gradient: Callable[..., Any]) -> None:
-    """dE_c/dt = -k_d u_d^2 <= 0 with u_d of eq. 18 as printed (the sign slip before eq. 18, PAPER-NOTES item 7).
+    """dE_c/dt = -k_d u_d^2 <= 0 with u_d of eq. 18 as printed (the sign slip before eq. 18, docs/paper-notes.md item 7).
 
     The rate is the exact (symbolic) gradient of E_c contracted with the compiled closed-loop RHS.
     """
     rng = np.random.default_rng(3)
     for _ in range(40):
         gains = Gains(sigma=-rng.uniform(0.05, 3.0), k_c=1.0, k_d=rng.uniform(0.0, 5.0))
-        p = pack(ROBOT, gains, SimConfig(controller="balance"))
+        p = kernel_params(ROBOT, gains, SimConfig(controller="balance"))
         x = np.array([0.0, 0.0, 0.0, 0.0, rng.uniform(-1.2, 1.2), 0.0, rng.uniform(-3, 3), rng.uniform(-3, 3)])
         f = np.empty(8)
-        kernels.closed_loop_rhs(x, p, f)
+        closed_loop_rhs(x, p, f)
         grad = np.array(shaped_energy_gradient((x[4], x[6], x[7]), gains.sigma), dtype=float).ravel()
         z_dot = np.array([f[4], f[6], f[7]])
         rate = float(grad @ z_dot)
-        u_d = kernels.dissipation_input(x[4], x[6], x[7], p)
+        u_d = dissipation_input(x[4], x[6], x[7], p)
         assert rate == pytest.approx(-gains.k_d * u_d * u_d, abs=1e-11 * float(np.abs(grad) @ np.abs(z_dot)))
 
 
@@ -135,12 +138,12 @@ def test_cl_input_satisfies_the_matching_condition_eq12() -> None:
     ]
     states = [*sim.trace().data[::25, 1:9], *random_states]
     for sigma in (CL_ONLY.sigma, -1.0, -3.0):
-        p = pack(ROBOT, CL_ONLY.replace(sigma=sigma), SimConfig(controller="balance"))
+        p = kernel_params(ROBOT, CL_ONLY.replace(sigma=sigma), SimConfig(controller="balance"))
         for x in states:
             th, thd = x[4], x[7]
             f = np.empty(8)
-            u1, _u2 = kernels.closed_loop_rhs(x, p, f)
-            assert u1 == kernels.cl_input(th, thd, p)
+            u1, _u2 = closed_loop_rhs(x, p, f)
+            assert u1 == cl_input(th, thd, p)
             th_dd = f[7]
             rho = -(1.0 + h * r * math.cos(th) / a) / sigma
             drho = h * r * math.sin(th) / (sigma * a)
@@ -185,15 +188,15 @@ SUB = [4, 6, 7]  # (theta, varphi_dot, theta_dot); varphi is cyclic, x, y, psi a
 
 
 def _jacobian(gains: Gains) -> np.ndarray:
-    p = pack(ROBOT, gains, SimConfig(controller="balance"))
+    p = kernel_params(ROBOT, gains, SimConfig(controller="balance"))
     h = 1e-6
     J = np.empty((3, 3))
     fp, fm = np.empty(8), np.empty(8)
     for j, k in enumerate(SUB):
         e = np.zeros(8)
         e[k] = h
-        kernels.closed_loop_rhs(e, p, fp)
-        kernels.closed_loop_rhs(-e, p, fm)
+        closed_loop_rhs(e, p, fp)
+        closed_loop_rhs(-e, p, fm)
         J[:, j] = (fp[SUB] - fm[SUB]) / (2 * h)
     return J
 
@@ -222,7 +225,7 @@ def test_cl_alone_is_unstable_outside_eq17(sigma: float) -> None:
 
 
 def test_paper_gains_eigenvalues_at_sigma_minus_0_2() -> None:
-    """k_c = 10, k_d = 0.8, sigma = -0.2: eigenvalues about -171, -1.21 +- 1.36j (PAPER-NOTES "Stability in sigma")."""
+    """k_c = 10, k_d = 0.8, sigma = -0.2: eigenvalues about -171, -1.21 +- 1.36j (docs/paper-notes.md "Stability in sigma")."""
     ev = _eig(PAPER)
     assert ev[2].real == pytest.approx(-171.16, abs=0.05) and abs(ev[2].imag) < 1e-9
     assert ev[0].real == pytest.approx(-1.2109, abs=1e-3)
@@ -243,7 +246,7 @@ def test_paper_gains_are_asymptotically_stable_only_for_small_sigma(sigma: float
 
 @pytest.mark.parametrize(("sigma", "growth"), [(-0.2, 2.0e-3), (-1.0, 2.414), (-3.0, 0.2623)])
 def test_cl_with_dissipation_and_k_c_1_is_unstable(sigma: float, growth: float) -> None:
-    """u_c + 0.8 u_d (k_c = 1) is not asymptotically stable (PAPER-NOTES "Stability in sigma"): worse, the oscillation grows.
+    """u_c + 0.8 u_d (k_c = 1) is not asymptotically stable (docs/paper-notes.md "Stability in sigma"): worse, the oscillation grows.
 
     Measured: a complex pair with real part +2.0e-3, +2.41, +0.262 1/s at sigma = -0.2, -1, -3. (Flipping
     the sign of u_d negates the whole spectrum, so it gives a positive real root instead.)
@@ -281,5 +284,5 @@ def test_shaped_energy_of_dynamics_matches_eq10_form() -> None:
     for _ in range(30):
         sigma = -rng.uniform(0.05, 3)
         x = np.concatenate([np.zeros(4), [rng.uniform(-1.5, 1.5)], rng.uniform(-3, 3, 3)])
-        _E, Ec = kernels.energies(x, pack(ROBOT, Gains(sigma=sigma), SimConfig()))
+        _E, Ec = energies(x, kernel_params(ROBOT, Gains(sigma=sigma), SimConfig()))
         assert Ec == pytest.approx(dynamics.shaped_energy(x, ROBOT, sigma), rel=1e-12, abs=1e-12)

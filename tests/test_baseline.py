@@ -3,18 +3,14 @@
 import numpy as np
 import pytest
 
-from smr_viz import kernels as K
-from smr_viz.analysis import balance_linearization, roa_map
-from smr_viz.control.baseline import linear_model, lqr_gain
-from smr_viz.model import pack
+from smr_viz.analysis import roa_map
+from smr_viz.control.baseline import lqr_gain
+from smr_viz.control.linear import linear_model
+from smr_viz.kernels.control import control
+from smr_viz.model import kernel_params
 from smr_viz.params import Gains, RobotParams, SimConfig
 from smr_viz.scenarios import load_scenario
 from smr_viz.simulator import posture_error
-
-
-def test_linear_model_is_the_open_loop_linearization():
-    A0, _ = linear_model(RobotParams())
-    assert np.allclose(A0, balance_linearization(RobotParams(), Gains(k_c=0.0, k_d=0.0)), atol=1e-12)
 
 
 def test_lqr_gain_stabilizes_and_solves_the_riccati_equation():
@@ -38,10 +34,10 @@ def test_lqr_gain_stabilizes_and_solves_the_riccati_equation():
 
 def test_kernels_apply_the_lqr_law_when_chosen():
     r = RobotParams()
-    p = pack(r, Gains(), SimConfig(controller="balance", balance="lqr"))
+    p = kernel_params(r, Gains(), SimConfig(controller="balance", balance="lqr"))
     x = np.zeros(8)
     x[4], x[6], x[7] = 0.1, 0.3, -0.2
-    u1, u2 = K.control(x, p)
+    u1, u2 = control(x, p)
     assert u1 == pytest.approx(-(lqr_gain(r) @ [0.1, 0.3, -0.2]), rel=1e-12) and u2 == 0.0
 
 

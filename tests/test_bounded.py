@@ -1,4 +1,4 @@
-"""The saturation-aware motion layer (smr_viz.control.bounded): bounds, balance, goal."""
+"""The saturation-aware motion layer (smr_viz.kernels.bounded) and its budget (smr_viz.control.budget)."""
 
 from __future__ import annotations
 
@@ -9,9 +9,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from smr_viz import kernels as K
-from smr_viz.control import bounded as B
-from smr_viz.model import Posture, pack
+from smr_viz.control import budget as B
+from smr_viz.kernels.balance import balance_input
+from smr_viz.kernels.bounded import governed_reference, motion_input
+from smr_viz.kernels.control import control, input_parts
+from smr_viz.kernels.posture import posture_terms
+from smr_viz.kernels.record import KernelParams
+from smr_viz.model import Posture, kernel_params
 from smr_viz.params import Gains, RobotParams, SimConfig
 from smr_viz.scenarios import load_scenario
 from smr_viz.simulator import Simulator
@@ -21,6 +25,17 @@ U_MAX = 5.0
 
 def _wrapped(a: float) -> float:
     return abs(math.remainder(a, 2.0 * math.pi))
+
+
+def mis_sized(scale_v: float = 1.0, scale_e: float = 1.0):
+    """kernel_params with the layer's caps v_max and e_max scaled: a deliberately mis-sized layer, for the
+    tests that the budget matters."""
+
+    def make(robot, gains, config, goal) -> KernelParams:
+        p = kernel_params(robot, gains, config, goal)
+        return p._replace(v_max=p.v_max * scale_v, e_max=p.e_max * scale_e)
+
+    return make
 
 
 def _run(
@@ -35,12 +50,7 @@ def _run(
     cfg = sc.config.replace(saturation=saturation)
     if u_max != "keep":
         cfg = cfg.replace(u_max=u_max)
-    sim = sc.replace(config=cfg).simulator(record_every=record_every)
-    if scale_v != 1.0 or scale_e != 1.0:
-        p = sim.params
-        p[B.I_VMAX] *= scale_v
-        p[B.I_EMAX] *= scale_e
-        sim._p = p  # a deliberately mis-sized layer, for the tests that the budget matters
+    sim = sc.replace(config=cfg).simulator(record_every=record_every, make_params=mis_sized(scale_v, scale_e))
     sim.run_until(cfg.duration)
     return sc, sim
 
@@ -101,13 +111,17 @@ def test_goal_moved_behind_a_driving_robot(scale_e, status):
     The run is the same up to the goal change; then the clamp stays (1.0) or is removed (inf).
     """
     sc = load_scenario("switching-saturated")
-    sim = sc.replace(config=sc.config.replace(saturation="aware")).simulator()
+    scale = {"e": 1.0}
+
+    def make_scaled(robot, gains, config, goal) -> KernelParams:
+        p = kernel_params(robot, gains, config, goal)
+        return p._replace(e_max=p.e_max * scale["e"])
+
+    sim = sc.replace(config=sc.config.replace(saturation="aware")).simulator(make_params=make_scaled)
     sim.run_until(7.0)
     assert abs(sc.robot.r * sim.state[6]) > 0.7
+    scale["e"] = scale_e  # from the goal change on
     sim.set_goal(Posture(psi=0.0, x=-10.0, y=8.0))
-    p = sim.params
-    p[B.I_EMAX] *= scale_e
-    sim._p = p
     sim.run_until(60.0)
     assert sim.status == status
     if status == "ok":
@@ -119,10 +133,12 @@ def test_clamped_regime_accelerates_at_the_budgeted_rate():
     """A far goal ahead: while the error is clamped the robot accelerates at accel_max, within the torque share."""
     robot = RobotParams()
     budget = B.motion_budget(robot, Gains(), U_MAX)
-    sim = Simulator(config=SimConfig(u_max=U_MAX, saturation="aware", duration=4.0), goal=Posture(x=50.0))
-    p = sim.params
-    p[B.I_VMAX] *= 3.0  # a long clamped phase: the speed cap far above what 3 s of acceleration reach
-    sim._p = p
+    # a long clamped phase: the speed cap far above what 3 s of acceleration reach
+    sim = Simulator(
+        config=SimConfig(u_max=U_MAX, saturation="aware", duration=4.0),
+        goal=Posture(x=50.0),
+        make_params=mis_sized(scale_v=3.0),
+    )
     sim.run_until(3.0)
     tr = sim.trace()
     v = robot.r * tr["varphi_dot"]
@@ -169,9 +185,9 @@ def test_motion_budget_without_a_stable_balance_loop_only_balances():
     assert not b.stable
     assert b.v_max == 0.0 and b.omega_max == 0.0 and b.e_max == 0.0
     cfg = SimConfig(u_max=5.0, saturation="aware")
-    p = pack(RobotParams(), Gains(k_d=0.0), cfg, Posture(), B.aware_params(RobotParams(), Gains(k_d=0.0), cfg))
+    p = kernel_params(RobotParams(), Gains(k_d=0.0), cfg, Posture())
     x = np.array([-5.0, 4.0, 2.5, 0.0, 0.0, 0.0, 0.0, 0.0])
-    ref = B.governed_reference(x, p)
+    ref = governed_reference(x, p)
     assert ref[:5] == (0.0, 0.0, 0.0, 0.0, 0.0)
 
 
@@ -180,10 +196,8 @@ def test_motion_budget_refuses_bad_bound():
         B.motion_budget(RobotParams(), Gains(), -1.0)
 
 
-def _packed(u_max: float | None = U_MAX) -> np.ndarray:
-    robot, gains = RobotParams(), Gains()
-    cfg = SimConfig(u_max=u_max, saturation="aware")
-    return pack(robot, gains, cfg, Posture(), B.aware_params(robot, gains, cfg))
+def _packed(u_max: float | None = U_MAX) -> KernelParams:
+    return kernel_params(RobotParams(), Gains(), SimConfig(u_max=u_max, saturation="aware"), Posture())
 
 
 _states = st.tuples(
@@ -203,11 +217,10 @@ def test_governed_reference_is_bounded_and_keeps_the_direction_of_eq_22(s):
     x_, y_, psi, th, psid, phid, thd = s
     p = _packed()
     x = np.array([x_, y_, psi, 0.0, th, psid, phid, thd])
-    ref1, ref2, _r1d, _r2d, lam, _g2 = B.governed_reference(x, p)
-    xb1, xb2, *_ = K.posture_terms(x, p)
-    r = p[K.I_R]
-    assert abs(r * ref1) < p[B.I_VMAX]
-    assert abs(ref2) < p[B.I_WMAX]
+    ref1, ref2, _r1d, _r2d, lam, _g2 = governed_reference(x, p)
+    xb1, xb2, *_ = posture_terms(x, p)
+    assert abs(p.r * ref1) < p.v_max
+    assert abs(ref2) < p.omega_max
     assert 0.0 < lam <= 1.0
     assert ref1 == pytest.approx(lam * xb1, abs=1e-12) and ref2 == pytest.approx(lam * xb2, abs=1e-12)
 
@@ -218,7 +231,7 @@ def test_reference_rate_matches_finite_difference_along_the_motion(s):
     x_, y_, psi, th, psid, phid, thd = s
     p = _packed()
     x = np.array([x_, y_, psi, 0.0, th, psid, phid, thd])
-    r = p[K.I_R]
+    r = p.r
     # the posture moves by eq. 20 / eq. 27 with the current rates
     h = 1e-6
 
@@ -232,11 +245,11 @@ def test_reference_rate_matches_finite_difference_along_the_motion(s):
     # the reference jumps on the switching surfaces psi = +-pi and s_x = 0 (sign of xi_bar_1)
     if abs(abs(psi) - math.pi) < 1e-3 or math.hypot(x_, y_) < 0.1:
         return
-    if np.sign(K.posture_terms(moved(1.0), p)[0]) != np.sign(K.posture_terms(moved(-1.0), p)[0]):
+    if np.sign(posture_terms(moved(1.0), p)[0]) != np.sign(posture_terms(moved(-1.0), p)[0]):
         return
-    ref_p = B.governed_reference(moved(1.0), p)
-    ref_m = B.governed_reference(moved(-1.0), p)
-    ref = B.governed_reference(x, p)
+    ref_p = governed_reference(moved(1.0), p)
+    ref_m = governed_reference(moved(-1.0), p)
+    ref = governed_reference(x, p)
     for k in (0, 1):
         fd = (ref_p[k] - ref_m[k]) / (2 * h)
         assert ref[2 + k] == pytest.approx(fd, rel=1e-4, abs=1e-4)
@@ -244,29 +257,24 @@ def test_reference_rate_matches_finite_difference_along_the_motion(s):
 
 @settings(max_examples=100, deadline=None)
 @given(_states)
-def test_torque_split_adds_up_to_the_inputs(s):
+def test_input_parts_are_the_inputs_and_their_balance_part(s):
+    """input_parts = (u1, u2) of control() and u_s of eq. 19; with the layer, u1 - u_s is the motion input u_m."""
     x_, y_, psi, th, psid, phid, thd = s
     x = np.array([x_, y_, psi, 0.0, th, psid, phid, thd])
     for u_max in (None, U_MAX):
         p = _packed(u_max)
-        ub, um, uy = B.torque_split(x, p)
-        u1, u2 = K.control(x, p)
-        assert ub == pytest.approx(K.balance_input(x, p))
-        ref1 = B.governed_reference(x, p)[0]
-        e = max(-p[B.I_EMAX], min(p[B.I_EMAX], x[6] - ref1))  # the clamped wheel-speed error
-        assert um == pytest.approx(B.motion_input(x, x[6] - e, p))
+        u1, u2, us = input_parts(x, p)
+        assert (u1, u2) == control(x, p)
+        assert us == balance_input(x, p)
+        ref1 = governed_reference(x, p)[0]
+        e = max(-p.e_max, min(p.e_max, x[6] - ref1))  # the clamped wheel-speed error
+        um = motion_input(x, x[6] - e, p)
         if u_max is None:
-            assert u1 == pytest.approx(ub + um) and u2 == pytest.approx(uy)
+            assert u1 == pytest.approx(us + um)
         else:
-            assert u1 == pytest.approx(max(-u_max, min(u_max, ub + um)))
-            assert u2 == pytest.approx(max(-u_max, min(u_max, uy)))
-    # plain clipping splits into u_s and the signed u_b1 of eq. 28
-    robot, gains = RobotParams(), Gains()
-    cfg = SimConfig(saturation="clip")
-    p = pack(robot, gains, cfg, Posture(), B.aware_params(robot, gains, cfg))
-    ub, um, uy = B.torque_split(x, p)
-    ub1, ub2 = K.backstepping_input(x, p)
-    assert (ub, um, uy) == pytest.approx((K.balance_input(x, p), -ub1, ub2))
+            assert u1 == pytest.approx(max(-u_max, min(u_max, us + um)))
+    p = kernel_params(RobotParams(), Gains(), SimConfig(controller="none"))
+    assert input_parts(x, p) == (0.0, 0.0, 0.0)
 
 
 @settings(max_examples=100, deadline=None)
@@ -279,19 +287,19 @@ def test_motion_input_is_the_balance_law_in_the_moving_frame(s, ref1):
     shifted[6] -= ref1
     robot, gains = RobotParams(), Gains()
     for law in ("cl", "lqr"):
-        cfg = SimConfig(u_max=U_MAX, saturation="aware", balance=law)
-        p = pack(robot, gains, cfg, Posture(), B.aware_params(robot, gains, cfg))
-        expected = K.balance_input(shifted, p) - K.balance_input(x, p)
-        assert B.motion_input(x, ref1, p) == pytest.approx(expected, rel=1e-9, abs=1e-9)
+        p = kernel_params(robot, gains, SimConfig(u_max=U_MAX, saturation="aware", balance=law), Posture())
+        expected = balance_input(shifted, p) - balance_input(x, p)
+        assert motion_input(x, ref1, p) == pytest.approx(expected, rel=1e-9, abs=1e-9)
 
 
-def test_the_layer_parameters_have_their_own_slots_in_the_packed_vector():
-    slots = set(range(K.I_AW0, K.I_AW0 + B.N_AWARE))
-    assert {B.I_VMAX, B.I_WMAX, B.I_EMAX} == slots and max(slots) < K.N_PARAMS
-    others = {v for name, v in vars(K).items() if name.startswith("I_") and name != "I_AW0" and isinstance(v, int)}
-    assert not slots & others
-    # and pack() writes them there
-    robot, gains, cfg = RobotParams(), Gains(), SimConfig(u_max=U_MAX, saturation="aware")
-    p = pack(robot, gains, cfg, Posture(), B.aware_params(robot, gains, cfg))
+def test_kernel_params_carry_the_budget_whenever_the_layer_can_run():
+    robot, gains = RobotParams(), Gains()
+    p = kernel_params(robot, gains, SimConfig(u_max=U_MAX, saturation="aware"))
     budget = B.motion_budget(robot, gains, U_MAX)
-    assert (p[B.I_VMAX], p[B.I_WMAX], p[B.I_EMAX]) == (budget.v_max, budget.omega_max, budget.e_max)
+    assert (p.v_max, p.omega_max, p.e_max) == (budget.v_max, budget.omega_max, budget.e_max)
+    lqr = kernel_params(robot, gains, SimConfig(u_max=U_MAX, saturation="aware", balance="lqr"))
+    assert lqr.e_max == B.motion_budget(robot, gains, U_MAX, "lqr").e_max != p.e_max
+    # where the layer cannot run (plain clipping, or no posture law) there is nothing to size
+    for cfg in (SimConfig(u_max=U_MAX), SimConfig(u_max=U_MAX, saturation="aware", controller="balance")):
+        q = kernel_params(robot, gains, cfg)
+        assert (q.v_max, q.omega_max, q.e_max) == (0.0, 0.0, 0.0)

@@ -1,10 +1,10 @@
-"""The reduced nonholonomic model (sec. 5, eqs. 29-31 as corrected in PAPER-NOTES.md), built two ways, and its invariants.
+"""The reduced nonholonomic model (sec. 5, eqs. 29-31 as corrected in docs/paper-notes.md), built two ways, and its invariants.
 
 The reference is a sympy derivation at test time from first principles: the kinetic energy of eq. 29
-with the corrections of PAPER-NOTES items 1-2 (p_b = p_w + ell R_b e3; both wheels' mass), the
+with the corrections of docs/paper-notes.md items 1-2 (p_b = p_w + ell R_b e3; both wheels' mass), the
 constraint of eq. 5, and the Lagrange-d'Alembert principle projected on the constraint distribution.
 It is compared with the numpy reference (smr_viz.dynamics) and with the compiled kernel
-(smr_viz.kernels.forward_dynamics) at random states and random robots.
+(smr_viz.forward_dynamics) at random states and random robots.
 """
 
 from __future__ import annotations
@@ -19,8 +19,10 @@ import sympy as sp
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from smr_viz import dynamics, kernels
-from smr_viz.model import Posture, State, pack
+from smr_viz import dynamics
+from smr_viz.kernels.control import closed_loop_rhs
+from smr_viz.kernels.dynamics import energies, forward_dynamics
+from smr_viz.model import Posture, State, kernel_params
 from smr_viz.params import Gains, RobotParams, SimConfig
 from smr_viz.simulator import Simulator
 
@@ -46,7 +48,7 @@ def _derive() -> Derivation:
     zdd = sp.Matrix(sp.symbols("psi_dd varphi_dd theta_dd", real=True))
     q = sp.Matrix([x, y, psi, phi, th])
     qd = sp.Matrix([xd, yd, psid, phid, thd])
-    # sec. 5.1: wheel and body positions (p_b with e3, PAPER-NOTES item 1), velocities by differentiation
+    # sec. 5.1: wheel and body positions (p_b with e3, docs/paper-notes.md item 1), velocities by differentiation
     p_b = sp.Matrix([x + ell * sp.cos(psi) * sp.sin(th), y + ell * sp.sin(psi) * sp.sin(th), r + ell * sp.cos(th)])
     v_b = p_b.jacobian(q) * qd
     v_w = sp.Matrix([xd, yd, 0])
@@ -55,7 +57,7 @@ def _derive() -> Derivation:
     w_w = sp.Matrix([-psid * sp.sin(phi), phid, psid * sp.cos(phi)])
     J_b = sp.diag(J_b3, J_b2, J_b3)
     J_w = sp.diag(J_w3, J_w2, J_w3)
-    # eq. 29 with both wheels' mass (PAPER-NOTES item 2: m = 2 m_w + m_b)
+    # eq. 29 with both wheels' mass (docs/paper-notes.md item 2: m = 2 m_w + m_b)
     T = sp.Rational(1, 2) * (2 * m_w * v_w.dot(v_w) + m_b * v_b.dot(v_b) + w_w.dot(J_w * w_w) + w_b.dot(J_b * w_b))
     V = m_b * g * (r + ell * sp.cos(th))
     M = sp.hessian(T, qd)
@@ -129,12 +131,12 @@ def test_sympy_model_agrees_with_numpy_and_kernel(derivation: Derivation) -> Non
         expected = np.concatenate([kin, zeta_dot])
         np.testing.assert_allclose(dynamics.forward_dynamics(0.0, x, u, robot), expected, rtol=1e-10, atol=1e-10)
         out = np.empty(8)
-        kernels.forward_dynamics(x, float(u[0]), float(u[1]), pack(robot, Gains(), SimConfig()), out)
+        forward_dynamics(x, float(u[0]), float(u[1]), kernel_params(robot, Gains(), SimConfig()), out)
         np.testing.assert_allclose(out, expected, rtol=1e-10, atol=1e-10)
         # energies
         E_ref = float(derivation.energy(x, prm))
         assert dynamics.total_energy(x, robot) == pytest.approx(E_ref, rel=1e-12, abs=1e-12)
-        E_k, _Ec = kernels.energies(x, pack(robot, Gains(), SimConfig()))
+        E_k, _Ec = energies(x, kernel_params(robot, Gains(), SimConfig()))
         assert E_k == pytest.approx(E_ref, rel=1e-12, abs=1e-12)
 
 
@@ -254,9 +256,9 @@ def test_upright_at_rest_is_an_equilibrium(controller: str) -> None:
     out = np.empty(8)
     for x0, y0, psi0 in [(0.0, 0.0, 0.0), (1.5, -2.0, 0.7), (-3.0, 4.0, -2.9)]:
         goal = Posture(psi=psi0, x=x0, y=y0)  # the goal is where the robot stands
-        p = pack(robot, Gains(), SimConfig(controller=controller), goal)  # type: ignore[arg-type]
+        p = kernel_params(robot, Gains(), SimConfig(controller=controller), goal)  # type: ignore[arg-type]
         x = np.array([x0, y0, psi0, 1.234, 0.0, 0.0, 0.0, 0.0])
-        u1, u2 = kernels.closed_loop_rhs(x, p, out)
+        u1, u2 = closed_loop_rhs(x, p, out)
         assert (u1, u2) == (0.0, 0.0)
         np.testing.assert_array_equal(out, np.zeros(8))
         np.testing.assert_array_equal(dynamics.forward_dynamics(0.0, x, np.array([u1, u2]), robot), np.zeros(8))

@@ -18,8 +18,11 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from smr_viz import dynamics
-from smr_viz import kernels as K
-from smr_viz._jit import interpreted_kernels
+from smr_viz.kernels.batch import run_batch
+from smr_viz.kernels.control import closed_loop_rhs, control
+from smr_viz.kernels.integrate import run_steps, run_steps_holding_gil
+from smr_viz.kernels.interpreted import interpreted_kernels
+from smr_viz.kernels.record import N_COLS, SAT_AWARE, STATUS_DIVERGED, STATUS_FALLEN, STATUS_OK
 from smr_viz.scenarios import load_scenario
 
 SCENARIOS = ("parallel-parking", "switching")
@@ -69,13 +72,13 @@ def test_interpreted_kernels_are_really_interpreted(py_kernels: types.SimpleName
     assert isinstance(py_kernels.control, types.FunctionType)
     assert isinstance(py_kernels.control.__globals__["backstepping_input"], types.FunctionType)
     assert isinstance(py_kernels.posture_terms.__globals__["alpha_and_derivative"], types.FunctionType)
-    assert isinstance(py_kernels.posture_terms.__globals__["sincos"], types.FunctionType)  # smr_viz.trig too
+    assert isinstance(py_kernels.posture_terms.__globals__["sincos"], types.FunctionType)  # smr_viz.kernels.trig too
     assert isinstance(py_kernels.state_derivative.__globals__["sincos"], types.FunctionType)
-    assert not hasattr(py_kernels.run_steps.__globals__["to_tuple"], "_defn")  # not numba's intrinsic
+    assert isinstance(py_kernels.run_steps_into.__globals__["rk4_step"], types.FunctionType)
     x = load_scenario("switching").initial.to_array()
     p = load_scenario("switching").simulator().params
     # the interpreted controller equals the compiled one at a state (same arithmetic, same bits or nearly)
-    assert np.allclose(py_kernels.control(x, p), K.control(x, p), rtol=1e-14, atol=1e-14)
+    assert np.allclose(py_kernels.control(x, p), control(x, p), rtol=1e-14, atol=1e-14)
 
 
 @pytest.mark.parametrize("name", SCENARIOS)
@@ -107,7 +110,7 @@ def test_fast_path_matches_dop853(name: str, horizon: float, every: int) -> None
     out = np.empty(8)
 
     def f(_t: float, x: np.ndarray) -> np.ndarray:
-        K.closed_loop_rhs(x, p, out)
+        closed_loop_rhs(x, p, out)
         return out.copy()
 
     t_eval = np.arange(0, round(horizon / DT) + 1, every) * DT
@@ -126,7 +129,7 @@ def test_rk4_error_is_fourth_order() -> None:
     out = np.empty(8)
 
     def f(_t: float, x: np.ndarray) -> np.ndarray:
-        K.closed_loop_rhs(x, p, out)
+        closed_loop_rhs(x, p, out)
         return out.copy()
 
     horizon = 0.2
@@ -134,8 +137,8 @@ def test_rk4_error_is_fourth_order() -> None:
     errors = []
     for dt in (2e-3, 1e-3):
         x = sc.initial.to_array()
-        st, _done, _rows = K.run_steps(x, p, dt, 0, round(horizon / dt), 0, np.empty((1, K.N_COLS)))
-        assert st == K.STATUS_OK
+        st, _done, _rows = run_steps(x, p, dt, 0, round(horizon / dt), 0, np.empty((1, N_COLS)))
+        assert st == STATUS_OK
         errors.append(np.max(np.abs(x - sol.y[:, -1])))
     assert 10.0 < errors[0] / errors[1] < 24.0, errors
 
@@ -193,9 +196,9 @@ def test_pure_step_equals_run_steps() -> None:
 )
 def test_run_batch_equals_run_steps_robot_by_robot(name: str, aware: bool, n_robots: int, n_steps: int) -> None:
     sc = load_scenario(name)
-    p = sc.simulator().params.copy()
+    p = sc.simulator().params
     if aware:
-        p[K.I_SAT] = K.SAT_AWARE
+        p = p._replace(saturation=SAT_AWARE)
     rng = np.random.default_rng(4)
     X0 = np.tile(sc.initial.to_array(), (n_robots, 1))
     X0[:, 4] = rng.uniform(-0.8, 0.8, n_robots)  # some of these fall
@@ -203,18 +206,18 @@ def test_run_batch_equals_run_steps_robot_by_robot(name: str, aware: bool, n_rob
     X = X0.copy()
     status = np.full(n_robots, -1, dtype=np.int64)
     max_theta = np.full(n_robots, np.nan)
-    K.run_batch(X, p, DT, n_steps, status, max_theta)
-    assert {int(s) for s in status} <= {K.STATUS_OK, K.STATUS_FALLEN, K.STATUS_DIVERGED}
+    run_batch(X, p, DT, n_steps, status, max_theta)
+    assert {int(s) for s in status} <= {STATUS_OK, STATUS_FALLEN, STATUS_DIVERGED}
     if name == "switching":
         assert len(set(status.tolist())) > 1, "the sample should contain robots that fall and robots that do not"
     for i in range(n_robots):
         x = X0[i].copy()
-        rec = np.empty((n_steps + 1, K.N_COLS))
-        st, done, rows = K.run_steps(x, p, DT, 0, n_steps, 1, rec)
+        rec = np.empty((n_steps + 1, N_COLS))
+        st, done, rows = run_steps(x, p, DT, 0, n_steps, 1, rec)
         assert st == status[i]
         assert np.array_equal(x, X[i])
         assert max_theta[i] == max(abs(X0[i, 4]), float(np.max(np.abs(rec[:rows, 5]))))
-        if st == K.STATUS_OK:
+        if st == STATUS_OK:
             assert done == n_steps
 
 
@@ -223,31 +226,16 @@ def test_short_steps_keep_the_gil_and_long_ones_release_it() -> None:
     frames) and the one that releases it above; the two are the same code, bit for bit."""
     from smr_viz import simulator as S
 
-    if hasattr(K.run_steps, "targetoptions"):  # compiled (numba present and not SMR_VIZ_NO_JIT)
-        assert K.run_steps.targetoptions["nogil"] is True
-        assert K.run_steps_holding_gil.targetoptions["nogil"] is False
+    if hasattr(run_steps, "targetoptions"):  # compiled (numba present and not SMR_VIZ_NO_JIT)
+        assert run_steps.targetoptions["nogil"] is True
+        assert run_steps_holding_gil.targetoptions["nogil"] is False
+    assert S.stepper(1) is S.stepper(S.GIL_RELEASE_STEPS) is run_steps_holding_gil
+    assert S.stepper(S.GIL_RELEASE_STEPS + 1) is run_steps
     sc = load_scenario("switching")
-    used: list[str] = []
     a = sc.simulator(record_every=7)
     b = sc.simulator(record_every=7)
-    real = {name: getattr(K, name) for name in ("run_steps", "run_steps_holding_gil")}
-
-    def spy(name: str):
-        def call(*args):
-            used.append(name)
-            return real[name](*args)
-
-        return call
-
-    try:
-        for name in real:
-            setattr(K, name, spy(name))
-        for _ in range(3):
-            a.step(S.GIL_RELEASE_STEPS)  # kept
-        b.step(3 * S.GIL_RELEASE_STEPS)  # released
-    finally:
-        for name, fn in real.items():
-            setattr(K, name, fn)
-    assert used == ["run_steps_holding_gil"] * 3 + ["run_steps"]
+    for _ in range(3):
+        a.step(S.GIL_RELEASE_STEPS)  # kept
+    b.step(3 * S.GIL_RELEASE_STEPS)  # released
     assert np.array_equal(a.state, b.state)
     np.testing.assert_array_equal(a.trace().data, b.trace().data)

@@ -2,7 +2,7 @@
 
 Measured with dt = 1 ms (see README): parallel parking settles with peak |theta| 0.167 rad;
 switching peaks at |theta| = 0.71 rad at t = 0.6 s (the paper reports ~0.3 rad near 3 s,
-PAPER-NOTES explains why the printed model and law cannot be reproduced).
+docs/paper-notes.md explains why the printed model and law cannot be reproduced).
 """
 
 import numpy as np

@@ -12,9 +12,10 @@ import math
 import numpy as np
 import pytest
 
-from smr_viz import kernels as K
 from smr_viz import se2
-from smr_viz.model import Posture, State, pack
+from smr_viz.kernels.posture import backstepping_input, posture_terms
+from smr_viz.kernels.record import KernelParams
+from smr_viz.model import Posture, State, kernel_params
 from smr_viz.params import Gains, RobotParams, SimConfig
 from smr_viz.simulator import Simulator
 
@@ -23,7 +24,7 @@ K_F = Gains().k_F
 
 
 def _psi_tilde(sx: np.ndarray, sy: np.ndarray) -> np.ndarray:
-    """psi~ = -arctan(s_y / s_x) (eq. 22), principal value; s_x = 0 is taken as +0; psi~ = 0 at s = 0 (PAPER-NOTES)."""
+    """psi~ = -arctan(s_y / s_x) (eq. 22), principal value; s_x = 0 is taken as +0; psi~ = 0 at s = 0 (docs/paper-notes.md)."""
     with np.errstate(divide="ignore", invalid="ignore"):
         raw = -np.arctan(sy / np.where(sx == 0.0, 0.0, sx))  # np.where turns -0 into +0
     return np.where((sx == 0.0) & (sy == 0.0), 0.0, raw)
@@ -39,7 +40,7 @@ def kinematic_law(P: np.ndarray, kappa: np.ndarray | float) -> tuple[np.ndarray,
 
 
 def _unicycle(P: np.ndarray, kappa: np.ndarray | float) -> np.ndarray:
-    """P_dot = B vartheta (eq. 27, PAPER-NOTES item 10) driven by the kinematic law."""
+    """P_dot = B vartheta (eq. 27, docs/paper-notes.md item 10) driven by the kinematic law."""
     w, v, _F = kinematic_law(P, kappa)
     return np.stack([w, v * np.cos(P[..., 0]), v * np.sin(P[..., 0])], axis=-1)
 
@@ -140,11 +141,9 @@ def _random_states(rng: np.random.Generator, n: int, goal: Posture, min_s: float
     return states
 
 
-def _params(goal: Posture, eps: float | None = None) -> np.ndarray:
-    p = pack(ROBOT, Gains(), SimConfig(), goal)
-    if eps is not None:
-        p[K.I_EPS] = eps
-    return p
+def _params(goal: Posture, eps: float | None = None) -> KernelParams:
+    p = kernel_params(ROBOT, Gains(), SimConfig(), goal)
+    return p if eps is None else p._replace(posture_eps=eps)
 
 
 GOALS = [Posture(), Posture(psi=0.7, x=1.5, y=-2.0), Posture(psi=-2.8, x=-3.0, y=0.5)]
@@ -152,14 +151,14 @@ GOALS = [Posture(), Posture(psi=0.7, x=1.5, y=-2.0), Posture(psi=-2.8, x=-3.0, y
 
 @pytest.mark.parametrize("goal", GOALS, ids=["origin", "goal1", "goal2"])
 def test_kernel_xi_bar_is_the_kinematic_law(goal: Posture) -> None:
-    """xi_bar = -[s_x / r, psi + kappa psi~] (eq. 28 with PAPER-NOTES item 11) of the goal-frame error g_d^-1 g."""
+    """xi_bar = -[s_x / r, psi + kappa psi~] (eq. 28 with docs/paper-notes.md item 11) of the goal-frame error g_d^-1 g."""
     rng = np.random.default_rng(1)
     gd = np.array([goal.psi, goal.x, goal.y])
     for eps in (0.0, None):
         p = _params(goal, eps)
-        e2 = p[K.I_EPS] ** 2
+        e2 = p.posture_eps**2
         for x in _random_states(rng, 50, goal):
-            xb1, xb2, *_rest, F_k = K.posture_terms(x, p)
+            xb1, xb2, *_rest, F_k = posture_terms(x, p)
             Pe = se2.compose(se2.inverse(gd), [x[2], x[0], x[1]])
             w, v, F_ref = kinematic_law(Pe, Gains().kappa)
             eta = se2.log(Pe)
@@ -188,23 +187,23 @@ def test_kernel_xi_bar_dot_and_gradient_terms_are_derivatives(goal: Posture, eps
     p = _params(goal, eps)
     h = 1e-6
     for x in _random_states(rng, 40, goal):
-        xb1, xb2, xb1_dot, xb2_dot, g1, g2, _F = K.posture_terms(x, p)
+        xb1, xb2, xb1_dot, xb2_dot, g1, g2, _F = posture_terms(x, p)
         d = _motion(x)
-        plus, minus = K.posture_terms(x + h * d, p), K.posture_terms(x - h * d, p)
+        plus, minus = posture_terms(x + h * d, p), posture_terms(x - h * d, p)
         assert xb1_dot == pytest.approx((plus[0] - minus[0]) / (2 * h), rel=1e-6, abs=1e-6)
         assert xb2_dot == pytest.approx((plus[1] - minus[1]) / (2 * h), rel=1e-6, abs=1e-6)
         grad = np.empty(3)  # dF / d(psi, x, y) in world coordinates
         for j, k in enumerate((2, 0, 1)):
             e = np.zeros(8)
             e[k] = h
-            grad[j] = (K.posture_terms(x + e, p)[6] - K.posture_terms(x - e, p)[6]) / (2 * h)
+            grad[j] = (posture_terms(x + e, p)[6] - posture_terms(x - e, p)[6]) / (2 * h)
         B = np.array([[0.0, 1.0], [ROBOT.r * math.cos(x[2]), 0.0], [ROBOT.r * math.sin(x[2]), 0.0]])
         g_ref = grad @ B
         scale = 1.0 + float(np.max(np.abs(g_ref)))
         assert g1 == pytest.approx(g_ref[0], abs=1e-6 * scale)
         assert g2 == pytest.approx(g_ref[1], abs=1e-6 * scale)
         # backstepping (eq. 28): u_b = A^-1 (xi_bar_dot - g^T - k_b (vartheta - xi_bar)), A^-1 = diag(c3, c4)
-        ub1, ub2 = K.backstepping_input(x, p)
+        ub1, ub2 = backstepping_input(x, p)
         k_b = Gains().k_b
         assert ub1 == pytest.approx(ROBOT.c3 * (xb1_dot - g1 - k_b * (x[6] - xb1)), rel=1e-12, abs=1e-12)
         assert ub2 == pytest.approx(ROBOT.c4 * (xb2_dot - g2 - k_b * (x[5] - xb2)), rel=1e-12, abs=1e-12)
@@ -225,13 +224,13 @@ def test_guard_keeps_the_terms_finite_near_the_goal() -> None:
         for _ in range(100):
             d, a = 10.0 ** (-k) * rng.uniform(0.1, 1.0), rng.uniform(-math.pi, math.pi)
             x = np.array([d * math.cos(a), d * math.sin(a), rng.uniform(-3, 3), 0.0, 0.0, *rng.uniform(-3, 3, 3)])
-            terms = np.array(K.posture_terms(x, guarded))
-            ub = np.array(K.backstepping_input(x, guarded))
+            terms = np.array(posture_terms(x, guarded))
+            ub = np.array(backstepping_input(x, guarded))
             assert np.all(np.isfinite(terms)) and np.all(np.isfinite(ub))
             worst = np.maximum(worst, np.abs(terms))
             worst_ub = max(worst_ub, float(np.max(np.abs(ub))))
             if k >= 9:
-                blowup = max(blowup, abs(K.posture_terms(x, unguarded)[4]))
+                blowup = max(blowup, abs(posture_terms(x, unguarded)[4]))
     assert np.max(worst[2:4]) < 1e3 and np.max(worst[4:6]) < 1e4 and worst_ub < 5e3, (worst, worst_ub)
     assert blowup > 1e8  # the guard is what keeps them bounded
     # exactly at the goal position (s = 0) and on the switching surface s_x = 0
@@ -243,10 +242,10 @@ def test_guard_keeps_the_terms_finite_near_the_goal() -> None:
                 pe = se2.exp([psi, 0.0, xy[1]])
                 x[0], x[1] = pe[1], pe[2]
             for p in (guarded, unguarded):
-                assert np.all(np.isfinite(K.posture_terms(x, p))) and np.all(np.isfinite(K.backstepping_input(x, p)))
+                assert np.all(np.isfinite(posture_terms(x, p))) and np.all(np.isfinite(backstepping_input(x, p)))
     # at s = 0 the law is pure rotation: xi_bar = [0, -psi], F = psi^2 / kappa
     x = np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0])
-    xb1, xb2, _xb1d, _xb2d, _g1, g2, F_k = K.posture_terms(x, guarded)
+    xb1, xb2, _xb1d, _xb2d, _g1, g2, F_k = posture_terms(x, guarded)
     assert (xb1, xb2) == (0.0, -1.0)
     assert F_k == pytest.approx(1.0 / Gains().kappa) and g2 == pytest.approx(2.0 / Gains().kappa)
 

@@ -10,9 +10,10 @@ import scipy.linalg
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from smr_viz import kernels as K
-from smr_viz import se2, trig
-from smr_viz.model import Posture, pack
+from smr_viz import se2
+from smr_viz.kernels import trig
+from smr_viz.kernels.posture import alpha_and_derivative, posture_terms, wrap_angle
+from smr_viz.model import Posture, kernel_params
 from smr_viz.params import Gains, RobotParams, SimConfig
 
 SETTINGS = settings(deadline=None, max_examples=150)
@@ -192,11 +193,30 @@ def test_vectorised_over_leading_axes() -> None:
 
 
 # ---- agreement with the compiled kernels ------------------------------------------------------------------------
+_ANGLES = st.floats(-1e4, 1e4) | st.sampled_from(
+    [math.pi, -math.pi, math.nextafter(math.pi, 0), math.nextafter(-math.pi, 0), 3 * math.pi, -3 * math.pi, 0.0, -0.0]
+)
+
+
+@settings(deadline=None, max_examples=500)
+@given(a=_ANGLES)
+def test_one_angle_wrap_host_scalar_host_array_and_compiled_agree_bit_for_bit(a: float) -> None:
+    """se2.wrap_angle (for a float and for an array) and its compiled twin kernels.posture.wrap_angle."""
+    w = se2.wrap_angle(a)
+    assert isinstance(w, float) and -math.pi < w <= math.pi
+    assert w == float(se2.wrap_angle(np.array([a]))[0]) == wrap_angle(a)
+    assert math.isclose(math.cos(w), math.cos(a), abs_tol=1e-11) and math.isclose(
+        math.sin(w), math.sin(a), abs_tol=1e-11
+    )
+
+
 def test_kernel_alpha_agrees_with_se2_and_finite_differences() -> None:
     h = 1e-6
     for psi in np.concatenate([np.linspace(-3.1, 3.1, 63), [0.0, 1e-9, -0.049, 0.051, 0.0499999, 0.0500001]]):
-        a_k, da_k = K.alpha_and_derivative(float(psi), *trig.sincos(0.5 * float(psi)))
+        a_k, da_k = alpha_and_derivative(float(psi), *trig.sincos(0.5 * float(psi)))
         assert a_k == pytest.approx(float(se2.alpha(psi)), rel=1e-14, abs=1e-15)
+        if abs(psi) < 0.05:  # the same series, term for term
+            assert a_k == float(se2.alpha(psi))
         fd = (float(se2.alpha(psi + h)) - float(se2.alpha(psi - h))) / (2 * h)
         assert da_k == pytest.approx(fd, abs=1e-8)
 
@@ -215,10 +235,9 @@ def test_kernel_posture_terms_use_the_se2_log_of_the_goal_error(
     s_y = -s_x tan(psi~) and |s|^2 = F - psi^2 / kappa - (k_F + 1) psi~^2 (eq. 23).
     """
     robot, gains = RobotParams(), Gains()
-    p = pack(robot, gains, SimConfig(), Posture(psi=goal[0], x=goal[1], y=goal[2]))
-    p[K.I_EPS] = 0.0
+    p = kernel_params(robot, gains, SimConfig(), Posture(psi=goal[0], x=goal[1], y=goal[2]))._replace(posture_eps=0.0)
     x = np.array([P[1], P[2], P[0], 0.3, 0.1, 0.7, -1.2, 0.4])
-    xb1, xb2, _xb1d, _xb2d, _g1, _g2, F = K.posture_terms(x, p)
+    xb1, xb2, _xb1d, _xb2d, _g1, _g2, F = posture_terms(x, p)
     eta = se2.log(se2.compose(se2.inverse(np.array(goal)), np.array(P)))
     psi_e, sx, sy = eta
     assert -xb1 * robot.r == pytest.approx(sx, abs=1e-10)

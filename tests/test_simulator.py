@@ -7,7 +7,7 @@ import sys
 import numpy as np
 import pytest
 
-from smr_viz import kernels as K
+from smr_viz.kernels.control import control
 from smr_viz.model import Posture, State
 from smr_viz.params import Gains, SimConfig
 from smr_viz.scenarios import load_scenario
@@ -84,7 +84,7 @@ def test_gain_and_goal_changes_take_effect_at_the_next_step_without_reset():
     sim.step(1)
     assert sim.t == pytest.approx(t_before + sim.dt)
     assert np.array_equal(sim.state, expected)
-    assert sim.params[K.I_SIGMA] == -0.5 and sim.params[K.I_GX] == 1.0
+    assert sim.params.sigma == -0.5 and sim.params.goal_x == 1.0
 
 
 def test_kick_changes_the_pitch_rate_now():
@@ -139,7 +139,7 @@ def test_trace_rows_record_the_applied_inputs_and_wheel_torques():
     sim = load_scenario("switching").simulator(record_every=1)
     sim.step(10)
     tr = sim.trace()
-    u1, u2 = K.control(sim.state, sim.params)
+    u1, u2 = control(sim.state, sim.params)
     assert tr.u1[-1] == u1 and tr.u2[-1] == u2
     # Lemma 1: u1 = (tau1 + tau2) / 2, u2 = (r / l)(tau1 - tau2)
     assert np.allclose((tr.tau1 + tr.tau2) / 2, tr.u1)

@@ -1,4 +1,4 @@
-"""The kernels' own sin, cos and atan (smr_viz.trig) against the C library's (math.*).
+"""The kernels' own sin, cos and atan (smr_viz.kernels.trig) against the C library's (math.*).
 
 They replace libm in the compiled kernels so that the batched stepper vectorizes; the
 claim is that they are within 1 ulp of libm (both are within 1 ulp of the true value,
@@ -15,7 +15,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from smr_viz import trig
+from smr_viz.kernels import trig
 
 
 def ulps(a: float, b: float) -> int:

@@ -25,12 +25,12 @@ from typing import Any, Generic, TypeVar
 
 import numpy as np
 
-from .. import kernels as K
 from ..analysis import stable_sigma_interval
+from ..kernels.record import KernelParams
 from ..model import Posture, State
 from ..params import Gains, RobotParams, SimConfig, sigma_interval_eq17
 from ..scenarios import Scenario
-from ..simulator import Simulator, posture_error
+from ..simulator import Simulator, inputs_at, posture_error
 from ..trace import Trace
 
 __all__ = [
@@ -170,7 +170,7 @@ class Frame:
 
     t: float
     state: np.ndarray
-    params: np.ndarray
+    params: KernelParams
     status: str
     message: str
     paused: bool
@@ -192,17 +192,18 @@ class Frame:
         return all(map(math.isfinite, self.state.tolist()))  # plain floats: 0.5 us, np.isfinite 3.6 us
 
     @_lazy
+    def _inputs(self) -> tuple[float, float, float]:
+        return inputs_at(self.state, self.params) if self.finite else (math.nan, math.nan, math.nan)
+
+    @property
     def inputs(self) -> tuple[float, float]:
         """(u1, u2) the controller applies at this state."""
-        if not self.finite:
-            return (math.nan, math.nan)
-        u1, u2 = K.control(self.state, self.params)
-        return float(u1), float(u2)
+        return self._inputs[:2]
 
-    @_lazy
+    @property
     def u_s(self) -> float:
         """The balance input u_s of eq. 19 at this state."""
-        return float(K.balance_input(self.state, self.params)) if self.finite else math.nan
+        return self._inputs[2]
 
     @_lazy
     def error(self) -> tuple[float, float]:
@@ -472,10 +473,6 @@ class SimLoop:
             self._speed = float(cmd.speed)
         elif isinstance(cmd, Kick):
             sim.kick(cmd.theta_dot)
-            # record the pushed state at the same instant, so the plots show the jump in theta_dot
-            row = np.empty((1, K.N_COLS))
-            K.record_row(sim.state, sim.params, sim.t, row[0])
-            sim.history.extend(row)
         elif isinstance(cmd, LoadScenario):
             self._load(cmd.scenario)
             if self._auto_paused:

@@ -159,7 +159,7 @@ class Panel:
             )
             self.sign = gui.add_dropdown(
                 "posture torque sign", ("working", "printed"), initial_value=cfg.posture_sign,
-                hint="working: u1 = u_s - u_b1; printed: u1 = u_s + u_b1 as in the paper (drives the robot away, see PAPER-NOTES)",
+                hint="working: u1 = u_s - u_b1; printed: u1 = u_s + u_b1 as in the paper (drives the robot away; docs/paper-notes.md)",
             )  # fmt: skip
         with gui.add_folder("Saturation"):
             self.bounded = gui.add_checkbox("bound the inputs", cfg.u_max is not None, hint="|u1|, |u2| <= u_max")

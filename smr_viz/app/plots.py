@@ -23,8 +23,8 @@ from typing import Any
 
 import numpy as np
 
-from .. import kernels as K
-from .._jit import njit_holding_gil
+from ..arrays import searchsorted
+from ..kernels._jit import njit_holding_gil
 from ..model import Posture
 from ..trace import TRACE_FIELDS, Trace
 from .loop import PLOT_WINDOW, Frame
@@ -39,7 +39,7 @@ _X_SECONDS = {"time": False, "auto": True}
 def window(trace: Trace, t_end: float, span: float = PLOT_WINDOW) -> np.ndarray:
     """Rows of ``trace`` in [t_end - span, t_end] (a view: a trace's times never decrease)."""
     rows = trace.data
-    return rows[K.searchsorted(rows[:, 0], t_end - span - 1e-9, False) :]
+    return rows[searchsorted(rows[:, 0], t_end - span - 1e-9, False) :]
 
 
 def bucket_width(span: float, max_points: int = MAX_POINTS) -> float:
@@ -139,11 +139,11 @@ class WindowThinner:
         cols = self._cols
         m = len(starts)
         # remembered buckets that are now the first one (partly cut off) or gone
-        drop = K.searchsorted(self._ids, ids[0], True)
+        drop = searchsorted(self._ids, ids[0], True)
         if drop:
             self._ids, self._rows = self._ids[drop:], self._rows[drop:]
         # buckets completed since the last update (not the first, not the last)
-        j0 = max(1, K.searchsorted(ids, self._done, True))
+        j0 = max(1, searchsorted(ids, self._done, True))
         if j0 < m - 1:
             new: list[int] = []
             counts: list[int] = []

@@ -12,7 +12,7 @@ whole robot::
 with phi1,2 = varphi +- (l / (2 r)) psi (Lemma 1, eq. 2: varphi_dot = (phi1_dot +
 phi2_dot) / 2, psi_dot = (r / l)(phi1_dot - phi2_dot)), so turning on the spot shows
 the wheels counter-rotating. Sign of theta: R_b = R_z(psi) R_y(theta) and the CoM is
-at p_w + ell R_b e3 (PAPER-NOTES item 1), so theta > 0 tilts the body forwards.
+at p_w + ell R_b e3 (docs/paper-notes.md item 1), so theta > 0 tilts the body forwards.
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ import trimesh
 from trimesh.visual import TextureVisuals
 from trimesh.visual.material import PBRMaterial
 
-from .._jit import njit_holding_gil
+from ..kernels._jit import njit_holding_gil
 from ..params import RobotParams
 from ..trace import Trace
 from .loop import Frame

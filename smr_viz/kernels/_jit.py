@@ -1,17 +1,21 @@
-"""Optional JIT compilation with numba.
+"""How the kernels are compiled: numba in nopython mode, cached on disk, or plain Python.
 
 The physics kernels are written as plain scalar Python (``math`` only) so that they
 read like the paper's equations and run without numba. When numba is importable (it
 is a declared dependency) they are compiled to machine code and cached on disk.
 Set ``SMR_VIZ_NO_JIT=1`` to run the same functions as plain Python (slow, but handy
 for debugging and for checking that the compiled and interpreted paths agree).
+
+The GIL: a compiled call from Python releases the GIL while it runs (:func:`njit`), so a long
+run in one thread does not stall the others; the few functions called many times a second
+from a thread that shares the GIL with busy ones keep it (:func:`njit_holding_gil`), because
+handing the GIL over and getting it back costs more than such a call (docs/performance.md).
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
-import types
 from collections.abc import Callable
 from typing import Any, TypeVar
 
@@ -23,18 +27,15 @@ try:
     if _DISABLED:
         raise ImportError("disabled by SMR_VIZ_NO_JIT")
     import numba as _numba
-
-    HAVE_NUMBA = True
 except ImportError:  # pragma: no cover - exercised with SMR_VIZ_NO_JIT=1
     _numba = None
-    HAVE_NUMBA = False
 
 
 # numba's on-disk cache stamps a function with the hash of its own source file only, so a
-# cached caller (kernels.control) keeps running an old callee from another file
-# (control/bounded.py) after that file is edited. Stamp every kernel of this package with
+# cached caller (kernels.control.control) keeps running an old callee from another file
+# (kernels/bounded.py) after that file is edited. Stamp every compiled function of the core with
 # a hash over all of the core's source files instead.
-_PKG_DIR = os.path.dirname(os.path.abspath(__file__))
+_PKG_DIR = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))  # smr_viz/
 
 
 def _package_stamp() -> str:
@@ -98,10 +99,9 @@ def njit(fn: F) -> F:
 def njit_holding_gil(fn: F) -> F:
     """Like :func:`njit`, but a call from Python keeps the GIL (``nogil=False``).
 
-    For short calls from a thread that shares the GIL with busy ones (the app's per-frame steps,
-    ~10 us): releasing the GIL hands it to a waiting thread, and getting it back waits until that
-    thread lets go, up to the interpreter's switch interval (5 ms). With 30 robots stepped 60 times
-    a second in one thread that cost ~150 us of wall time per frame (``bench/server_load.py``).
+    For short calls from a thread that shares the GIL with busy ones (the app's per-frame steps and
+    array work): releasing the GIL hands it to a waiting thread, and getting it back waits until that
+    thread lets go, up to the interpreter's switch interval (5 ms).
     """
     if _numba is None:
         return fn
@@ -113,7 +113,7 @@ def njit_inline(fn: F) -> F:
 
     For the small kernels called per right-hand-side evaluation: a compiled call that passes
     arrays costs an out-of-line call plus atomic reference-count updates of each array (shared
-    between the threads of :func:`smr_viz.kernels.run_batch`); inlined, neither remains. The
+    between the threads of :func:`smr_viz.kernels.batch.run_batch`); inlined, neither remains. The
     function stays callable from Python as usual. Costs compile time at every call site, so
     keep the number of call sites small.
     """
@@ -134,7 +134,7 @@ def njit_stepper(fn: F) -> F:
     """Like :func:`njit`, without numba's reference counting (``_nrt=False``), for the step loops.
 
     The inlined right-hand side binds its array arguments afresh at every stage; with the
-    runtime on, each binding is an atomic reference-count update (~20% of a step). A function
+    runtime on, each binding is an atomic reference-count update. A function
     compiled this way must not allocate (numba refuses to compile it if it does): the step loops
     take their scratch arrays from the caller. Plain :func:`njit` where numba lacks the option.
     """
@@ -154,56 +154,3 @@ def njit_parallel(fn: F) -> F:
 
 # Inside compiled code numba recognises ``numba.prange`` itself; outside it is ``range``.
 prange: Callable[..., range] = _numba.prange if _numba is not None else range
-
-
-def _to_tuple_interpreted(a: Any, n: int) -> tuple[float, ...]:
-    return tuple(float(v) for v in a[:n])
-
-
-# to_tuple(a, n): the first n entries of the array a as a tuple (n a compile-time constant). Compiled
-# code keeps a tuple in registers, where an array's entries are loads from memory on every use.
-to_tuple: Callable[[Any, int], tuple[float, ...]] = _to_tuple_interpreted
-if _numba is not None:
-    from numba.np.unsafe.ndarray import to_fixed_tuple
-
-    to_tuple = to_fixed_tuple  # pyright: ignore[reportAssignmentType]
-
-
-def interpreted_kernels() -> types.SimpleNamespace:
-    """The compiled kernels as plain Python: every compiled function, and every compiled call inside one.
-
-    ``dispatcher.py_func`` alone would still call compiled callees; here each function of the
-    kernel modules (``smr_viz.kernels``, ``smr_viz.trig`` and ``smr_viz.control.bounded``) is rebuilt from its source
-    code with globals in which every compiled function (and the kernels module itself) is replaced by
-    its interpreted twin. Used by the tests and benchmarks that compare the fast path with the
-    same code interpreted (what ``SMR_VIZ_NO_JIT=1`` gives, without a second process).
-    """
-    from . import kernels as K
-    from . import trig
-    from .control import bounded
-
-    modules = [K, trig, bounded]
-    names = {m.__name__ for m in modules}
-    new_globals = {m.__name__: dict(vars(m)) for m in modules}
-    clones: dict[int, types.FunctionType] = {}
-
-    def clone(disp: object) -> types.FunctionType:
-        fn = disp.py_func  # type: ignore[attr-defined]
-        if id(disp) not in clones:
-            g = new_globals[fn.__module__]
-            clones[id(disp)] = types.FunctionType(fn.__code__, g, fn.__name__, fn.__defaults__, fn.__closure__)
-        return clones[id(disp)]
-
-    for g in new_globals.values():
-        for name, value in list(g.items()):
-            py_func = getattr(value, "py_func", None)
-            if py_func is not None and py_func.__module__ in names:
-                g[name] = clone(value)
-            elif value is to_tuple:
-                g[name] = _to_tuple_interpreted
-    kernels_ns = types.SimpleNamespace(**new_globals[K.__name__])
-    for g in new_globals.values():
-        for name, value in list(g.items()):
-            if value is K:
-                g[name] = kernels_ns
-    return kernels_ns

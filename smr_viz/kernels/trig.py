@@ -4,7 +4,7 @@ The compiled kernels call these instead of ``math.sin`` / ``math.cos`` / ``math.
 A call into the C library (libm) is opaque to LLVM's loop vectorizer, so a loop over
 robots whose body calls libm runs one robot at a time; these functions are plain
 arithmetic with no branches (only selects), so the batched stepper
-(:func:`smr_viz.kernels.run_batch`) runs several robots per SIMD instruction. The scalar
+(:func:`smr_viz.kernels.batch.run_batch`) runs several robots per SIMD instruction. The scalar
 path calls the very same functions, so batched and one-by-one runs stay bit-identical.
 They are plain ``njit`` functions, not numba-inlined ones: LLVM inlines them into the
 vectorized loops all the same, and numba's IR-level inlining of them at every call site

@@ -1,0 +1,164 @@
+"""Batched stepping: many robots with the same parameters, vectorized across the robots of a block.
+
+run_batch steps LANES robots together, one RK4 stage at a time for all of them, with each state
+entry of the block stored contiguously (entry j of robot i at j * LANES + i). The loop over the
+robots of a block then has no dependences between its iterations and calls nothing opaque (the
+trigonometry is kernels.trig, not libm), so LLVM vectorizes it: several robots per SIMD
+instruction. The arithmetic is the scalar path's, operation for operation (no fastmath, so no
+reassociation and no fused multiply-adds), hence the results are bit-identical with run_steps /
+advance robot by robot (tests/test_fast_path.py).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._jit import njit_inline, njit_parallel, njit_stepper, prange
+from .balance import balance_input
+from .control import clip, paper_inputs
+from .dynamics import state_derivative
+from .integrate import advance, check_status
+from .record import MODE_BALANCE, MODE_FULL, SAT_AWARE, STATUS_OK
+
+__all__ = ["LANES", "run_batch"]
+
+LANES = 64
+
+
+@njit_inline
+def _lane_state(S, i):
+    """Robot i of a block buffer S (entry j at j * LANES + i) as a state tuple."""
+    return (
+        S[i],
+        S[LANES + i],
+        S[2 * LANES + i],
+        S[3 * LANES + i],
+        S[4 * LANES + i],
+        S[5 * LANES + i],
+        S[6 * LANES + i],
+        S[7 * LANES + i],
+    )
+
+
+@njit_inline
+def _lane_accumulate(X, A, T, i, k, h, stage):
+    """rk4_step's stage update for robot i: A accumulates k1 + 2 k2 + 2 k3 + k4, T = x + h k."""
+    for j in range(8):
+        o = j * LANES + i
+        a = A[o]  # read unconditionally (not used at stage 0): a plain vector load, not a masked one
+        A[o] = k[j] if stage == 0 else (a + k[j] if stage == 3 else a + 2.0 * k[j])
+        T[o] = X[o] + h * k[j]
+
+
+@njit_stepper
+def _lane_stage_full(X, A, T, p, h, stage):
+    """One RK4 stage of every robot of a block, the full controller of sec. 5.2 (clipped at u_max)."""
+    for i in range(LANES):
+        x = _lane_state(T, i)
+        u1, u2 = paper_inputs(x, p)
+        k = state_derivative(x, clip(u1, p.u_max), clip(u2, p.u_max), p)
+        _lane_accumulate(X, A, T, i, k, h, stage)
+
+
+@njit_stepper
+def _lane_stage_balance(X, A, T, p, h, stage):
+    """One RK4 stage of every robot of a block, the balance law alone (clipped at u_max)."""
+    for i in range(LANES):
+        x = _lane_state(T, i)
+        k = state_derivative(x, clip(balance_input(x, p), p.u_max), 0.0, p)
+        _lane_accumulate(X, A, T, i, k, h, stage)
+
+
+@njit_stepper
+def _lane_commit(X, A, T, dt, theta_limit, status, max_abs_theta):
+    """End of an RK4 step for every robot of a block: x + dt/6 A, checked as in run_steps.
+
+    A robot whose step falls or diverges gets its status and keeps its last good state (its
+    lane is still computed, its result never taken). Returns the number of robots still running.
+    """
+    running = 0
+    for i in range(LANES):
+        x = _lane_state(X, i)
+        a = _lane_state(A, i)
+        xn = (
+            x[0] + dt / 6.0 * a[0],
+            x[1] + dt / 6.0 * a[1],
+            x[2] + dt / 6.0 * a[2],
+            x[3] + dt / 6.0 * a[3],
+            x[4] + dt / 6.0 * a[4],
+            x[5] + dt / 6.0 * a[5],
+            x[6] + dt / 6.0 * a[6],
+            x[7] + dt / 6.0 * a[7],
+        )
+        st = check_status(xn, x, theta_limit)
+        take = status[i] == STATUS_OK and st == STATUS_OK
+        if status[i] == STATUS_OK:
+            status[i] = st
+        for j in range(8):
+            o = j * LANES + i
+            v = xn[j] if take else x[j]
+            X[o] = v
+            T[o] = v
+        m = abs(xn[4])
+        if take and m > max_abs_theta[i]:
+            max_abs_theta[i] = m
+        running += 1 if take else 0
+    return running
+
+
+@njit_stepper
+def _lane_advance(X, A, T, p, dt, n_steps, full, status, max_abs_theta):
+    """Advance the robots of a block (state in X, scratch A and T) like :func:`advance` each."""
+    theta_limit = p.theta_limit
+    for _step in range(n_steps):
+        for stage in range(4):
+            h = dt if stage == 2 else 0.5 * dt
+            if full:
+                _lane_stage_full(X, A, T, p, h, stage)
+            else:
+                _lane_stage_balance(X, A, T, p, h, stage)
+        if _lane_commit(X, A, T, dt, theta_limit, status, max_abs_theta) == 0:
+            break
+
+
+@njit_parallel
+def run_batch(X, p, dt, n_steps, status, max_abs_theta):
+    """Advance N robots (rows of X, in place) by n_steps with the same parameters.
+
+    Each robot stops at its own fall or divergence; status[i] and max_abs_theta[i]
+    are written (as :func:`advance` robot by robot, bit for bit). The paper's controller and
+    the balance law alone run in blocks of LANES robots, vectorized; the saturation-aware
+    layer and the uncontrolled robot run one robot per call of :func:`advance`. Blocks (or
+    robots) run in parallel threads (numba prange).
+    """
+    N = X.shape[0]
+    mode = p.controller
+    if (mode == MODE_FULL and p.saturation != SAT_AWARE) or mode == MODE_BALANCE:
+        full = mode == MODE_FULL
+        for b in prange((N + LANES - 1) // LANES):
+            i0 = b * LANES
+            m = min(LANES, N - i0)
+            S = np.zeros((3, 8 * LANES))
+            st = np.zeros(LANES, dtype=np.int64)
+            mt = np.empty(LANES)
+            for i in range(LANES):
+                src = i0 + (i if i < m else 0)  # pad the last block with copies of its first robot
+                for j in range(8):
+                    S[0, j * LANES + i] = X[src, j]
+                    S[2, j * LANES + i] = X[src, j]
+                mt[i] = abs(X[src, 4])
+            _lane_advance(S[0], S[1], S[2], p, dt, n_steps, full, st, mt)
+            for i in range(m):
+                for j in range(8):
+                    X[i0 + i, j] = S[0, j * LANES + i]
+                status[i0 + i] = st[i]
+                max_abs_theta[i0 + i] = mt[i]
+        return
+    for i in prange(N):
+        x = X[i].copy()
+        work = np.empty((3, 8))
+        st, _done, mt = advance(x, p, dt, n_steps, work)
+        for j in range(8):
+            X[i, j] = x[j]
+        status[i] = st
+        max_abs_theta[i] = mt

@@ -1,0 +1,91 @@
+"""The controller of sec. 5.2: which law runs, how the blocks combine, and the bound on the inputs."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ._jit import njit, njit_holding_gil, njit_inline
+from .balance import balance_input
+from .bounded import aware_inputs
+from .dynamics import forward_dynamics
+from .posture import backstepping_input
+from .record import MODE_BALANCE, MODE_NONE, SAT_AWARE
+
+__all__ = ["clip", "control", "paper_inputs", "closed_loop_rhs", "closed_loop_rates", "input_parts"]
+
+
+@njit
+def clip(u, umax):
+    """u clipped to [-umax, umax]."""
+    if u > umax:
+        return umax
+    if u < -umax:
+        return -umax
+    return u
+
+
+@njit_inline
+def control(x, p):
+    """The total inputs (u1, u2) at state x (sec. 5.2), saturated if u_max is set.
+
+    READING (docs/paper-notes.md, "The posture controller"): u1 = u_s + sign * u_b1 with
+    sign = -1 by default (the working reading) or +1 (as printed), u2 = u_b2.
+    """
+    mode = p.controller
+    if mode == MODE_NONE:
+        return 0.0, 0.0
+    if mode == MODE_BALANCE:
+        u1 = balance_input(x, p)
+        u2 = 0.0
+    elif p.saturation == SAT_AWARE:
+        u1, u2 = aware_inputs(x, p, balance_input(x, p))
+    else:
+        u1, u2 = paper_inputs(x, p)
+    umax = p.u_max
+    if umax < math.inf:
+        u1 = clip(u1, umax)
+        u2 = clip(u2, umax)
+    return u1, u2
+
+
+@njit_inline
+def paper_inputs(x, p):
+    """The paper's controller before saturation: u1 = u_s + sign * u_b1, u2 = u_b2 (eqs. 19, 28)."""
+    us = balance_input(x, p)
+    ub1, ub2 = backstepping_input(x, p)
+    return us + p.posture_sign * ub1, ub2
+
+
+@njit_inline
+def closed_loop_rhs(x, p, out):
+    """x_dot of the closed loop; returns the inputs used."""
+    u1, u2 = control(x, p)
+    forward_dynamics(x, u1, u2, p, out)
+    return u1, u2
+
+
+@njit
+def closed_loop_rates(rows, p, out):
+    """out[i] = the closed loop's x_dot at the state of trace row i (columns 1..8 of a recorded row)."""
+    x = np.empty(8)
+    xd = np.empty(8)
+    for i in range(rows.shape[0]):
+        for j in range(8):
+            x[j] = rows[i, 1 + j]
+        closed_loop_rhs(x, p, xd)
+        for j in range(8):
+            out[i, j] = xd[j]
+
+
+@njit_holding_gil
+def input_parts(x, p):
+    """(u1, u2, u_s) at state x: the inputs applied (:func:`control`) and the balance part u_s of eq. 19.
+
+    Keeps the GIL when called from Python: the live app reads it for its status line from the
+    thread that steps every robot (kernels._jit.njit_holding_gil).
+    """
+    u1, u2 = control(x, p)
+    us = 0.0 if p.controller == MODE_NONE else balance_input(x, p)
+    return u1, u2, us

@@ -1,0 +1,163 @@
+"""Integration: the fixed-step RK4 of the closed loop, the run's checks, and the recorded rows.
+
+The parameters arrive as one :class:`~smr_viz.kernels.record.KernelParams` tuple, i.e. values:
+LLVM keeps them (and every expression of parameters alone, such as a b, h r, 1/sigma, the
+goal's sincos) in registers across the stores to the state, instead of reloading them from
+memory after each store.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ._jit import njit, njit_holding_gil, njit_inline, njit_stepper
+from .control import closed_loop_rhs, control
+from .dynamics import energies
+from .record import STATUS_DIVERGED, STATUS_FALLEN, STATUS_OK
+
+__all__ = [
+    "rk4_step",
+    "MAX_PITCH_STEP",
+    "check_status",
+    "record_row",
+    "run_steps",
+    "run_steps_holding_gil",
+    "run_steps_into",
+    "advance",
+]
+
+
+@njit_inline
+def rk4_step(x, p, dt, xn, k, tmp):
+    """One classical Runge-Kutta step of the closed loop; writes x(t + dt) to xn.
+
+    k1 = f(x), k2 = f(x + dt/2 k1), k3 = f(x + dt/2 k2), k4 = f(x + dt k3),
+    x(t + dt) = x + dt/6 (k1 + 2 k2 + 2 k3 + k4), the sum accumulated in xn stage by stage
+    (the same additions in the same order). k and tmp are scratch arrays. The stages are a loop
+    around one call of the right-hand side, so that the inlined closed loop is compiled once,
+    and no array variable is rebound per stage.
+    """
+    n = x.shape[0]
+    for i in range(n):
+        tmp[i] = x[i]
+    for stage in range(4):
+        closed_loop_rhs(tmp, p, k)
+        h = dt if stage == 2 else 0.5 * dt
+        for i in range(n):
+            if stage == 0:
+                xn[i] = k[i]
+            elif stage == 3:
+                xn[i] += k[i]
+            else:
+                xn[i] += 2.0 * k[i]
+            if stage < 3:
+                tmp[i] = x[i] + h * k[i]
+    for i in range(n):
+        xn[i] = x[i] + dt / 6.0 * xn[i]
+
+
+# A pitch change larger than this in one step is not a fall but a numerical blow-up
+# (e.g. the denominator of eq. 15 crossing zero for sigma outside the stable range, or dt
+# far too large): 0.5 rad per 1 ms step is 500 rad/s.
+MAX_PITCH_STEP = 0.5
+
+
+@njit_inline
+def check_status(xn, x, theta_limit):
+    """Status of the step x -> xn: diverged (non-finite, or a pitch jump), fallen, or ok."""
+    for i in range(len(xn)):
+        if not math.isfinite(xn[i]):
+            return STATUS_DIVERGED
+    if abs(xn[4] - x[4]) > MAX_PITCH_STEP:
+        return STATUS_DIVERGED
+    if abs(xn[4]) >= theta_limit:
+        return STATUS_FALLEN
+    return STATUS_OK
+
+
+@njit
+def record_row(x, p, t, row):
+    """Fill one trace row [t, x(8), u1, u2, tau1, tau2, E, E_c] for state x."""
+    row[0] = t
+    for i in range(8):
+        row[1 + i] = x[i]
+    u1, u2 = control(x, p)
+    row[9] = u1
+    row[10] = u2
+    # wheel torques from Lemma 1: u1 = (tau1 + tau2)/2, u2 = (r/l)(tau1 - tau2)
+    half_diff = 0.5 * p.l / p.r * u2
+    row[11] = u1 + half_diff
+    row[12] = u1 - half_diff
+    E, Ec = energies(x, p)
+    row[13] = E
+    row[14] = Ec
+
+
+@njit
+def run_steps(x, p, dt, step0, n_steps, record_every, rec):
+    """Advance x in place by up to n_steps RK4 steps; record every record_every-th step.
+
+    Step k (counted from the start of the run, so step0 + i + 1) is at t = k dt,
+    computed from the integer count so that time does not drift. Rows are written to
+    rec[0], rec[1], ... Stops before the step after which the state would be
+    non-finite or |theta| would reach the fall angle: x is left at the last good state
+    and steps_done counts only the steps taken. Returns (status, steps_done, rows_written).
+    """
+    work = np.empty((3, x.shape[0]))  # one allocation per call for the RK4 stages
+    return run_steps_into(x, p, dt, step0, n_steps, record_every, rec, work)
+
+
+@njit_holding_gil
+def run_steps_holding_gil(x, p, dt, step0, n_steps, record_every, rec):
+    """:func:`run_steps` without releasing the GIL, for short calls (a frame's worth of steps) from a
+    thread that shares the GIL with busy ones (see :func:`smr_viz.kernels._jit.njit_holding_gil`)."""
+    work = np.empty((3, x.shape[0]))
+    return run_steps_into(x, p, dt, step0, n_steps, record_every, rec, work)
+
+
+@njit_stepper
+def run_steps_into(x, p, dt, step0, n_steps, record_every, rec, work):
+    """:func:`run_steps` with the caller's (3, n) scratch array ``work`` (no allocation)."""
+    n = x.shape[0]
+    xn, k, tmp = work[0], work[1], work[2]
+    theta_limit = p.theta_limit
+    rows = 0
+    for i in range(n_steps):
+        rk4_step(x, p, dt, xn, k, tmp)
+        status = check_status(xn, x, theta_limit)
+        if status != STATUS_OK:
+            # The step that falls or diverges is not taken: x keeps the last good state,
+            # so a trace never ends on a blown-up (inf/NaN or absurd) row.
+            return status, i, rows
+        for j in range(n):
+            x[j] = xn[j]
+        step = step0 + i + 1
+        if record_every > 0 and step % record_every == 0 and rows < rec.shape[0]:
+            record_row(x, p, step * dt, rec[rows])
+            rows += 1
+    return STATUS_OK, n_steps, rows
+
+
+@njit_stepper
+def advance(x, p, dt, n_steps, work):
+    """Advance one robot's x in place by up to n_steps RK4 steps, without recording.
+
+    work is a (3, 8) scratch array. Stops early like :func:`run_steps`. Returns
+    (status, steps_done, max |theta| over the start and every step).
+    """
+    xn, k, tmp = work[0], work[1], work[2]
+    theta_limit = p.theta_limit
+    mt = abs(x[4])
+    for i in range(n_steps):
+        rk4_step(x, p, dt, xn, k, tmp)
+        st = check_status(xn, x, theta_limit)
+        if st != STATUS_OK:
+            return st, i, mt  # as run_steps: the failing step is not taken
+        for j in range(8):
+            x[j] = xn[j]
+        a = abs(x[4])
+        if a > mt:
+            mt = a
+    return STATUS_OK, n_steps, mt

@@ -161,3 +161,30 @@ def test_a_trace_adopts_an_array_of_trace_rows_without_copying_it():
         Trace.adopt(np.zeros((3, 4)))
     with pytest.raises(ValueError, match="got float32"):
         Trace.adopt(np.zeros((3, len(TRACE_FIELDS)), dtype=np.float32))
+
+
+def test_every_sigma_of_the_stable_interval_runs_in_every_mode() -> None:
+    """Trust issue, item 1: sigma over the whole stable interval (step 0.01) x every controller, saturation,
+    balance law, posture sign and bound builds a simulator and runs 1 s without an exception (a run may
+    fall or diverge: that is a status, not an error). sigma = -0.7 used to raise in the layer's budget."""
+    import itertools
+
+    from smr_viz.analysis import stable_sigma_interval
+    from smr_viz.params import BALANCE_LAWS, CONTROLLER_MODES, POSTURE_SIGNS, SATURATIONS, RobotParams
+
+    lo, hi = stable_sigma_interval(RobotParams(), Gains())
+    sigmas = np.arange(lo + 1e-6, hi, 0.01)
+    assert len(sigmas) >= 76
+    scn = load_scenario("parallel-parking")
+    statuses = set()
+    for sigma in sigmas:
+        gains = scn.gains.replace(sigma=float(sigma))
+        for controller, saturation, balance, sign, u_max in itertools.product(
+            CONTROLLER_MODES, SATURATIONS, BALANCE_LAWS, POSTURE_SIGNS, (None, 5.0)
+        ):
+            cfg = scn.config.replace(
+                controller=controller, saturation=saturation, balance=balance, posture_sign=sign, u_max=u_max
+            )
+            sim = Simulator(scn.robot, gains, cfg, scn.initial, scn.goal, record_every=100, capacity=16)
+            statuses.add(sim.step(1000))
+    assert statuses <= {"ok", "fallen", "diverged"} and "ok" in statuses

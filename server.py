@@ -1,6 +1,8 @@
-"""Serve the live smr-viz app: ``python server.py [--host H] [--port P] [--scenario NAME|PATH] [--cheap-lighting] [--shared]``.
+"""Serve the live smr-viz app: ``python server.py [--host H] [--port P] [--scenario NAME|PATH ...] [--cheap-lighting] [--shared]``.
 
 ``--plot-hz HZ`` sets the refresh rate of the plots, trail and markers (default 10).
+The preset dropdown offers the bundled scenarios and the files named with ``--scenario``,
+loaded once at start; the first ``--scenario`` is the one shown first.
 Prints the URL to open and runs until interrupted (Ctrl-C stops every simulation
 loop, frees the port and exits with status 0). Bad flags or a bad scenario print
 one line saying what is wrong and exit with status 2.
@@ -63,8 +65,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     )
     p.add_argument("--port", type=_port, default=8080, help="port (default 8080; the next free one if taken)")
     p.add_argument(
-        "--scenario", default=DEFAULT_SCENARIO,
-        help=f"bundled scenario ({', '.join(bundled_scenarios())}) or a path to a .json file (default {DEFAULT_SCENARIO})",
+        "--scenario", action="append", metavar="NAME|PATH",
+        help=f"bundled scenario ({', '.join(bundled_scenarios())}) or a path to a .json file, offered as a preset; "
+        f"repeat it to offer several; the first is shown first (default {DEFAULT_SCENARIO})",
     )  # fmt: skip
     p.add_argument("--cheap-lighting", action="store_true", help="no shadows, no environment map (software WebGL)")
     p.add_argument(
@@ -83,17 +86,27 @@ def main(argv: list[str] | None = None) -> int:
     if problem is not None:
         sys.stderr.write(f"server.py: error: {problem}\n")
         return 2
-    from smr_viz.app.app import App
-    from smr_viz.scenarios import ScenarioError, load_scenario
+    from smr_viz.app.app import DEFAULT_SCENARIO, App
+    from smr_viz.scenarios import Scenario, ScenarioError, load_scenario
 
+    loaded: list[Scenario] = []
     try:
-        scenario = load_scenario(args.scenario)
+        for text in args.scenario or [DEFAULT_SCENARIO]:
+            scn = load_scenario(text)
+            if any(s.name == scn.name and s != scn for s in loaded):
+                raise ScenarioError(
+                    f"{text}: another --scenario is also named {scn.name!r}; give each a name of its own"
+                )
+            loaded.append(scn)
+        # the server reads its scenario files here, once; a client only ever picks one of them by name
+        app = App(
+            args.host, args.port, loaded[0], scenarios=loaded, cheap_lighting=args.cheap_lighting,
+            shared=args.shared, plot_hz=args.plot_hz,
+        )  # fmt: skip
     except ScenarioError as e:
         sys.stderr.write(f"server.py: error: --scenario: {e}\n")
         return 2
-    app = App(
-        args.host, args.port, scenario, cheap_lighting=args.cheap_lighting, shared=args.shared, plot_hz=args.plot_hz
-    )
+    scenario = app.scenario
     done = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: done.set())
     try:

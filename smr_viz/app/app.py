@@ -15,18 +15,18 @@ import asyncio
 import contextlib
 import math
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Mapping
 from typing import Any
 
 import numpy as np
 import viser
 
-from ..scenarios import Scenario, load_scenario
+from ..scenarios import Scenario, bundled_scenarios, load_scenario, scenario_dir
 from .loop import Frame, SimLoop
 from .panel import Panel
 from .scene import RobotScene, setup_world
 
-__all__ = ["App", "Session", "DEFAULT_SCENARIO"]
+__all__ = ["App", "Session", "DEFAULT_SCENARIO", "scenario_map"]
 
 DEFAULT_SCENARIO = "parallel-parking"
 STATUS_EVERY = 6  # frames per status-line refresh (10 Hz at 60 fps)
@@ -45,6 +45,7 @@ class Session:
         atomic: Callable[[], Any] | None = None,
         fps: float = 60.0,
         plot_hz: float = 10.0,
+        presets: Mapping[str, Scenario] | None = None,
     ) -> None:
         self._notify = notify
         self._count = 0
@@ -52,7 +53,7 @@ class Session:
         self._atomic = atomic if atomic is not None else contextlib.nullcontext
         self.scene = RobotScene(scene, scenario.robot, atomic=atomic)
         self.loop = SimLoop(scenario, render=self._render, fps=fps, plot_hz=plot_hz)
-        self.panel = Panel(gui, self.loop.post, scenario, self.scene)
+        self.panel = Panel(gui, self.loop.post, scenario, self.scene, presets=presets)
 
     def _render(self, frame: Frame) -> None:
         if self._closed.is_set():
@@ -97,8 +98,24 @@ def _camera_for(scn: Scenario) -> tuple[tuple[float, float, float], tuple[float,
     return pos, (float(mid[0]), float(mid[1]), 0.3)
 
 
+def scenario_map(extra: Iterable[Scenario] = ()) -> dict[str, Scenario]:
+    """The scenarios a server offers, by name: every bundled one, then ``extra`` (a name given twice: the later).
+
+    Loaded once, when the server starts: a client picks one of these by name and nothing a client
+    sends is ever used to open a file.
+    """
+    offered = {name: load_scenario(scenario_dir() / f"{name}.json") for name in bundled_scenarios()}
+    for scn in extra:
+        offered[scn.name] = scn
+    return offered
+
+
 class App:
-    """The live app. ``start()`` serves; ``stop()`` stops every loop and frees the port."""
+    """The live app. ``start()`` serves; ``stop()`` stops every loop and frees the port.
+
+    ``scenario`` is the one shown first: a name among the offered scenarios (the bundled ones and
+    ``scenarios``) or a Scenario, which is offered as well. The preset dropdown offers exactly these.
+    """
 
     def __init__(
         self,
@@ -106,6 +123,7 @@ class App:
         port: int = 8080,
         scenario: str | Scenario = DEFAULT_SCENARIO,
         *,
+        scenarios: Iterable[Scenario] = (),
         cheap_lighting: bool = False,
         shared: bool = False,
         fps: float = 60.0,
@@ -113,7 +131,14 @@ class App:
     ) -> None:
         if not (math.isfinite(plot_hz) and 0 < plot_hz <= fps):
             raise ValueError(f"plot_hz = {plot_hz!r} is not allowed; choose a rate in (0, fps = {fps:g}] Hz")
-        self.scenario = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+        extra = [*scenarios, scenario] if isinstance(scenario, Scenario) else list(scenarios)
+        self.scenarios = scenario_map(extra)
+        if isinstance(scenario, Scenario):
+            self.scenario = scenario
+        elif scenario in self.scenarios:
+            self.scenario = self.scenarios[scenario]
+        else:
+            raise ValueError(f"unknown scenario {scenario!r}; offered: {', '.join(self.scenarios)}")
         self.host = host
         self.requested_port = port
         self.cheap_lighting = cheap_lighting
@@ -171,6 +196,7 @@ class App:
                 atomic=server.atomic,
                 fps=self.fps,
                 plot_hz=self.plot_hz,
+                presets=self.scenarios,
             )
             self.shared_session.start()
             return
@@ -182,7 +208,7 @@ class App:
 
             session = Session(
                 client.scene, client.gui, self.scenario, notify, atomic=client.atomic, fps=self.fps,
-                plot_hz=self.plot_hz,
+                plot_hz=self.plot_hz, presets=self.scenarios,
             )  # fmt: skip
             with self._lock:
                 self.sessions[client.client_id] = session

@@ -13,12 +13,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from typing import Any
 
 from ..model import Posture, State
 from ..params import U_MAX_SPEC, Gains, RobotParams, SimConfig, field_spec
-from ..scenarios import Scenario, ScenarioError, bundled_scenarios, load_scenario
+from ..scenarios import Scenario
 from .loop import (
     SPEED_RANGE,
     Command,
@@ -57,6 +57,12 @@ def yaw_of(wxyz: Any) -> float:
     return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
+def _shown(value: Any, limit: int = 40) -> str:
+    """``repr(value)`` cut to ``limit`` characters, for echoing what a client sent."""
+    text = repr(value)
+    return text if len(text) <= limit else f"{text[: limit - 3]}..."
+
+
 def fmt_interval(iv: tuple[float, float] | None) -> str:
     if iv is None:
         return "none (no sigma gives an asymptotically stable upright for these gains)"
@@ -75,7 +81,7 @@ class Panel:
         scenario: Scenario,
         scene: RobotScene,
         *,
-        presets: list[str] | None = None,
+        presets: Mapping[str, Scenario] | None = None,
     ) -> None:
         self._gui = gui
         self._post = post
@@ -85,10 +91,9 @@ class Panel:
         self._md_send: dict[str, Callable[[str], None]] = {}
         self._last_paused = False  # what the user last asked for (or the loop last reported)
         self._frame_paused = False
-        self.presets = presets if presets is not None else bundled_scenarios()
-        if scenario.name not in self.presets:
-            self.presets = [*self.presets, scenario.name]
-        self._custom = {scenario.name: scenario}
+        # the scenarios the dropdown offers (loaded once by the server): a client picks a name among them
+        self.presets: dict[str, Scenario] = dict(presets or {})
+        self.presets.setdefault(scenario.name, scenario)
         self._build(scenario)
 
     # ---- construction -------------------------------------------------------------------
@@ -135,7 +140,7 @@ class Panel:
 
         with gui.add_folder("Scenario"):
             self.preset = gui.add_dropdown(
-                "preset", self.presets, initial_value=scn.name, hint="load a bundled scenario (restarts the run)"
+                "preset", tuple(self.presets), initial_value=scn.name, hint="load a scenario (restarts the run)"
             )
             self.description = gui.add_markdown(scn.description or "")
 
@@ -360,11 +365,14 @@ class Panel:
             name = self.preset.value
             if name == self._scenario.name:
                 return
-            try:
-                scn = self._custom.get(name) or load_scenario(name)
-            except ScenarioError as e:
+            scn = self.presets.get(name)
+            if scn is None:  # not offered (viser does not hold a dropdown to its options)
+                self.preset.value = self._scenario.name
                 if event.client is not None:
-                    event.client.add_notification("Cannot load the scenario", str(e), color="red")
+                    event.client.add_notification(
+                        "Value not accepted", f"preset {_shown(name)} is not offered; choose one of "
+                        f"{', '.join(self.presets)}", color="red", auto_close_seconds=8.0,
+                    )  # fmt: skip
                 return
             self.load(scn)
 

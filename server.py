@@ -44,6 +44,15 @@ def _plot_hz(text: str) -> float:
     return hz
 
 
+def _origin(text: str) -> str:
+    from smr_viz.app.guard import normalize_origin
+
+    try:
+        return normalize_origin(text)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+
+
 def _check_host(host: str) -> str | None:
     """Why ``host`` cannot be listened on, or None (viser retries ports forever on a bad address)."""
     try:
@@ -74,6 +83,11 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "--shared", action="store_true", help="one robot for every client (a lecturer's demo) instead of one per tab"
     )
     p.add_argument(
+        "--allow-origin", type=_origin, action="append", default=[], metavar="ORIGIN",
+        help="also let pages from ORIGIN (scheme://host[:port], e.g. a reverse proxy's) connect; repeatable. "
+        "Without it only the server's own address may (a page from anywhere else gets 403)",
+    )  # fmt: skip
+    p.add_argument(
         "--plot-hz", type=_plot_hz, default=10.0,
         help="refresh rate of the plots, the trail and the markers (default 10; 5 halves their server cost)",
     )  # fmt: skip
@@ -87,6 +101,7 @@ def main(argv: list[str] | None = None) -> int:
         sys.stderr.write(f"server.py: error: {problem}\n")
         return 2
     from smr_viz.app.app import DEFAULT_SCENARIO, App
+    from smr_viz.app.guard import is_loopback
     from smr_viz.scenarios import Scenario, ScenarioError, load_scenario
 
     loaded: list[Scenario] = []
@@ -100,13 +115,19 @@ def main(argv: list[str] | None = None) -> int:
             loaded.append(scn)
         # the server reads its scenario files here, once; a client only ever picks one of them by name
         app = App(
-            args.host, args.port, loaded[0], scenarios=loaded, cheap_lighting=args.cheap_lighting,
-            shared=args.shared, plot_hz=args.plot_hz,
+            args.host, args.port, loaded[0], scenarios=loaded, allow_origins=args.allow_origin,
+            cheap_lighting=args.cheap_lighting, shared=args.shared, plot_hz=args.plot_hz,
         )  # fmt: skip
     except ScenarioError as e:
         sys.stderr.write(f"server.py: error: --scenario: {e}\n")
         return 2
     scenario = app.scenario
+    if not is_loopback(args.host):
+        sys.stderr.write(
+            f"server.py: warning: listening on {args.host}, which other machines can reach: anyone who reaches "
+            "the port can steer the robots and see every scene (there is no authentication); use the default "
+            "--host 127.0.0.1 unless you mean to serve a network you trust\n"
+        )
     done = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: done.set())
     try:

@@ -22,6 +22,7 @@ import numpy as np
 import viser
 
 from ..scenarios import Scenario, bundled_scenarios, load_scenario, scenario_dir
+from .guard import OriginPolicy, origin_check
 from .loop import Frame, SimLoop
 from .panel import Panel
 from .scene import RobotScene, setup_world
@@ -115,6 +116,8 @@ class App:
 
     ``scenario`` is the one shown first: a name among the offered scenarios (the bundled ones and
     ``scenarios``) or a Scenario, which is offered as well. The preset dropdown offers exactly these.
+    Only pages from the server's own address and from ``allow_origins`` may connect
+    (:class:`~smr_viz.app.guard.OriginPolicy`).
     """
 
     def __init__(
@@ -124,6 +127,7 @@ class App:
         scenario: str | Scenario = DEFAULT_SCENARIO,
         *,
         scenarios: Iterable[Scenario] = (),
+        allow_origins: Iterable[str] = (),
         cheap_lighting: bool = False,
         shared: bool = False,
         fps: float = 60.0,
@@ -140,6 +144,7 @@ class App:
         else:
             raise ValueError(f"unknown scenario {scenario!r}; offered: {', '.join(self.scenarios)}")
         self.host = host
+        self.origins = OriginPolicy(host, allow_origins)
         self.requested_port = port
         self.cheap_lighting = cheap_lighting
         self.shared = shared
@@ -173,7 +178,14 @@ class App:
 
     def start(self) -> None:
         _warm_up(self.scenario)
-        server = viser.ViserServer(host=self.host, port=self.requested_port, verbose=False)
+        with origin_check(self.origins) as checked:
+            server = viser.ViserServer(host=self.host, port=self.requested_port, verbose=False)
+        if server.get_port() not in checked:
+            server.stop()
+            raise RuntimeError(
+                f"viser {viser.__version__} did not start its server through websockets.asyncio.server.serve, "
+                "so the Origin check (smr_viz.app.guard) is not in place; refusing to serve"
+            )
         self.server = server
         server.gui.configure_theme(control_width="large", dark_mode=False, show_logo=False)
         setup_world(server.scene, cheap_lighting=self.cheap_lighting)

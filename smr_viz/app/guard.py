@@ -1,0 +1,181 @@
+"""What a stranger's browser may do to the server: the Origin check of every request.
+
+Any web page the user visits can open a websocket to ``ws://127.0.0.1:8080``: browsers do not
+apply the same-origin policy to websockets, they only say in the ``Origin`` header which page
+opened it. viser accepts every handshake, so such a page would get the whole GUI and could steer
+the robots. :func:`origin_check` refuses (HTTP 403) every request whose Origin is not the server's
+own address or one the operator allowed (``--allow-origin``).
+
+A request without an Origin header is let through: browsers always send one with a websocket
+handshake (RFC 6455 section 4.1; a page cannot remove it), so a request without one is not a
+page in a browser but a program (a script, ``bench/_viser_client.py``), and a program can send
+any Origin it likes anyway: the check defends the user's browser from the pages it visits, not
+the server from clients that can reach its port (nothing does; see README, "The app").
+
+viser 1.1 has no option for this and passes its own ``process_request`` to
+``websockets.asyncio.server.serve`` inside its server thread. :func:`origin_check` replaces that
+function in the websockets module while a ``ViserServer`` is constructed (which returns once it
+serves), wrapping viser's ``process_request`` with the check, and says whether it was applied:
+the app refuses to serve without it (an upgrade of viser that stops calling ``serve`` this way
+fails at start, not silently).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import http
+import ipaddress
+import socket
+import threading
+from collections.abc import Callable, Iterable, Iterator
+from typing import Any
+from urllib.parse import urlsplit
+
+import websockets.asyncio.server
+
+__all__ = ["OriginPolicy", "origin_check", "normalize_origin", "is_loopback"]
+
+_LOOPBACK_NAMES = ("127.0.0.1", "localhost", "[::1]")
+_WILDCARDS = ("", "0.0.0.0", "::")
+_DEFAULT_PORTS = {"http": 80, "https": 443}
+
+
+def normalize_origin(text: str) -> str:
+    """``scheme://host[:port]`` in lower case with the scheme's default port dropped; ValueError if not an origin."""
+    try:
+        parts = urlsplit(text.strip())
+        port = parts.port
+    except ValueError:
+        parts, port = None, None
+    if (
+        parts is None
+        or parts.scheme not in _DEFAULT_PORTS
+        or not parts.hostname
+        or parts.path not in ("", "/")
+        or parts.query
+        or parts.fragment
+        or parts.username is not None
+    ):
+        raise ValueError(f"{text!r} is not an origin; write scheme://host[:port], e.g. http://192.168.1.5:8080")
+    host = parts.hostname.lower()
+    if ":" in host:
+        host = f"[{host}]"
+    if port is None or port == _DEFAULT_PORTS[parts.scheme]:
+        return f"{parts.scheme}://{host}"
+    return f"{parts.scheme}://{host}:{port}"
+
+
+def is_loopback(host: str) -> bool:
+    """Whether every address ``host`` names is a loopback address (only this machine can reach it)."""
+    if host in _WILDCARDS:
+        return False
+    try:
+        infos = socket.getaddrinfo(host, 0, type=socket.SOCK_STREAM)
+    except OSError:
+        return False
+    return bool(infos) and all(ipaddress.ip_address(str(info[4][0]).split("%")[0]).is_loopback for info in infos)
+
+
+@functools.lru_cache(maxsize=256)
+def _is_address_of_this_machine(ip: str) -> bool:
+    """Whether ``ip`` (an IP literal) is an address of this machine: one a socket can bind to."""
+    try:
+        family = socket.AF_INET6 if ipaddress.ip_address(ip).version == 6 else socket.AF_INET
+        with socket.socket(family, socket.SOCK_STREAM) as s:
+            s.bind((ip, 0))
+    except (OSError, ValueError):
+        return False
+    return True
+
+
+class OriginPolicy:
+    """Which Origin headers a server listening on ``host`` accepts on ``port``.
+
+    Its own address: ``http://HOST:PORT`` for the host it listens on; for a loopback host also
+    127.0.0.1, localhost and [::1]; for a wildcard host (0.0.0.0, ::) the loopback names, this
+    machine's host names and any IP address of this machine. Plus every origin in ``allowed``
+    (normalized with :func:`normalize_origin`). No Origin at all is accepted (see the module).
+    """
+
+    def __init__(self, host: str, allowed: Iterable[str] = ()) -> None:
+        self.host = host
+        self.allowed = frozenset(normalize_origin(o) for o in allowed)
+        self.wildcard = host in _WILDCARDS
+        names = {f"[{host}]" if ":" in host else host.lower()}
+        if self.wildcard or is_loopback(host):
+            names.update(_LOOPBACK_NAMES)
+        if self.wildcard:
+            names.discard(host)
+            for name in (socket.gethostname(), socket.getfqdn()):
+                if name:
+                    names.add(name.lower())
+        self.names = frozenset(names)
+
+    def own(self, port: int) -> list[str]:
+        """The server's own origins (the IP addresses a wildcard host also accepts are not listed)."""
+        return sorted(f"http://{name}:{port}" for name in self.names)
+
+    def allows(self, origin: str | None, port: int) -> bool:
+        if origin is None:
+            return True
+        try:
+            o = normalize_origin(origin)
+        except ValueError:
+            return False  # "null" (a sandboxed frame, a file:// page) and anything malformed
+        if o in self.allowed:
+            return True
+        parts = urlsplit(o)
+        if parts.scheme != "http" or parts.port != port or parts.hostname is None:
+            return False
+        host = parts.hostname
+        name = f"[{host}]" if ":" in host else host
+        if name in self.names:
+            return True
+        if self.wildcard:
+            try:
+                ipaddress.ip_address(host)
+            except ValueError:
+                return False  # a host name that is not this machine's own (a DNS-rebinding page)
+            return _is_address_of_this_machine(host)
+        return False
+
+
+_SWAP_LOCK = threading.Lock()
+
+
+def _checking(policy: OriginPolicy, port: int, inner: Callable[..., Any] | None) -> Callable[..., Any]:
+    """A websockets ``process_request`` that refuses a foreign Origin with 403, then defers to ``inner``."""
+
+    def process_request(connection: Any, request: Any) -> Any:
+        origins = request.headers.get_all("Origin")
+        if len(origins) > 1 or not policy.allows(origins[0] if origins else None, port):
+            return connection.respond(http.HTTPStatus.FORBIDDEN, "Forbidden: this page's origin may not use the app.\n")
+        return None if inner is None else inner(connection, request)
+
+    return process_request
+
+
+@contextlib.contextmanager
+def origin_check(policy: OriginPolicy) -> Iterator[list[int]]:
+    """While the block runs, every ``websockets.asyncio.server.serve`` call checks Origin headers with ``policy``.
+
+    Yields a list that gets the port of each server started so: empty after the block means the
+    check was not applied (the caller must not serve then). Construct the ``ViserServer`` inside
+    the block; it returns once its server thread listens.
+    """
+    applied: list[int] = []
+    with _SWAP_LOCK:
+        module = websockets.asyncio.server
+        original = module.serve
+
+        def serve(handler: Any, host: Any = None, port: Any = None, *args: Any, **kwargs: Any) -> Any:
+            kwargs["process_request"] = _checking(policy, int(port), kwargs.get("process_request"))
+            applied.append(int(port))
+            return original(handler, host, port, *args, **kwargs)
+
+        module.serve = serve  # type: ignore[assignment]
+        try:
+            yield applied
+        finally:
+            module.serve = original  # type: ignore[assignment]

@@ -45,6 +45,7 @@ class RawClient:
         self.values: dict[str, Any] = {}  # uuid -> the value this tab was last told
         self.options: dict[str, tuple[str, ...]] = {}  # uuid -> a dropdown's options
         self.notifications: list[dict[str, Any]] = []  # props of every notification shown
+        self.owners: dict[str, str] = {}  # scene node name -> the owner scope its messages carry
         self.closed = threading.Event()
         self._lock = threading.Lock()
         self._loop = asyncio.new_event_loop()
@@ -71,6 +72,8 @@ class RawClient:
         t = m.get("type", "")
         with self._lock:
             props = m.get("props") or {}
+            if isinstance(m.get("name"), str) and isinstance(m.get("owner"), str):
+                self.owners.setdefault(m["name"], m["owner"])
             if t.startswith("Gui") and "uuid" in m and "label" in props:
                 self.labels[m["uuid"]] = props["label"]
                 if "value" in m:

@@ -285,3 +285,318 @@ def test_server_py_refuses_a_malformed_allow_origin(bad: str, capsys: pytest.Cap
     assert e.value.code == 2
     (line,) = capsys.readouterr().err.strip().splitlines()
     assert "--allow-origin" in line and "is not an origin" in line
+
+
+# ---- item 9: a client's value is checked by the core, and a refusal leaves no trace ---------------------
+NUMBERS: list[Any] = [
+    float("nan"), float("inf"), float("-inf"), 1e308, -1e308, 5e-324, -5e-324, 0, 0.0, -1.0, -1e6, 100,
+    2**63 - 1, -(2**63), 2**64 - 1, True, "abc", "1.0", "", [1.0], [], {"a": 1}, None,
+]  # fmt: skip
+CHOICES: list[Any] = ["evil", "", "/etc/passwd", "x" * 5000, 5, 1.5, None, True, ["full"], {"a": 1}, float("nan")]
+SWITCHES: list[Any] = ["true", "no", "", 1, 0, 1.0, None, [True], {"a": 1}, float("nan")]
+INTERNAL: list[dict[str, Any]] = [
+    {"update_cb": 1},
+    {"sync_cb": None},
+    {"removed": True},
+    {"is_button": True},
+    {"disabled": True},
+    {"min": -1e9, "max": 1e9},
+    {"label": "evil"},
+    {"uuid": "other"},
+    {},
+]
+
+
+class Control:
+    """A control of the panel: its handle, the value in force on the server, a valid change in its group."""
+
+    def __init__(self, name: str, handle: Any, in_force: Any, sibling: Any, sibling_in_force: Any, values: list[Any]):
+        self.name, self.handle, self.in_force = name, handle, in_force
+        self.sibling, self.sibling_in_force, self.sibling_values = sibling, sibling_in_force, values
+
+
+def controls(session: Session) -> list[Control]:
+    panel, loop, scene = session.panel, session.loop, session.scene
+    out: list[Control] = []
+
+    def nudged(v: float) -> list[float]:
+        return [v, round(v * 0.99, 6) if v else 0.01]
+
+    def group(prefix: str, handles: dict[str, Any], obj: Any) -> None:
+        names = list(handles)
+        for i, name in enumerate(names):
+            sib = names[(i + 1) % len(names)]
+            out.append(
+                Control(
+                    f"{prefix}.{name}", handles[name], lambda name=name: getattr(obj(), name),
+                    handles[sib], lambda sib=sib: getattr(obj(), sib), nudged(getattr(obj(), sib)),
+                )
+            )  # fmt: skip
+
+    group("gains", panel.gains, lambda: loop.sim.gains)
+    group("goal", panel.goal, lambda: loop.sim.goal)
+    group("initial", panel.initial, lambda: loop.pending_initial or loop.sim.initial)
+    group("robot", panel.robot, lambda: loop.pending_robot or loop.sim.robot)
+    cfg = lambda: loop.sim.config  # noqa: E731
+    ctrl = (panel.controller, lambda: cfg().controller, ["full", "balance"])
+    sign = (panel.sign, lambda: cfg().posture_sign, ["working", "printed"])
+    for name, handle, in_force, (sib, sib_in_force, values) in (
+        ("config.u_max", panel.u_max, lambda: cfg().u_max, ctrl),
+        ("config.controller", panel.controller, lambda: cfg().controller, sign),
+        ("config.posture_sign", panel.sign, lambda: cfg().posture_sign, ctrl),
+        ("config.bounded", panel.bounded, lambda: cfg().u_max is not None, sign),
+        ("config.aware", panel.aware, lambda: cfg().saturation == "aware", ctrl),
+        ("speed", panel.speed, lambda: loop.frame().speed, (panel.speed, lambda: loop.frame().speed, [1.0, 2.0])),
+        ("push size", panel.push_size, lambda: panel.push_size.value, (panel.push_size, lambda: panel.push_size.value, [1.0, 1.5])),
+        ("marker interval", panel.ghost_interval, lambda: scene.ghost_interval,
+         (panel.ghost_interval, lambda: scene.ghost_interval, [1.0, 1.25])),
+        ("view.ghosts", panel.ghosts, lambda: scene.show_ghosts, (panel.trail, lambda: scene.show_trail, [True, False])),
+        ("view.trail", panel.trail, lambda: scene.show_trail, (panel.ghosts, lambda: scene.show_ghosts, [True, False])),
+        ("view.show_tau", panel.show_tau, lambda: panel.plots.show_tau, (panel.trail, lambda: scene.show_trail, [True, False])),
+        ("view.gizmo", panel.gizmo, lambda: bool(scene.goal_handle.visible), (panel.trail, lambda: scene.show_trail, [True, False])),
+        ("preset", panel.preset, lambda: loop.scenario.name, (panel.speed, lambda: loop.frame().speed, [1.0, 2.0])),
+    ):  # fmt: skip
+        out.append(Control(name, handle, in_force, sib, sib_in_force, values))
+    return out
+
+
+def hostile_values(handle: Any) -> list[Any]:
+    v = handle.value
+    if isinstance(v, bool):
+        return SWITCHES
+    if isinstance(v, str):
+        return CHOICES
+    return NUMBERS
+
+
+def refusals(client: RawClient, since: int) -> list[dict[str, Any]]:
+    return [note for note in client.notes_since(since) if note["title"] == "Value not accepted"]
+
+
+def same(shown: Any, held: Any) -> bool:
+    """What a tab shows equals what the server holds (a number the tab sent as an int is that float)."""
+    if isinstance(held, float) and isinstance(shown, int) and not isinstance(shown, bool):
+        return float(shown) == held
+    return shown == held
+
+
+def uuid_of(handle: Any) -> str:
+    return handle._impl.uuid
+
+
+@pytest.fixture(scope="module")
+def bounded_app() -> Iterator[App]:
+    a = App("127.0.0.1", free_port(), "switching-saturated", cheap_lighting=True)  # inputs bounded: u_max in force
+    a.start()
+    yield a
+    a.stop()
+
+
+def test_a_hostile_value_for_any_control_is_refused_reverted_and_leaves_the_group_working(bounded_app: App) -> None:
+    client, session = connect(bounded_app)
+    turn: dict[str, int] = {}
+    counts = {"sent": 0, "refused": 0, "accepted": 0}
+
+    def follow_up(c: Control) -> None:
+        """A valid change of the control's group after the hostile one: it must be applied."""
+        i = turn[c.name] = turn.get(c.name, 0) + 1
+        want = c.sibling_values[i % 2]
+        client.set_value(uuid_of(c.sibling), want)
+        wait_for(
+            lambda: c.sibling_in_force() == want, timeout=10, what=f"{c.name}: the valid change after it", poll=0.005
+        )
+
+    def settled(c: Control, what: str) -> None:
+        """The control shows the value in force, on the server and in the tab, and the robot is not in error."""
+        wait_for(
+            lambda: c.handle.value == c.in_force(), timeout=10, what=f"{c.name} {what}: GUI == in force", poll=0.005
+        )
+        wait_for(
+            lambda: same(client.shown(uuid_of(c.handle)), c.handle.value),
+            timeout=10,
+            what=f"{c.name} {what}: tab",
+            poll=0.005,
+        )
+        assert session.loop.frame().status != "error", session.loop.frame().message
+
+    with client:
+        for c in controls(session):
+            uuid = uuid_of(c.handle)
+            for raw in hostile_values(c.handle):
+                before, n = c.in_force(), len(client.notifications)
+                client.set_value(uuid, raw)
+                settled(c, f"= {raw!r:.30}")  # processed: taken, or refused and the tab told the value in force
+                follow_up(c)
+                settled(c, f"= {raw!r:.30}, then a valid change")
+                counts["sent"] += 1
+                if c.in_force() == before and c.handle.value != raw:
+                    counts["refused"] += 1
+                    notes = wait_for(
+                        lambda n=n: refusals(client, n), timeout=10, what=f"{c.name}: a notification", poll=0.005
+                    )
+                    switch = isinstance(c.handle.value, bool)
+                    field = c.handle.label if switch else c.name.split(".")[-1]  # the core's field, or the control
+                    assert any(field in note["body"] or field in note["title"] for note in notes), (c.name, notes)
+                    assert all(len(note["body"]) <= 300 for note in notes)
+                else:
+                    counts["accepted"] += 1  # a value the core takes (e.g. sigma = -1e308): it is in force
+            valid = c.handle.value
+            for updates in INTERNAL:
+                client.send({"type": "GuiUpdateMessage", "uuid": uuid, "updates": updates})
+                follow_up(c)
+                settled(c, f"after {updates}")
+                counts["sent"] += 1
+            # the control still works: a message with a valid value and an internal prop applies the value only
+            client.send({"type": "GuiUpdateMessage", "uuid": uuid, "updates": {"value": valid, "update_cb": 1}})
+            follow_up(c)
+            assert isinstance(c.handle._impl.update_cb, list)  # the handle's internals are its own
+            settled(c, "after value + update_cb")
+    # what the loop was asked to apply were values the core had accepted: no error, nothing pending wrongly
+    assert counts["refused"] > 20 * len(NUMBERS), counts
+    assert session.loop.frame().status != "error"
+
+
+def test_a_button_takes_only_a_click(bounded_app: App) -> None:
+    client, session = connect(bounded_app)
+    with client:
+        loop, panel = session.loop, session.panel
+        epoch, paused = loop.frame().epoch, loop.frame().paused
+        for raw in (False, "yes", 1, 0, None, [True], {"a": 1}, float("nan")):
+            n = len(client.notifications)
+            for button in (panel.pause, panel.reset, panel.step, panel.push):
+                client.set_value(uuid_of(button), raw)
+            wait_for(lambda n=n: len(refusals(client, n)) >= 4, what=f"refusals of {raw!r}")
+        assert loop.frame().epoch == epoch and loop.frame().paused == paused  # no reset, no pause
+        client.set_value(uuid_of(panel.reset), True)  # a real click still works
+        wait_for(lambda: loop.frame().epoch != epoch, what="the reset")
+
+
+def test_a_file_upload_aimed_at_a_control_does_not_reach_it(bounded_app: App) -> None:
+    client, session = connect(bounded_app)
+    with client:
+        sigma = session.panel.gains["sigma"]
+        for part_count in (0, 1):
+            client.send(
+                {"type": "FileTransferStartUpload", "source_component_uuid": uuid_of(sigma), "transfer_uuid": f"t{part_count}",
+                 "filename": "x.json", "mime_type": "application/json", "part_count": part_count, "size_bytes": 3}
+            )  # fmt: skip
+            if part_count:
+                client.send(
+                    {"type": "FileTransferPart", "source_component_uuid": uuid_of(sigma), "transfer_uuid": "t1",
+                     "part_index": 0, "content": b"abc"}
+                )  # fmt: skip
+        client.set_value(uuid_of(session.panel.gains["k_c"]), 7.0)
+        wait_for(lambda: session.loop.sim.gains.k_c == 7.0, what="the valid change after the uploads")
+        assert sigma.value == session.loop.sim.gains.sigma == -0.2
+        assert session.loop.frame().status != "error"
+
+
+# (a pose with strings or None where numbers go never gets here: viser's decoder casts them and closes that
+# client's connection)
+@pytest.mark.parametrize(
+    "pose",
+    [
+        {"position": [float("nan"), 0.0, 0.0], "wxyz": [1.0, 0.0, 0.0, 0.0]},
+        {"position": [1e308, 0.0, 0.0], "wxyz": [1.0, 0.0, 0.0, 0.0]},
+        {"position": [0.0, -2e4, 0.0], "wxyz": [1.0, 0.0, 0.0, 0.0]},
+        {"position": [1.0, 2.0], "wxyz": [1.0, 0.0, 0.0, 0.0]},
+        {"position": [1.0, 2.0, 0.0], "wxyz": [0.0, 0.0, 0.0, 0.0]},
+        {"position": [1.0, 2.0, 0.0], "wxyz": [float("inf"), 0.0, 0.0, 1.0]},
+    ],
+)
+def test_a_goal_gizmo_pose_that_is_not_a_goal_is_refused_and_the_gizmo_put_back(
+    bounded_app: App, pose: dict[str, Any]
+) -> None:
+    import numpy as np
+
+    client, session = connect(bounded_app)
+    with client:
+        goal = session.loop.sim.goal
+        name = session.scene.goal_handle.name
+        owner = wait_for(lambda: client.owners.get(name), what="the gizmo's owner scope")
+        n = len(client.notifications)
+        client.send({"type": "TransformControlsUpdateMessage", "name": name, "owner": owner, **pose})
+        (note,) = wait_for(lambda: refusals(client, n), what="the refusal")
+        assert "goal" in note["body"]
+        handle = session.scene.goal_handle
+        wait_for(
+            lambda: np.array_equal(np.asarray(handle.position, dtype=float), [goal.x, goal.y, 0.0]), what="the gizmo"
+        )
+        assert session.loop.sim.goal == goal and session.panel.read_goal() == goal
+        client.set_value(uuid_of(session.panel.goal["x"]), 1.5)  # the goal still takes a valid change
+        wait_for(lambda: session.loop.sim.goal.x == 1.5, what="the typed goal")
+        wait_for(lambda: tuple(np.round(handle.position, 6)) == (1.5, goal.y, 0.0), what="the gizmo to follow")
+        client.send(
+            {"type": "TransformControlsUpdateMessage", "name": name, "owner": owner, "position": [2.0, -1.0, 0.0],
+             "wxyz": [1.0, 0.0, 0.0, 0.0]}
+        )  # fmt: skip
+        wait_for(lambda: (session.loop.sim.goal.x, session.loop.sim.goal.y) == (2.0, -1.0), what="a valid drag")
+        assert session.loop.frame().status != "error"
+
+
+def test_one_sweep_per_client_at_a_time(bounded_app: App, monkeypatch: pytest.MonkeyPatch) -> None:
+    import threading
+    import time
+
+    import smr_viz.sweep
+
+    running: list[int] = []
+    peak = {"n": 0, "calls": 0}
+    lock = threading.Lock()
+
+    def slow_sweep(scn: Any, bounds: Any) -> list[Any]:
+        with lock:
+            running.append(1)
+            peak["n"] = max(peak["n"], len(running))
+            peak["calls"] += 1
+        time.sleep(1.5)
+        with lock:
+            running.pop()
+        return []
+
+    monkeypatch.setattr(smr_viz.sweep, "saturation_sweep", slow_sweep)
+    monkeypatch.setattr(smr_viz.sweep, "sweep_markdown", lambda rows: "swept")
+    a, session_a = connect(bounded_app)
+    b, session_b = connect(bounded_app)
+    with a, b:
+        n_a = len(a.notifications)
+        for _ in range(12):
+            a.set_value(uuid_of(session_a.panel.sweep), True)
+        b.set_value(uuid_of(session_b.panel.sweep), True)  # another client's own sweep may run meanwhile
+        wait_for(lambda: peak["calls"] == 2, what="both clients' sweeps to start")
+        wait_for(lambda: len(refusals(a, n_a)) >= 11, what="11 refusals")
+        assert all("sweep" in note["body"] for note in refusals(a, n_a))
+        wait_for(lambda: session_a.panel.sweep_table.content.endswith("swept"), what="the first sweep's table")
+        assert peak == {"n": 2, "calls": 2}
+        a.set_value(uuid_of(session_a.panel.sweep), True)  # once it is done, a new one may start
+        wait_for(lambda: peak["calls"] == 3, what="a sweep after the first")
+
+
+def test_in_a_shared_session_a_refused_value_never_reaches_the_other_clients() -> None:
+    app = App("127.0.0.1", free_port(), "parallel-parking", cheap_lighting=True, shared=True)
+    app.start()
+    try:
+        session = app.shared_session
+        assert session is not None
+        a, b = RawClient(app.port), RawClient(app.port)
+        with a, b:
+            sigma, k_c = a.uuid("sigma (CL constant)"), b.uuid("k_c (CL gain)")
+            seen: list[Any] = []
+            b_take = b._take
+
+            def spy(m: dict[str, Any]) -> None:  # every value b is told for sigma
+                if m.get("type") == "GuiUpdateMessage" and m.get("uuid") == sigma and "value" in m.get("updates", {}):
+                    seen.append(m["updates"]["value"])
+                b_take(m)
+
+            b._take = spy  # type: ignore[method-assign]
+            a.set_value(sigma, float("nan"))
+            wait_for(lambda: refusals(a, 0), what="the refusal")
+            wait_for(lambda: a.shown(sigma) == -0.2, what="a's sigma reverted")
+            b.set_value(k_c, 7.0)
+            wait_for(lambda: session.loop.sim.gains.k_c == 7.0, what="b's change")
+            wait_for(lambda: a.shown(k_c) == 7.0, what="a to see b's change")
+            assert all(v == -0.2 for v in seen) and b.shown(sigma) == -0.2 and not refusals(b, 0)
+            assert session.loop.sim.gains.sigma == -0.2 and session.panel.gains["sigma"].value == -0.2
+    finally:
+        app.stop()

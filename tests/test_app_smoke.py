@@ -11,13 +11,26 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 from helpers import free_port, wait_for
 
 from smr_viz.app.app import App
-from smr_viz.app.loop import Frame, Kick, LoadScenario, Reset, SetGains, SetInitial, SetPaused, SetRobot, SimLoop, Step
+from smr_viz.app.loop import (
+    Change,
+    Frame,
+    Kick,
+    LoadScenario,
+    Reset,
+    SetGains,
+    SetInitial,
+    SetPaused,
+    SetRobot,
+    SimLoop,
+    Step,
+)
 from smr_viz.app.scene import quat_mul, quat_pitch, quat_yaw, wheel_angles
 from smr_viz.params import RobotParams
 from smr_viz.scenarios import load_scenario
@@ -606,3 +619,68 @@ def test_compiled_plot_plumbing_equals_numpy() -> None:
     got = PL._columns_of(p, q, r)
     np.testing.assert_array_equal(got, np.concatenate((p, q, r)).T)
     assert got.flags.c_contiguous
+
+
+# ---- what the loop does with a value it cannot use ------------------------------------------------------
+def test_a_command_the_simulator_refuses_keeps_the_values_in_force_without_an_error(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The simulator's setters store, then pack; a value the dataclass took but packing refuses (today e.g.
+    sigma = 5e-324: LinAlgError) must not leave the robot in "error" nor half-set."""
+    from smr_viz.app.app import Session
+    from smr_viz.simulator import Simulator
+
+    real = Simulator.set_gains
+
+    def picky(self: Simulator, gains: Any) -> None:
+        real(self, gains)
+        if gains.k_c == 7.0:
+            raise ArithmeticError("k_c = 7 cannot be packed")
+
+    monkeypatch.setattr(Simulator, "set_gains", picky)
+    scn = load_scenario("parallel-parking")
+    notes: list[tuple[str, str]] = []
+    session = Session(_FakeScene(), _FakeGui(), scn, lambda t, b: notes.append((t, b)))
+    loop, panel = session.loop, session.panel
+    loop.run_ticks(5)
+    params = loop.sim.params
+    panel.gains["k_c"].value = 7.0  # the control took it (the core's Gains accepts k_c = 7)
+    loop.post(SetGains(scn.gains.replace(k_c=7.0)))
+    frame = loop.run_ticks(1)
+    assert frame.status == "running" and loop.sim.gains == scn.gains
+    np.testing.assert_array_equal(loop.sim.params[:20], params[:20])  # packed as before
+    assert notes and notes[-1][0] == "Value not accepted" and "k_c = 7 cannot be packed" in notes[-1][1]
+    assert panel.gains["k_c"].value == 10.0  # the control shows the value in force again
+    loop.post(Change("gains", (("k_d", 0.5),)))  # another field of the group still changes
+    loop.run_ticks(1)
+    assert loop.sim.gains == scn.gains.replace(k_d=0.5)
+
+
+def test_a_change_applies_to_the_values_in_force_and_a_refused_one_changes_nothing() -> None:
+    scn = load_scenario("parallel-parking")
+    loop = SimLoop(scn)
+    loop.post(Change("gains", (("sigma", float("nan")),)))
+    loop.post(Change("gains", (("k_c", 7.0),)))
+    loop.post(Change("goal", (("x", 1e308),)))
+    loop.post(Change("robot", (("m_b", 20.0),)))
+    frame = loop.run_ticks(1)
+    assert frame.status == "running"
+    assert loop.sim.gains == scn.gains.replace(k_c=7.0) and loop.sim.goal == scn.goal
+    assert loop.pending_robot == scn.robot.replace(m_b=20.0) and frame.next_robot == loop.pending_robot
+    assert [type(c).__name__ for c in frame.refused] == ["Change", "Change"]
+    assert [t for t, _ in frame.events] == ["Value not accepted"] * 2
+    assert "sigma = nan" in frame.events[0][1] and "goal.x" in frame.events[1][1]
+
+
+@pytest.mark.parametrize("speed", [float("nan"), float("inf"), 0.0, 100.0, -1.0, "2", None, True, 2**64])
+def test_a_speed_outside_its_range_is_refused_when_made(speed: Any) -> None:
+    from smr_viz.app.loop import SetSpeed
+
+    with pytest.raises(ValueError, match=r"speed = .* is not allowed; choose a factor in \[0.1, 10\]"):
+        SetSpeed(speed)
+
+
+@pytest.mark.parametrize("push", [float("nan"), float("inf"), -float("inf"), "1", None, True])
+def test_a_push_that_is_not_a_number_is_refused_when_made(push: Any) -> None:
+    with pytest.raises(ValueError, match="the push is a finite number of rad/s"):
+        Kick(push)

@@ -22,7 +22,7 @@ import numpy as np
 import viser
 
 from ..scenarios import Scenario, bundled_scenarios, load_scenario, scenario_dir
-from .guard import OriginPolicy, origin_check
+from .guard import GuiGuard, OriginPolicy, origin_check
 from .loop import Frame, SimLoop
 from .panel import Panel
 from .scene import RobotScene, setup_world
@@ -47,6 +47,7 @@ class Session:
         fps: float = 60.0,
         plot_hz: float = 10.0,
         presets: Mapping[str, Scenario] | None = None,
+        guard: GuiGuard | None = None,
     ) -> None:
         self._notify = notify
         self._count = 0
@@ -54,7 +55,7 @@ class Session:
         self._atomic = atomic if atomic is not None else contextlib.nullcontext
         self.scene = RobotScene(scene, scenario.robot, atomic=atomic)
         self.loop = SimLoop(scenario, render=self._render, fps=fps, plot_hz=plot_hz)
-        self.panel = Panel(gui, self.loop.post, scenario, self.scene, presets=presets)
+        self.panel = Panel(gui, self.loop.post, scenario, self.scene, presets=presets, guard=guard)
 
     def _render(self, frame: Frame) -> None:
         if self._closed.is_set():
@@ -62,6 +63,8 @@ class Session:
         # One atomic block per frame: viser wakes its event loop (a cross-thread call) once when the
         # block ends instead of once per queued message (poses, plot data, status text).
         with self._atomic():
+            if frame.refused:
+                self.panel.resync(frame)
             self.scene.update(frame)
             if frame.trace is not None:
                 self.panel.plots.update(frame)
@@ -194,6 +197,12 @@ class App:
         server.initial_camera.look_at = look
         server.initial_camera.up = (0.0, 0.0, 1.0)
 
+        def refused(client_id: int, title: str, body: str) -> None:  # a value a client sent was not accepted
+            client = server.get_clients().get(client_id)
+            if client is not None:
+                client.add_notification(title, body, color="red", auto_close_seconds=8.0)
+
+        shared_guard = GuiGuard(server.gui, refused)  # what clients send to server.gui (the shared robot's panel)
         if self.shared:
 
             def notify_all(title: str, body: str) -> None:
@@ -209,6 +218,7 @@ class App:
                 fps=self.fps,
                 plot_hz=self.plot_hz,
                 presets=self.scenarios,
+                guard=shared_guard,
             )
             self.shared_session.start()
             return
@@ -218,9 +228,10 @@ class App:
             def notify(title: str, body: str) -> None:
                 client.add_notification(title, body, color="red", auto_close_seconds=20.0)
 
+            guard = GuiGuard(client.gui, refused)
             session = Session(
                 client.scene, client.gui, self.scenario, notify, atomic=client.atomic, fps=self.fps,
-                plot_hz=self.plot_hz, presets=self.scenarios,
+                plot_hz=self.plot_hz, presets=self.scenarios, guard=guard,
             )  # fmt: skip
             with self._lock:
                 self.sessions[client.client_id] = session

@@ -1,5 +1,6 @@
-"""What a stranger's browser may do to the server: the Origin check of every request.
+"""What a stranger may do to the server: the Origin check of every request, and the GUI guard.
 
+**Origins.**
 Any web page the user visits can open a websocket to ``ws://127.0.0.1:8080``: browsers do not
 apply the same-origin policy to websockets, they only say in the ``Origin`` header which page
 opened it. viser accepts every handshake, so such a page would get the whole GUI and could steer
@@ -18,6 +19,16 @@ function in the websockets module while a ``ViserServer`` is constructed (which 
 serves), wrapping viser's ``process_request`` with the check, and says whether it was applied:
 the app refuses to serve without it (an upgrade of viser that stops calling ``serve`` this way
 fails at start, not silently).
+
+**GUI messages.** viser applies a client's ``GuiUpdateMessage`` by ``setattr`` on the handle's
+internal state for *every* key it names (``{"update_cb": 1}`` disconnects a control for good),
+casts the value with the type of the current one (a string for a slider raises in the event loop,
+any string passes for a dropdown, ``"no"`` is true for a checkbox) and stores it before any
+callback can look at it; a zero-byte file upload aimed at any input's uuid replaces its value with
+the file. :class:`GuiGuard` takes viser's place as the handler of those messages in one GUI API
+(``server.gui`` or ``client.gui``): only ``value`` reaches a handle, and only after the check its
+owner registered accepts it; a refused value is sent back to that client as the value in force,
+with a notification; disabled controls refuse; uploads are dropped (the app has no upload control).
 """
 
 from __future__ import annotations
@@ -26,15 +37,18 @@ import contextlib
 import functools
 import http
 import ipaddress
+import math
 import socket
 import threading
 from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 from urllib.parse import urlsplit
 
+import viser
 import websockets.asyncio.server
+from viser import _messages as vm
 
-__all__ = ["OriginPolicy", "origin_check", "normalize_origin", "is_loopback"]
+__all__ = ["OriginPolicy", "origin_check", "normalize_origin", "is_loopback", "GuiGuard", "Check", "NOTE_LIMIT"]
 
 _LOOPBACK_NAMES = ("127.0.0.1", "localhost", "[::1]")
 _WILDCARDS = ("", "0.0.0.0", "::")
@@ -179,3 +193,100 @@ def origin_check(policy: OriginPolicy) -> Iterator[list[int]]:
             yield applied
         finally:
             module.serve = original  # type: ignore[assignment]
+
+
+# ---- the GUI guard ------------------------------------------------------------------------------------
+Check = Callable[[Any], Any]
+"""Takes the value a client sent, returns the value to store (normalized) or raises ValueError saying why not."""
+
+NOTE_LIMIT = 300  # characters of a refusal's notification (a value a client sent is echoed cut)
+
+
+def _cut(text: str, limit: int = NOTE_LIMIT) -> str:
+    return text if len(text) <= limit else f"{text[: limit - 3]}..."
+
+
+class GuiGuard:
+    """The only path from a client's GUI messages to the inputs of one viser GUI API.
+
+    ``notify(client_id, title, body)`` tells a client why its value was refused. Register a
+    :data:`Check` for each input with :meth:`check`; an input without one accepts only a value of
+    the type it holds. Raises RuntimeError if this viser does not have the internals it replaces
+    (the app must not serve unguarded).
+    """
+
+    def __init__(self, gui: Any, notify: Callable[[int, str, str], None]) -> None:
+        try:
+            iface = gui._websock_interface
+            self._viser_update = gui._handle_gui_updates
+            self._inputs: dict[str, Any] = gui._gui_input_handle_from_uuid
+            handlers = iface._incoming_handlers
+            uploads = (
+                (vm.FileTransferStartUpload, gui._handle_file_transfer_start),
+                (vm.FileTransferPart, gui._handle_file_transfer_part),
+            )
+            assert self._viser_update in handlers[vm.GuiUpdateMessage] and isinstance(self._inputs, dict)
+            assert all(h in handlers.get(cls, ()) for cls, h in uploads)
+        except (AttributeError, AssertionError, KeyError) as e:
+            raise RuntimeError(
+                f"viser {viser.__version__} does not handle GUI messages as viser 1.1 does, "
+                "so smr_viz.app.guard cannot check them; refusing to serve"
+            ) from e
+        self._iface = iface
+        self._notify = notify
+        self._checks: dict[str, Check] = {}
+        iface.unregister_handler(vm.GuiUpdateMessage, self._viser_update)
+        iface.register_handler(vm.GuiUpdateMessage, self._on_update)
+        for cls, handler in uploads:
+            iface.unregister_handler(cls, handler)
+
+    def check(self, handle: Any, check: Check) -> None:
+        """Values a client sends for ``handle`` pass ``check`` before they reach it."""
+        self._checks[handle._impl.uuid] = check
+
+    def checked(self, handle: Any) -> bool:
+        return handle._impl.uuid in self._checks
+
+    async def _on_update(self, client_id: int, message: Any) -> None:
+        updates = message.updates
+        if not isinstance(updates, dict) or "value" not in updates:
+            return  # a prop other than value: never from a client
+        handle = self._inputs.get(message.uuid)
+        if handle is None or handle._impl.removed:
+            return
+        label = str(getattr(handle, "label", "") or message.uuid)
+        if getattr(handle, "disabled", False):
+            self._refuse(client_id, handle, f"{label} is disabled right now")
+            return
+        check = self._checks.get(message.uuid) or _same_type(handle)
+        try:
+            value = check(updates["value"])
+        except ValueError as e:
+            self._refuse(client_id, handle, str(e))
+            return
+        await self._viser_update(client_id, vm.GuiUpdateMessage(message.uuid, {"value": value}))
+
+    def _refuse(self, client_id: int, handle: Any, why: str) -> None:
+        impl = handle._impl
+        if not impl.is_button:  # the tab shows what it sent: show it the value in force again
+            self._iface.queue_message(vm.GuiUpdateMessage(impl.uuid, {"value": impl.value}))
+        self._notify(client_id, "Value not accepted", _cut(why))
+
+
+def _same_type(handle: Any) -> Check:
+    current = handle._impl.value
+    kind = type(current)
+
+    def check(value: Any) -> Any:
+        if kind is float and not isinstance(value, bool) and isinstance(value, (int, float)):
+            try:
+                v = float(value)
+            except OverflowError:
+                v = math.nan
+            if math.isfinite(v):
+                return v
+        elif type(value) is kind:
+            return value
+        raise ValueError(f"{handle.label}: {value!r:.40} is not a value this control takes")
+
+    return check

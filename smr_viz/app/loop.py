@@ -21,7 +21,7 @@ import traceback
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from queue import Empty, SimpleQueue
-from typing import Any, Generic, TypeVar
+from typing import Any, Generic, Literal, TypeVar
 
 import numpy as np
 
@@ -41,6 +41,7 @@ __all__ = [
     "SetGoal",
     "SetRobot",
     "SetInitial",
+    "Change",
     "SetPaused",
     "Step",
     "Reset",
@@ -86,6 +87,22 @@ class SetInitial:
     initial: State
 
 
+Group = Literal["gains", "config", "goal", "robot", "initial"]
+
+
+@dataclass(frozen=True)
+class Change:
+    """New values for some fields of one group, the others kept as they are in force: what a control posts.
+
+    ``fields`` are (name, value) pairs of the group's dataclass (``Gains``, ``SimConfig``, ``Posture``,
+    ``RobotParams``, ``State``). Robot parameters and initial conditions change the pending values (they
+    take effect at the next reset). A change the core refuses leaves every value as it was.
+    """
+
+    group: Group
+    fields: tuple[tuple[str, Any], ...]
+
+
 @dataclass(frozen=True)
 class SetPaused:
     paused: bool
@@ -103,16 +120,42 @@ class Reset:
     """Back to the initial state (with pending robot parameters and initial conditions)."""
 
 
+def _number(value: object) -> float | None:
+    """``value`` as a float if it is a finite int or float (not a bool), else None."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return None
+    try:
+        v = float(value)
+    except OverflowError:
+        return None
+    return v if math.isfinite(v) else None
+
+
 @dataclass(frozen=True)
 class SetSpeed:
+    """Simulated seconds per wall-clock second, in :data:`SPEED_RANGE`."""
+
     speed: float
+
+    def __post_init__(self) -> None:
+        lo, hi = SPEED_RANGE
+        v = _number(self.speed)
+        if v is None or not lo <= v <= hi:
+            raise ValueError(f"speed = {self.speed!r:.40} is not allowed; choose a factor in [{lo:g}, {hi:g}]")
+        object.__setattr__(self, "speed", v)
 
 
 @dataclass(frozen=True)
 class Kick:
-    """A push: add ``theta_dot`` rad/s to the pitch rate."""
+    """A push: add ``theta_dot`` rad/s to the pitch rate (a finite number)."""
 
     theta_dot: float
+
+    def __post_init__(self) -> None:
+        v = _number(self.theta_dot)
+        if v is None:
+            raise ValueError(f"push = {self.theta_dot!r:.40} is not allowed; the push is a finite number of rad/s")
+        object.__setattr__(self, "theta_dot", v)
 
 
 @dataclass(frozen=True)
@@ -121,7 +164,18 @@ class LoadScenario:
 
 
 Command = (
-    SetGains | SetConfig | SetGoal | SetRobot | SetInitial | SetPaused | Step | Reset | SetSpeed | Kick | LoadScenario
+    SetGains
+    | SetConfig
+    | SetGoal
+    | SetRobot
+    | SetInitial
+    | Change
+    | SetPaused
+    | Step
+    | Reset
+    | SetSpeed
+    | Kick
+    | LoadScenario
 )
 
 
@@ -161,7 +215,10 @@ class Frame:
 
     ``status``: running / paused / converged / fallen / diverged / error.
     ``epoch`` changes whenever the run restarts (reset or scenario), so a view can
-    drop its trail and ghosts. ``trace`` is the recent history (the last
+    drop its trail and ghosts. ``next_robot`` and ``next_initial`` are what the next reset
+    uses (the pending values, else those in force). ``refused`` lists the commands the
+    simulator did not accept since the last frame (the values in force were kept): a view
+    shows the values in force again. ``trace`` is the recent history (the last
     :data:`TRAIL_WINDOW` s); it is set only on frames meant to refresh the plots.
     The readouts (``inputs``, ``u_s``, ``error``, ``stable``, ``eq17``) are computed
     from the frame's own state and packed parameters when first read: the scene reads
@@ -180,12 +237,15 @@ class Frame:
     gains: Gains
     config: SimConfig
     goal: Posture
+    next_robot: RobotParams
+    next_initial: State
     pending: tuple[str, ...]
     epoch: int
     scenario: str
     stable_of: Callable[[RobotParams, Gains], tuple[float, float] | None] = field(repr=False, compare=False)
     trace: Trace | None = None
     events: tuple[tuple[str, str], ...] = field(default=())
+    refused: tuple[Command, ...] = field(default=())
 
     @_lazy
     def finite(self) -> bool:
@@ -324,6 +384,7 @@ class SimLoop:
         self._tick = 0
         self._rtf = 0.0
         self._events: list[tuple[str, str]] = []
+        self._refused: list[Command] = []
         self._error: str | None = None
         self._stable_cache: dict[tuple[RobotParams, Gains], tuple[float, float] | None] = {}
         self._load(scenario)
@@ -383,8 +444,9 @@ class SimLoop:
 
     # ---- the loop -------------------------------------------------------------------------
     def _load(self, scenario: Scenario) -> None:
+        sim = scenario.simulator(record_every=10, capacity=int(TRAIL_WINDOW / (10 * scenario.config.dt)) + 8)
         self._scenario = scenario
-        self._sim = scenario.simulator(record_every=10, capacity=int(TRAIL_WINDOW / (10 * scenario.config.dt)) + 8)
+        self._sim = sim
         self._pending_robot: RobotParams | None = None
         self._pending_initial: State | None = None
         self._error = None
@@ -445,14 +507,33 @@ class SimLoop:
                 break
             self._apply(cmd)
 
+    def _refuse(self, cmd: Command, what: str, e: Exception) -> None:
+        """The simulator did not take ``cmd``: the values in force stay, the view is told (no error state)."""
+        self._refused.append(cmd)
+        self._events.append(
+            (
+                "Value not accepted",
+                f"The simulator did not accept {what}: {type(e).__name__}: {e}. The values in force are kept.",
+            )
+        )
+
+    def _set(self, cmd: Command, what: str, setter: Callable[[Any], None], old: Any, new: Any) -> None:
+        try:
+            setter(new)
+        except Exception as e:
+            setter(old)  # the simulator's setters store before they pack: put the old value back
+            self._refuse(cmd, what, e)
+
     def _apply(self, cmd: Command) -> None:
         sim = self._sim
         if isinstance(cmd, SetGains):
-            sim.set_gains(cmd.gains)
+            self._set(cmd, "these gains", sim.set_gains, sim.gains, cmd.gains)
         elif isinstance(cmd, SetConfig):
-            sim.set_config(cmd.config)
+            self._set(cmd, "this configuration", sim.set_config, sim.config, cmd.config)
         elif isinstance(cmd, SetGoal):
-            sim.set_goal(cmd.goal)
+            self._set(cmd, "this goal", sim.set_goal, sim.goal, cmd.goal)
+        elif isinstance(cmd, Change):
+            self._change(cmd)
         elif isinstance(cmd, SetRobot):
             self._pending_robot = None if cmd.robot == sim.robot else cmd.robot
         elif isinstance(cmd, SetInitial):
@@ -466,10 +547,7 @@ class SimLoop:
         elif isinstance(cmd, Reset):
             self._reset()
         elif isinstance(cmd, SetSpeed):
-            lo, hi = SPEED_RANGE
-            if not (math.isfinite(cmd.speed) and lo <= cmd.speed <= hi):
-                raise ValueError(f"speed = {cmd.speed!r} is not allowed; choose a factor in [{lo:g}, {hi:g}]")
-            self._speed = float(cmd.speed)
+            self._speed = cmd.speed  # checked when the command was made
         elif isinstance(cmd, Kick):
             sim.kick(cmd.theta_dot)
             # record the pushed state at the same instant, so the plots show the jump in theta_dot
@@ -477,18 +555,48 @@ class SimLoop:
             K.record_row(sim.state, sim.params, sim.t, row[0])
             sim.history.extend(row)
         elif isinstance(cmd, LoadScenario):
-            self._load(cmd.scenario)
+            try:
+                self._load(cmd.scenario)
+            except Exception as e:
+                self._refuse(cmd, f"the scenario {cmd.scenario.name!r}", e)
+                return
             if self._auto_paused:
                 self._paused = False
                 self._auto_paused = False
         else:  # pragma: no cover - a programming error
             raise TypeError(f"unknown command {cmd!r}")
 
+    def _change(self, cmd: Change) -> None:
+        sim = self._sim
+        current: Any = {
+            "gains": sim.gains,
+            "config": sim.config,
+            "goal": sim.goal,
+            "robot": self._pending_robot or sim.robot,
+            "initial": self._pending_initial or sim.initial,
+        }[cmd.group]
+        what = f"{cmd.group} " + ", ".join(f"{k} = {v!r:.30}" for k, v in cmd.fields)
+        try:
+            new = current.replace(**dict(cmd.fields))
+        except (ValueError, TypeError) as e:  # panels check first; a caller that did not is told here
+            self._refuse(cmd, what, e)
+            return
+        if cmd.group == "gains":
+            self._set(cmd, what, sim.set_gains, sim.gains, new)
+        elif cmd.group == "config":
+            self._set(cmd, what, sim.set_config, sim.config, new)
+        elif cmd.group == "goal":
+            self._set(cmd, what, sim.set_goal, sim.goal, new)
+        elif cmd.group == "robot":
+            self._pending_robot = None if new == sim.robot else new
+        else:
+            self._pending_initial = None if new == sim.initial else new
+
     def _reset(self) -> None:
         sim = self._sim
         if self._pending_robot is not None:
-            sim.set_robot(self._pending_robot)
-            self._pending_robot = None
+            robot, self._pending_robot = self._pending_robot, None
+            self._set(SetRobot(robot), "these robot parameters", sim.set_robot, sim.robot, robot)
         sim.reset(self._pending_initial)
         self._pending_initial = None
         self._error = None
@@ -551,8 +659,10 @@ class SimLoop:
         )
         message = self._error if self._error is not None else sim.message()
         events: tuple[tuple[str, str], ...] = ()
+        refused: tuple[Command, ...] = ()
         if take_events:
             events, self._events = tuple(self._events), []
+            refused, self._refused = tuple(self._refused), []
         return Frame(
             t=sim.t,
             state=sim.state,
@@ -566,12 +676,15 @@ class SimLoop:
             gains=sim.gains,
             config=sim.config,
             goal=sim.goal,
+            next_robot=self._pending_robot or sim.robot,
+            next_initial=self._pending_initial or sim.initial,
             pending=pending,
             epoch=self._epoch,
             scenario=self._scenario.name,
             stable_of=self._stable,
             trace=trace,
             events=events,
+            refused=refused,
         )
 
     def _publish(self) -> None:

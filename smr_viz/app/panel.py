@@ -7,6 +7,13 @@ commands to the robot's :class:`~smr_viz.app.loop.SimLoop`; each callback posts 
 whole object it belongs to (all gains, the whole config, ...), rebuilt from the
 current GUI values, so the order in which callbacks run does not matter.
 Callbacks are ``async def``: viser runs them in order on its event loop.
+
+Every input has a check (:meth:`Panel.checks`): the value a client sends is validated before it
+reaches the control, by building the core's object with it (``Gains``, ``SimConfig``, ``Posture``,
+``State``, ``RobotParams``, ``SetSpeed``), so a control only ever holds a value the core accepts
+and the core's error (field, value, allowed range) is what the client is told. With a
+:class:`~smr_viz.app.guard.GuiGuard` the checks run in front of viser; a refused value is sent
+back to that client as the value in force.
 """
 
 from __future__ import annotations
@@ -19,19 +26,17 @@ from typing import Any
 from ..model import Posture, State
 from ..params import U_MAX_SPEC, Gains, RobotParams, SimConfig, field_spec
 from ..scenarios import Scenario
+from .guard import NOTE_LIMIT, Check, GuiGuard
 from .loop import (
     SPEED_RANGE,
+    Change,
     Command,
     Frame,
+    Group,
     Kick,
     LoadScenario,
     Reset,
-    SetConfig,
-    SetGains,
-    SetGoal,
-    SetInitial,
     SetPaused,
-    SetRobot,
     SetSpeed,
     Step,
 )
@@ -63,6 +68,65 @@ def _shown(value: Any, limit: int = 40) -> str:
     return text if len(text) <= limit else f"{text[: limit - 3]}..."
 
 
+def _as_number(value: Any) -> Any:
+    """What a number box stores for ``value``: an int as a float (beyond the float range: +-inf, which the
+    core refuses with its range); anything else as it is, for the core to refuse by name."""
+    if isinstance(value, int) and not isinstance(value, bool):
+        try:
+            return float(value)
+        except OverflowError:
+            return math.copysign(math.inf, value)
+    return value
+
+
+def _switch(label: str) -> Check:
+    def check(raw: Any) -> bool:
+        if not isinstance(raw, bool):
+            raise ValueError(f"{label} is on or off (true or false), got {_shown(raw)}")
+        return raw
+
+    return check
+
+
+def _click(label: str) -> Check:
+    def check(raw: Any) -> bool:
+        if raw is not True:
+            raise ValueError(f"{label} is a button: a click sends true, got {_shown(raw)}")
+        return raw
+
+    return check
+
+
+def _within(name: str, lo: float, hi: float, unit: str) -> Check:
+    """A view setting of the app's own (its slider's range), not a parameter of the core."""
+
+    def check(raw: Any) -> float:
+        v = _as_number(raw)
+        if isinstance(v, bool) or not isinstance(v, float) or not lo <= v <= hi:
+            raise ValueError(f"{name} = {_shown(raw)} is not allowed; choose a value in [{lo:g}, {hi:g}] {unit}")
+        return v
+
+    return check
+
+
+def _gizmo_pose(handle: Any) -> tuple[float, float, float] | None:
+    """(psi, x, y) of the goal gizmo rounded to 1e-4, or None if what it holds is not a pose."""
+    try:
+        position = [float(v) for v in handle.position]
+        wxyz = [float(v) for v in handle.wxyz]
+    except (TypeError, ValueError, OverflowError):
+        return None
+    norm = math.hypot(*wxyz) if len(wxyz) == 4 else math.nan
+    if len(position) != 3 or not (math.isfinite(norm) and norm > 0):
+        return None
+    return round(yaw_of([q / norm for q in wxyz]), 4), round(position[0], 4), round(position[1], 4)
+
+
+def _note(client: Any, title: str, body: str) -> None:
+    if client is not None:
+        client.add_notification(title, body[:NOTE_LIMIT], color="red", auto_close_seconds=8.0)
+
+
 def fmt_interval(iv: tuple[float, float] | None) -> str:
     if iv is None:
         return "none (no sigma gives an asymptotically stable upright for these gains)"
@@ -82,8 +146,10 @@ class Panel:
         scene: RobotScene,
         *,
         presets: Mapping[str, Scenario] | None = None,
+        guard: GuiGuard | None = None,
     ) -> None:
         self._gui = gui
+        self._sweeping = False
         self._post = post
         self._scene = scene
         self._scenario = scenario
@@ -94,6 +160,7 @@ class Panel:
         # the scenarios the dropdown offers (loaded once by the server): a client picks a name among them
         self.presets: dict[str, Scenario] = dict(presets or {})
         self.presets.setdefault(scenario.name, scenario)
+        self._guard = guard
         self._build(scenario)
 
     # ---- construction -------------------------------------------------------------------
@@ -219,6 +286,9 @@ class Panel:
         self._base_config = cfg
         self._wire()
         self._scene.set_goal_pose(scn.goal.psi, scn.goal.x, scn.goal.y)
+        if self._guard is not None:
+            for handle, check in self.checks():
+                self._guard.check(handle, check)
 
     def _u_max_slider(self, u_max: float | None) -> Any:
         s = U_MAX_SPEC
@@ -229,88 +299,141 @@ class Panel:
         )  # fmt: skip
 
     # ---- reading the GUI ------------------------------------------------------------------
-    def read_gains(self) -> Gains:
-        return Gains(**{k: float(h.value) for k, h in self.gains.items()})
+    # Each read_* builds the core's object from the controls, with the values in ``over`` (by field)
+    # in place of theirs: how a check tries a value a client sent before it reaches a control.
+    def read_gains(self, over: Mapping[str, Any] | None = None) -> Gains:
+        return Gains(**({k: h.value for k, h in self.gains.items()} | dict(over or {})))
 
-    def read_config(self) -> SimConfig:
+    def read_config(self, over: Mapping[str, Any] | None = None) -> SimConfig:
+        v = {
+            "bounded": self.bounded.value,
+            "u_max": self.u_max.value,
+            "controller": self.controller.value,
+            "posture_sign": self.sign.value,
+            "aware": self.aware.value,
+        } | dict(over or {})
         return self._base_config.replace(
-            u_max=float(self.u_max.value) if self.bounded.value else None,
-            controller=self.controller.value,
-            posture_sign=self.sign.value,
-            saturation="aware" if self.aware.value else "clip",
+            u_max=v["u_max"] if v["bounded"] else None,
+            controller=v["controller"],
+            posture_sign=v["posture_sign"],
+            saturation="aware" if v["aware"] else "clip",
         )
 
-    def read_goal(self) -> Posture:
-        return Posture(**{k: float(h.value) for k, h in self.goal.items()})
+    def read_goal(self, over: Mapping[str, Any] | None = None) -> Posture:
+        return Posture(**({k: h.value for k, h in self.goal.items()} | dict(over or {})))
 
-    def read_initial(self) -> State:
-        return self._scenario.initial.replace(**{k: float(h.value) for k, h in self.initial.items()})
+    def read_initial(self, over: Mapping[str, Any] | None = None) -> State:
+        return self._scenario.initial.replace(**({k: h.value for k, h in self.initial.items()} | dict(over or {})))
 
-    def read_robot(self) -> RobotParams:
-        return RobotParams(**{k: float(h.value) for k, h in self.robot.items()})
+    def read_robot(self, over: Mapping[str, Any] | None = None) -> RobotParams:
+        return RobotParams(**({k: h.value for k, h in self.robot.items()} | dict(over or {})))
+
+    # ---- what a control accepts ---------------------------------------------------------------
+    def checks(self) -> list[tuple[Any, Check]]:
+        """(input, its check) for every input: the value a client sent -> the value to store, or ValueError."""
+
+        def field(read: Callable[[Mapping[str, Any]], Any], name: str) -> Check:
+            return lambda raw: float(getattr(read({name: _as_number(raw)}), name))
+
+        checks: list[tuple[Any, Check]] = []
+        for read, handles in (
+            (self.read_gains, self.gains),
+            (self.read_goal, self.goal),
+            (self.read_initial, self.initial),
+            (self.read_robot, self.robot),
+        ):
+            for name, h in handles.items():
+                checks.append((h, field(read, name)))
+        checks += [
+            (self.u_max, self._u_max),
+            (self.controller, lambda raw: self.read_config({"controller": raw}).controller),
+            (self.sign, lambda raw: self.read_config({"posture_sign": raw}).posture_sign),
+            (self.speed, lambda raw: SetSpeed(_as_number(raw)).speed),
+            (self.push_size, _within("push size", self.push_size.min, self.push_size.max, "rad/s")),
+            (self.ghost_interval, _within("marker interval", self.ghost_interval.min, self.ghost_interval.max, "s")),
+            (self.preset, self._offered),
+        ]
+        checks += [
+            (h, _switch(h.label))
+            for h in (self.bounded, self.aware, self.gizmo, self.ghosts, self.trail, self.show_tau)
+        ]
+        checks += [(h, _click(h.label)) for h in (self.pause, self.step, self.reset, self.push, self.sweep)]
+        return checks
+
+    def _u_max(self, raw: Any) -> float:
+        u_max = self.read_config({"u_max": _as_number(raw), "bounded": True}).u_max
+        if u_max is None:  # the slider holds a bound; "unbounded" is the checkbox's
+            raise ValueError(f"u_max = None is not allowed: {U_MAX_SPEC.doc}; allowed range {U_MAX_SPEC.allowed()}")
+        return u_max
+
+    def _offered(self, raw: Any) -> str:
+        if not isinstance(raw, str) or raw not in self.presets:
+            raise ValueError(f"preset {_shown(raw)} is not offered; choose one of {', '.join(self.presets)}")
+        return raw
 
     # ---- callbacks: GUI -> mailbox ----------------------------------------------------------
     def _send(self, make: Callable[[], Command], client: Any) -> None:
         try:
             self._post(make())
         except ValueError as e:
-            if client is not None:
-                client.add_notification("Value not accepted", str(e), color="red", auto_close_seconds=8.0)
+            _note(client, "Value not accepted", str(e))
 
     def _wire(self) -> None:
-        async def gains(event: Any) -> None:
-            self._send(lambda: SetGains(self.read_gains()), event.client)
+        # Each control posts a change of its own field (the loop applies it to the values in force), so a
+        # value the simulator refused for one field never rides along with a later change of another.
+        def posts(group: Group, fields: Callable[[], dict[str, Any]], after: Callable[[], None] | None = None) -> Any:
+            async def callback(event: Any) -> None:
+                self._send(lambda: Change(group, tuple(fields().items())), event.client)
+                if after is not None:
+                    after()
 
-        for h in self.gains.values():
-            h.on_update(gains)
+            return callback
 
-        async def config(event: Any) -> None:
-            self._send(lambda: SetConfig(self.read_config()), event.client)
+        for group, handles in (("gains", self.gains), ("initial", self.initial), ("robot", self.robot)):
+            for name, h in handles.items():
+                h.on_update(posts(group, lambda name=name, h=h: {name: float(h.value)}))  # type: ignore[arg-type]
 
-        for h in (self.controller, self.sign, self.bounded, self.u_max, self.aware):
-            h.on_update(config)
+        def u_max() -> dict[str, Any]:
+            return {"u_max": float(self.u_max.value) if self.bounded.value else None}
 
-        async def goal(event: Any) -> None:
-            self._send(lambda: SetGoal(self.read_goal()), event.client)
+        self.bounded.on_update(posts("config", u_max))
+        self.u_max.on_update(posts("config", u_max))
+        self.controller.on_update(posts("config", lambda: {"controller": self.controller.value}))
+        self.sign.on_update(posts("config", lambda: {"posture_sign": self.sign.value}))
+        self.aware.on_update(posts("config", lambda: {"saturation": "aware" if self.aware.value else "clip"}))
+
+        def follow() -> None:
             g = self.read_goal()
-            handle = self._scene.goal_handle
             # move the gizmo only for a typed change: the numbers a drag wrote (rounded to 1e-4) match it
-            if (
-                abs(math.remainder(yaw_of(handle.wxyz) - g.psi, 2 * math.pi)) > 1e-3
-                or abs(handle.position[0] - g.x) > 1e-3
-                or abs(handle.position[1] - g.y) > 1e-3
-            ):
-                self._scene.set_goal_pose(g.psi, g.x, g.y)
+            pose = _gizmo_pose(self._scene.goal_handle)
+            if pose != (round(g.psi, 4), round(g.x, 4), round(g.y, 4)):
+                self._scene.set_goal_pose(g.psi, g.x, g.y, force=pose is None)
 
-        for h in self.goal.values():
-            h.on_update(goal)
+        for name, h in self.goal.items():
+            h.on_update(posts("goal", lambda name=name, h=h: {name: float(h.value)}, follow))
 
         @self._scene.goal_handle.on_update
         async def dragged(event: Any) -> None:
-            handle = event.target
-            x, y = float(handle.position[0]), float(handle.position[1])
-            psi = yaw_of(handle.wxyz)
-            self.goal["x"].value = round(x, 4)
-            self.goal["y"].value = round(y, 4)
-            self.goal["psi"].value = round(psi, 4)
-            self._send(lambda: SetGoal(self.read_goal()), event.client)
+            pose = _gizmo_pose(event.target)  # what the client sent, as viser stored it
+            try:
+                if pose is None:
+                    raise ValueError("the goal gizmo sent a pose that is not three coordinates and a rotation")
+                psi, x, y = pose
+                Posture(psi=psi, x=x, y=y)
+            except ValueError as e:
+                g = self.read_goal()  # the goal in force: put the gizmo back on it
+                self._scene.set_goal_pose(g.psi, g.x, g.y, force=True)
+                _note(event.client, "Value not accepted", str(e))
+                return
+            self.goal["x"].value = x
+            self.goal["y"].value = y
+            self.goal["psi"].value = psi
+            self._send(lambda: Change("goal", (("psi", psi), ("x", x), ("y", y))), event.client)
 
         async def gizmo(_: Any) -> None:
             self._scene.goal_handle.visible = bool(self.gizmo.value)
 
         self.gizmo.on_update(gizmo)
-
-        async def initial(event: Any) -> None:
-            self._send(lambda: SetInitial(self.read_initial()), event.client)
-
-        for h in self.initial.values():
-            h.on_update(initial)
-
-        async def robot(event: Any) -> None:
-            self._send(lambda: SetRobot(self.read_robot()), event.client)
-
-        for h in self.robot.values():
-            h.on_update(robot)
 
         @self.pause.on_click
         async def _(event: Any) -> None:
@@ -336,6 +459,9 @@ class Panel:
 
             from ..sweep import saturation_sweep, sweep_markdown
 
+            if self._sweeping:  # one sweep at a time (the button is disabled meanwhile; a client can click anyway)
+                _note(event.client, "Value not accepted", "a sweep is running; wait for its table")
+                return
             try:
                 scn = self._scenario.replace(
                     robot=self.read_robot(), gains=self.read_gains(), config=self.read_config(),
@@ -344,12 +470,16 @@ class Panel:
             except ValueError as e:
                 self.sweep_table.content = f"cannot sweep: {e}"
                 return
+            self._sweeping = True
             self.sweep.disabled = True
             self.sweep_table.content = "running the sweep ..."
             try:  # off the event loop: ten full runs take a few seconds
                 rows = await asyncio.to_thread(saturation_sweep, scn, (2.0, 3.0, 5.0, 10.0, 20.0))
                 self.sweep_table.content = f"**{scn.name}**, {scn.config.duration:g} s\n\n" + sweep_markdown(rows)
+            except Exception as e:  # the sweep's simulators refused this setup
+                self.sweep_table.content = f"cannot sweep: {type(e).__name__}: {e}"
             finally:
+                self._sweeping = False
                 self.sweep.disabled = False
 
         @self.speed.on_update
@@ -365,14 +495,11 @@ class Panel:
             name = self.preset.value
             if name == self._scenario.name:
                 return
-            scn = self.presets.get(name)
-            if scn is None:  # not offered (viser does not hold a dropdown to its options)
+            try:
+                scn = self.presets[self._offered(name)]
+            except ValueError as e:  # not offered (viser does not hold a dropdown to its options)
                 self.preset.value = self._scenario.name
-                if event.client is not None:
-                    event.client.add_notification(
-                        "Value not accepted", f"preset {_shown(name)} is not offered; choose one of "
-                        f"{', '.join(self.presets)}", color="red", auto_close_seconds=8.0,
-                    )  # fmt: skip
+                _note(event.client, "Value not accepted", str(e))
                 return
             self.load(scn)
 
@@ -411,6 +538,30 @@ class Panel:
         self.aware.value = cfg.saturation == "aware"
         self._scene.set_goal_pose(scn.goal.psi, scn.goal.x, scn.goal.y)
         self._post(LoadScenario(scn))
+
+    def resync(self, frame: Frame) -> None:
+        """Show the values in force again (the simulator refused a command the controls had taken)."""
+        if frame.scenario != self._scenario.name and frame.scenario in self.presets:
+            self._scenario = self.presets[frame.scenario]
+            self.preset.value = frame.scenario
+            self.description.content = self._scenario.description or ""
+        self._base_config = frame.config
+        for k, h in self.gains.items():
+            self._set(h, getattr(frame.gains, k))
+        cfg = frame.config
+        self.controller.value = cfg.controller
+        self.sign.value = cfg.posture_sign
+        self.bounded.value = cfg.u_max is not None
+        if cfg.u_max is not None:
+            self._set(self.u_max, cfg.u_max)
+        self.aware.value = cfg.saturation == "aware"
+        for k, h in self.goal.items():
+            h.value = float(getattr(frame.goal, k))
+        self._scene.set_goal_pose(frame.goal.psi, frame.goal.x, frame.goal.y)
+        for k, h in self.initial.items():
+            h.value = float(getattr(frame.next_initial, k))
+        for k, h in self.robot.items():
+            h.value = float(getattr(frame.next_robot, k))
 
     @staticmethod
     def _set(slider: Any, value: float) -> None:

@@ -405,8 +405,14 @@ class RobotScene:
         """The transform-controls gizmo of the goal (drag: planar translation and yaw)."""
         return self._goal
 
-    def set_goal_pose(self, psi: float, x: float, y: float) -> None:
+    def set_goal_pose(self, psi: float, x: float, y: float, *, force: bool = False) -> None:
+        """Move the goal gizmo. ``force``: also when what it holds is not a pose (a client sent one that is not
+        three finite coordinates and a rotation, and viser stored it as sent: its setters compare with it)."""
         g = self._goal
+        impl = getattr(g, "_impl", None)
+        if force and impl is not None and hasattr(impl, "position") and hasattr(impl, "wxyz"):
+            impl.position = np.full(3, np.nan)
+            impl.wxyz = np.full(4, np.nan)
         g.position = (x, y, 0.0)
         g.wxyz = tuple(quat_yaw(psi))
 

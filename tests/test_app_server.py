@@ -600,3 +600,113 @@ def test_in_a_shared_session_a_refused_value_never_reaches_the_other_clients() -
             assert session.loop.sim.gains.sigma == -0.2 and session.panel.gains["sigma"].value == -0.2
     finally:
         app.stop()
+
+
+# ---- item 10: the shared stepping thread only steps -------------------------------------------------------
+_NO_COMPILE_AFTER_START = r"""
+import json, sys, threading, time
+from numba.core import dispatcher, sigutils
+
+compiled = []
+original = dispatcher.Dispatcher.compile
+
+def spy(self, sig):
+    args, _ = sigutils.normalize_signature(sig)
+    if tuple(args) not in self.overloads:  # a first call: compiled here, or loaded from the cache here
+        compiled.append((threading.current_thread().name, self.py_func.__qualname__))
+    return original(self, sig)
+
+dispatcher.Dispatcher.compile = spy
+from smr_viz.app.app import App
+from smr_viz.app.loop import Kick, Reset, SetPaused, SetSpeed
+
+app = App("127.0.0.1", int(sys.argv[1]), "parallel-parking", cheap_lighting=True, shared=True)
+app.start()  # warms up, then serves: the shared robot runs in the stepping thread from here on
+served = len(compiled)
+loop = app.shared_session.loop
+loop.post(SetSpeed(10.0))
+deadline = time.monotonic() + 120
+while loop.sim.t < 14.0 and time.monotonic() < deadline:  # the plots fill, thin and slide
+    time.sleep(0.05)
+loop.post(Kick(0.5))
+time.sleep(0.5)
+t = loop.sim.t
+loop.post(SetPaused(True))
+loop.post(Reset())  # paused: the next frames' traces hold one row
+time.sleep(0.5)
+loop.post(SetPaused(False))
+time.sleep(0.5)
+app.stop()
+print(json.dumps({"t": t, "before": served, "after": compiled[served:]}))
+"""
+
+
+def test_nothing_compiles_in_the_stepping_thread_once_the_app_serves() -> None:
+    """In a fresh interpreter: every kernel the frames, pushes and plot updates need was compiled (or loaded
+    from the cache) by the warm-up, before the first client could be served; none in the stepping thread."""
+    import subprocess
+    import sys
+
+    from test_app_smoke import ROOT
+
+    out = subprocess.run(
+        [sys.executable, "-c", _NO_COMPILE_AFTER_START, str(free_port())],
+        capture_output=True, text=True, cwd=ROOT, timeout=600,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr[-2000:]
+    result = json.loads(out.stdout.strip().splitlines()[-1])
+    assert result["t"] > 14.0 and result["before"] > 0
+    assert result["after"] == [], result["after"]
+
+
+def test_a_client_dragging_sigma_does_not_slow_another_clients_robot(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Two robots on the shared stepping thread, drawn through the app's views; one gets a new sigma every
+    50 ms for 4 s. The stability analysis must never run in the stepping thread, and the other robot keeps
+    its real-time factor (>= 0.9, or within 0.05 of the same window without the drag on a machine too
+    loaded to reach 0.9 at all). The analysis is made ~5x slower, as on a busy machine (1-3 s there)."""
+    import threading
+    import time
+
+    from test_app_smoke import _FakeGui, _FakeScene
+
+    import smr_viz.app.loop as loop_module
+    from smr_viz.app.loop import Change
+
+    real = loop_module.stable_sigma_interval
+    threads: list[str] = []
+
+    def busy_analysis(robot: Any, gains: Any) -> Any:
+        threads.append(threading.current_thread().name)
+        for _ in range(4):
+            real(robot, gains)
+        return real(robot, gains)
+
+    monkeypatch.setattr(loop_module, "stable_sigma_interval", busy_analysis)
+    scn = load_scenario("parallel-parking")
+    dragged, other = (Session(_FakeScene(), _FakeGui(), scn, lambda t, b: None) for _ in range(2))
+    for s in (dragged, other):
+        s.start()
+    try:
+        wait_for(lambda: other.loop.frame().stable_status == "ready", what="the first stability readout")
+
+        def window(drag: bool, seconds: float = 4.0) -> float:
+            t0, w0 = other.loop.sim.t, time.perf_counter()
+            i = 0
+            while time.perf_counter() - w0 < seconds:
+                if drag:
+                    sigma = -0.2 - 0.3 * (i % 40) / 40 - 1e-6 * i  # a new value each time, never cached
+                    dragged.loop.post(Change("gains", (("sigma", sigma),)))
+                    i += 1
+                time.sleep(0.05)
+            return (other.loop.sim.t - t0) / (time.perf_counter() - w0)
+
+        calm = window(drag=False)
+        busy = window(drag=True)
+        shown = dragged.panel.sigma_info.content
+    finally:
+        for s in (dragged, other):
+            s.close()
+    assert "sim-loops" not in threads and len(threads) >= 5, threads  # analyses ran, never in the stepping thread
+    assert busy >= min(0.9, calm - 0.05), f"real-time factor {busy:.2f} while the other drags sigma, {calm:.2f} without"
+    assert "stable for these gains" in shown
+    print(f"real-time factor of the other robot: {calm:.3f} without the drag, {busy:.3f} with it")

@@ -115,7 +115,8 @@ def test_a_fall_pauses_with_a_message_and_reset_recovers() -> None:
             break
     assert frame.status == "fallen" and frame.paused
     assert events and events[0][0] == "The body fell" and "theta" in events[0][1]
-    assert not frame.sigma_stable
+    frame = wait_for(lambda: (f := loop.run_ticks(1)).stable_status == "ready" and f, what="the stability readout")
+    assert frame.stable is not None and not frame.sigma_stable
     loop.post(SetGains(scn.gains))
     loop.post(Reset())
     frame = loop.run_ticks(3)
@@ -684,3 +685,40 @@ def test_a_speed_outside_its_range_is_refused_when_made(speed: Any) -> None:
 def test_a_push_that_is_not_a_number_is_refused_when_made(push: Any) -> None:
     with pytest.raises(ValueError, match="the push is a finite number of rad/s"):
         Kick(push)
+
+
+def test_the_stability_readout_is_computed_off_the_loop_and_a_newer_request_supersedes(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import threading
+
+    import smr_viz.app.loop as loop_module
+    from smr_viz.app.app import Session
+
+    real = loop_module.stable_sigma_interval
+    release = threading.Event()
+    asked: list[float] = []
+
+    def blocked(robot: RobotParams, gains: Any) -> Any:
+        asked.append(gains.sigma)
+        release.wait(20)
+        return real(robot, gains)
+
+    monkeypatch.setattr(loop_module, "stable_sigma_interval", blocked)
+    scn = load_scenario("parallel-parking")
+    scn = scn.replace(gains=scn.gains.replace(k_b=13.375))  # gains no other test has had analysed
+    session = Session(_FakeScene(), _FakeGui(), scn, lambda t, b: None)
+    loop = session.loop
+    frame = loop.run_ticks(6)  # the first request is being computed (blocked): the loop runs on
+    assert frame.t > 0 and frame.stable_status == "computing" and not frame.sigma_stable
+    assert "computing" in session.panel.sigma_info.content and not session.panel.warning.content.strip()
+    wait_for(lambda: asked == [-0.2], what="the worker to take the first request")
+    for sigma in (-0.3, -0.4, -0.5):  # a drag: each frame asks for the newest sigma only
+        loop.post(Change("gains", (("sigma", sigma),)))
+        loop.run_ticks(1)
+    release.set()
+    frame = wait_for(lambda: (f := loop.run_ticks(1)).stable_status == "ready" and f, what="the readout")
+    assert frame.gains.sigma == -0.5 and frame.stable == real(scn.robot, frame.gains)
+    assert asked == [-0.2, -0.5]  # -0.3 and -0.4 were superseded before the worker got to them
+    loop.run_ticks(6)
+    assert "computing" not in session.panel.sigma_info.content

@@ -23,7 +23,7 @@ import viser
 
 from ..scenarios import Scenario, bundled_scenarios, load_scenario, scenario_dir
 from .guard import GuiGuard, OriginPolicy, origin_check
-from .loop import Frame, SimLoop
+from .loop import Frame, Kick, Reset, SetSpeed, SimLoop
 from .panel import Panel
 from .scene import RobotScene, setup_world
 
@@ -259,9 +259,43 @@ class App:
             self.server = None
 
 
+class _Headless:
+    """Stands in for viser's scene and GUI APIs and for every handle they give: takes any call and assignment."""
+
+    def __getattr__(self, name: str) -> Any:
+        if name.startswith("__"):
+            raise AttributeError(name)
+        return _Headless()
+
+    def __call__(self, *args: Any, **kwargs: Any) -> Any:
+        return _Headless()
+
+    def __enter__(self) -> Any:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        return None
+
+
 def _warm_up(scn: Scenario) -> None:
-    """Compile (or load from the cache) the kernels before serving, so no callback waits for numba."""
-    sim = scn.simulator(record_every=10, capacity=16)
-    sim.step(20)
-    if not math.isfinite(sim.t):  # pragma: no cover - defensive
-        raise RuntimeError("the simulator did not start")
+    """Compile (or load from numba's cache) every kernel that frames and plot updates call, before serving.
+
+    A first call of a compiled function compiles it (or loads it from the cache) where it is made; made
+    in the shared stepping thread, the first frame, push or plot update that needed a kernel froze every
+    robot (11-30 s on a cold cache). So a robot runs here headless through the very views the app draws
+    with (scene, panel, plots on stand-ins for viser), long enough for the time plots to thin (> 400
+    rows) and to slide their buckets, with a push and a reset. numba compiles a kernel once per argument
+    layout: a run's first frame has a trace of one row, whose columns are contiguous (later ones are
+    strided views), so that frame is drawn too.
+    """
+    session = Session(_Headless(), _Headless(), scn, lambda title, body: None)
+    loop = session.loop
+    loop.run_ticks(1, wall_per_tick=0.0)  # the first frame of a run: a trace of one row
+    loop.post(SetSpeed(10.0))
+    loop.run_ticks(60)  # 10 s of simulated time: the plots fill and thin
+    loop.post(Kick(0.5))
+    loop.run_ticks(48)
+    loop.post(Reset())
+    frame = loop.run_ticks(12)
+    if frame.status == "error" or not math.isfinite(frame.t):
+        raise RuntimeError(f"the app's views failed on {scn.name!r} before serving: {frame.message}")

@@ -220,9 +220,12 @@ class Frame:
     simulator did not accept since the last frame (the values in force were kept): a view
     shows the values in force again. ``trace`` is the recent history (the last
     :data:`TRAIL_WINDOW` s); it is set only on frames meant to refresh the plots.
-    The readouts (``inputs``, ``u_s``, ``error``, ``stable``, ``eq17``) are computed
-    from the frame's own state and packed parameters when first read: the scene reads
-    only the pose at 60 Hz, the status line reads them at a few Hz.
+    The readouts (``inputs``, ``u_s``, ``error``, ``eq17``) are computed from the frame's
+    own state and packed parameters when first read: the scene reads only the pose at
+    60 Hz, the status line reads them at a few Hz. ``stable`` (the interval of sigma with
+    an asymptotically stable upright) is computed off the stepping thread
+    (:class:`_Analyses`): ``stable_status`` is ``ready``, ``computing`` or ``failed``
+    (``stable_error`` says why).
     """
 
     t: float
@@ -242,7 +245,9 @@ class Frame:
     pending: tuple[str, ...]
     epoch: int
     scenario: str
-    stable_of: Callable[[RobotParams, Gains], tuple[float, float] | None] = field(repr=False, compare=False)
+    stable: tuple[float, float] | None = None
+    stable_status: str = "computing"
+    stable_error: str = ""
     trace: Trace | None = None
     events: tuple[tuple[str, str], ...] = field(default=())
     refused: tuple[Command, ...] = field(default=())
@@ -270,21 +275,84 @@ class Frame:
         return posture_error(self.state, self.goal) if self.finite else (math.nan, math.nan)
 
     @_lazy
-    def stable(self) -> tuple[float, float] | None:
-        """The interval of sigma with an asymptotically stable upright for these gains (linearization)."""
-        return self.stable_of(self.robot, self.gains)
-
-    @_lazy
     def eq17(self) -> tuple[float, float]:
         return sigma_interval_eq17(self.robot)
 
     @property
     def sigma_stable(self) -> bool:
-        """Whether sigma lies in the interval with an asymptotically stable upright."""
-        return self.stable is not None and self.stable[0] < self.gains.sigma < self.stable[1]
+        """Whether sigma is known to lie in the interval with an asymptotically stable upright."""
+        iv = self.stable
+        return self.stable_status == "ready" and iv is not None and iv[0] < self.gains.sigma < iv[1]
 
 
 Render = Callable[[Frame], None]
+
+Stability = tuple[str, "tuple[float, float] | None", str]  # (status, interval, error)
+
+
+class _Analyses:
+    """The stable-sigma intervals of (robot, gains), computed in a worker thread, never in the stepping one.
+
+    ``stable_sigma_interval`` takes 20-100 ms on an idle machine and seconds on a busy one; computed in
+    the shared stepping thread on every gain change, one client dragging sigma stalled every robot. A
+    loop asks with :meth:`lookup` when it builds a frame and gets ``computing`` until the result is in;
+    each loop has at most one request waiting (a newer one supersedes it: a drag asks for the last
+    position, not each one it passed). Results are cached per (robot, gains) for the whole process
+    (the default gains are shared by every new tab). The worker exits when idle.
+    """
+
+    def __init__(self, size: int = 256) -> None:
+        self._size = size
+        self._cond = threading.Condition()
+        self._results: dict[tuple[RobotParams, Gains], Stability] = {}
+        self._wanted: dict[object, tuple[RobotParams, Gains]] = {}  # owner -> its newest request, oldest first
+        self._thread: threading.Thread | None = None
+        self.computed = 0  # analyses run so far (tests, diagnostics)
+
+    def lookup(self, owner: object, robot: RobotParams, gains: Gains) -> Stability:
+        key = (robot, gains)
+        with self._cond:
+            hit = self._results.get(key)
+            if hit is not None:
+                if self._wanted.get(owner) == key:
+                    del self._wanted[owner]
+                return hit
+            if self._wanted.get(owner) != key:
+                self._wanted.pop(owner, None)  # superseded
+                self._wanted[owner] = key
+                if self._thread is None:
+                    self._thread = threading.Thread(target=self._run, name="sim-analyses", daemon=True)
+                    self._thread.start()
+                self._cond.notify()
+        return ("computing", None, "")
+
+    def forget(self, owner: object) -> None:
+        with self._cond:
+            self._wanted.pop(owner, None)
+
+    def _run(self) -> None:
+        while True:
+            with self._cond:
+                while not self._wanted:
+                    if not self._cond.wait(timeout=2.0) and not self._wanted:
+                        self._thread = None
+                        return
+                owner = next(iter(self._wanted))
+                key = self._wanted.pop(owner)
+                if key in self._results:
+                    continue
+            try:
+                result: Stability = ("ready", stable_sigma_interval(*key), "")
+            except Exception as e:  # report it in the readout; the robot runs on
+                result = ("failed", None, f"{type(e).__name__}: {e}")
+            with self._cond:
+                if len(self._results) >= self._size:
+                    del self._results[next(iter(self._results))]
+                self._results[key] = result
+                self.computed += 1
+
+
+_ANALYSES = _Analyses()
 
 
 class _Ticker:
@@ -386,7 +454,7 @@ class SimLoop:
         self._events: list[tuple[str, str]] = []
         self._refused: list[Command] = []
         self._error: str | None = None
-        self._stable_cache: dict[tuple[RobotParams, Gains], tuple[float, float] | None] = {}
+        self._stability: tuple[RobotParams | None, Gains | None, Stability] = (None, None, ("computing", None, ""))
         self._load(scenario)
 
     # ---- public API (any thread) ----------------------------------------------------------
@@ -435,6 +503,7 @@ class SimLoop:
             return
         self._running = False
         _TICKER.remove(self)
+        _ANALYSES.forget(self)
         if self._busy.acquire(timeout=timeout):  # wait for the iteration in progress, if any
             self._busy.release()
 
@@ -632,13 +701,13 @@ class SimLoop:
             traceback.print_exc()
 
     # ---- frames ---------------------------------------------------------------------------
-    def _stable(self, robot: RobotParams, gains: Gains) -> tuple[float, float] | None:
-        key = (robot, gains)
-        if key not in self._stable_cache:
-            if len(self._stable_cache) > 64:
-                self._stable_cache.clear()
-            self._stable_cache[key] = stable_sigma_interval(robot, gains)
-        return self._stable_cache[key]
+    def _stable(self, robot: RobotParams, gains: Gains) -> Stability:
+        """The stability readout for (robot, gains), from the analyses' worker (never computed here)."""
+        r, g, result = self._stability
+        if r is not robot or g is not gains or result[0] == "computing":
+            result = _ANALYSES.lookup(self, robot, gains)
+            self._stability = (robot, gains, result)
+        return result
 
     def _status(self) -> str:
         sim = self._sim
@@ -660,6 +729,7 @@ class SimLoop:
         message = self._error if self._error is not None else sim.message()
         events: tuple[tuple[str, str], ...] = ()
         refused: tuple[Command, ...] = ()
+        stable_status, stable, stable_error = self._stable(sim.robot, sim.gains)
         if take_events:
             events, self._events = tuple(self._events), []
             refused, self._refused = tuple(self._refused), []
@@ -681,7 +751,9 @@ class SimLoop:
             pending=pending,
             epoch=self._epoch,
             scenario=self._scenario.name,
-            stable_of=self._stable,
+            stable=stable,
+            stable_status=stable_status,
+            stable_error=stable_error,
             trace=trace,
             events=events,
             refused=refused,

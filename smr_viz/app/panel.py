@@ -605,13 +605,19 @@ class Panel:
             self.pause.label = "Resume" if frame.paused else "Pause"
 
         sigma = frame.gains.sigma
+        if frame.stable_status == "ready":
+            stable = fmt_interval(frame.stable)
+        elif frame.stable_status == "computing":
+            stable = "computing ..."
+        else:
+            stable = f"cannot be computed for these values ({frame.stable_error[:120]})"
         self._show(
             "sigma",
             self.sigma_info,
-            f"stable for these gains (linearization): {fmt_interval(frame.stable)}  \n"
+            f"stable for these gains (linearization): {stable}  \n"
             f"eq. 17 bound (CL law u_c alone): {fmt_interval(frame.eq17)}",
         )
-        if frame.sigma_stable:
+        if frame.sigma_stable or frame.stable_status != "ready":
             warn = ""
         else:
             warn = (

@@ -1,0 +1,133 @@
+"""The hooks into viser's and numba's internals are in place (pyproject bounds those versions; these tests say
+when a release breaks them): a fallback would keep the app working, slower or unguarded, without a word."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from typing import Any
+
+import numpy as np
+import pytest
+import viser
+from helpers import free_port, wait_for
+
+from smr_viz.app.senders import markdown_sender, pose_sender, prop_sender
+
+
+@pytest.fixture(scope="module")
+def server() -> Iterator[viser.ViserServer]:
+    s = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
+    yield s
+    s.stop()
+
+
+def _refuse_public(monkeypatch: pytest.MonkeyPatch, cls: type, prop: str) -> None:
+    """Make the public setter of ``prop`` raise: a sender that falls back to it fails the test."""
+    getter = getattr(cls, prop).fget
+
+    def setter(self: Any, value: Any) -> None:
+        raise AssertionError(f"the public setter {cls.__name__}.{prop} was used")
+
+    monkeypatch.setattr(cls, prop, property(getter, setter))
+
+
+def test_the_pose_sender_queues_the_message_itself(server: viser.ViserServer, monkeypatch: pytest.MonkeyPatch) -> None:
+    frame = server.scene.add_frame("/pose-test", show_axes=False)
+    send_position = pose_sender(frame, "position")
+    send_wxyz = pose_sender(frame, "wxyz")
+    assert send_position.__qualname__ == send_wxyz.__qualname__ == "pose_sender.<locals>.send"
+    _refuse_public(monkeypatch, type(frame), "position")
+    _refuse_public(monkeypatch, type(frame), "wxyz")
+    send_position((1.0, 2.0, 3.0))
+    send_wxyz((0.0, 1.0, 0.0, 0.0))
+    np.testing.assert_array_equal(frame._impl.position, [1.0, 2.0, 3.0])  # the stored value follows
+    np.testing.assert_array_equal(frame._impl.wxyz, [0.0, 1.0, 0.0, 0.0])
+
+
+def test_the_prop_sender_queues_the_update_itself(server: viser.ViserServer, monkeypatch: pytest.MonkeyPatch) -> None:
+    empty = np.zeros(1)
+    plot = server.gui.add_uplot((empty, empty), ({"label": "t"}, {"label": "y"}))
+    segments = server.scene.add_line_segments(
+        "/segments-test", np.zeros((4, 2, 3), dtype=np.float32), np.zeros((4, 2, 3), dtype=np.uint8)
+    )
+    send_data, send_points = prop_sender(plot, "data"), prop_sender(segments, "points")
+    assert send_data.__qualname__ == send_points.__qualname__ == "prop_sender.<locals>.send"
+    calls: list[str] = []
+    for cls in (type(plot), type(segments)):
+        original = cls.__setattr__
+
+        def spy(self: Any, name: str, value: Any, _original: Any = original) -> None:
+            calls.append(name)  # the generic prop setter (with its casts and comparisons)
+            _original(self, name, value)
+
+        monkeypatch.setattr(cls, "__setattr__", spy)
+    data = (np.arange(3.0), np.arange(3.0) * 2)
+    send_data(data)
+    points = np.ones((4, 2, 3), dtype=np.float32)
+    send_points(points)
+    assert calls == []
+    assert plot._impl.props.data is data and segments._impl.props.points is points
+
+
+def test_the_markdown_sender_sets_the_text_itself(server: viser.ViserServer, monkeypatch: pytest.MonkeyPatch) -> None:
+    md = server.gui.add_markdown("start")
+    send = markdown_sender(md)
+    assert send.__qualname__ == "markdown_sender.<locals>.fast"
+    _refuse_public(monkeypatch, type(md), "content")
+    send("**t = 1.00 s**")
+    assert md._impl.props._markdown == "**t = 1.00 s**" and md.content == "**t = 1.00 s**"
+
+
+def test_the_app_draws_through_the_fast_senders() -> None:
+    """What the app's own scene, plots and status lines hold for a real session are the fast senders."""
+    from smr_viz.app.app import App
+
+    app = App("127.0.0.1", free_port(), "parallel-parking", cheap_lighting=True, shared=True)
+    app.start()
+    try:
+        session = app.shared_session
+        assert session is not None
+        wait_for(lambda: session.count > 12, what="a few frames")
+        senders = [*session.scene._send.values(), *session.panel.plots._send.values()]
+        senders += session.panel._md_send.values()
+        names = {fn.__qualname__ for fn in senders}
+        assert names == {"pose_sender.<locals>.send", "prop_sender.<locals>.send", "markdown_sender.<locals>.fast"}
+    finally:
+        app.stop()
+
+
+def test_numbas_cache_carries_the_package_stamp() -> None:
+    """smr_viz._jit puts its own cache locators in front of numba's, so a cached kernel is stamped with a hash of
+    every core source file (an edit of control/bounded.py must invalidate kernels.control's cache)."""
+    from numba.core import caching
+
+    from smr_viz import _jit
+    from smr_viz import kernels as K
+
+    assert _jit.HAVE_NUMBA
+    impl = caching.CacheImpl
+    ours = [cls for cls in impl._locator_classes[:3] if cls.__module__ == "smr_viz._jit"]
+    assert len(ours) == 3, impl._locator_classes
+    locator = K.control._cache._impl._locator
+    assert type(locator).__module__ == "smr_viz._jit"
+    stamp = locator.get_source_stamp()
+    assert isinstance(stamp, tuple) and stamp[1] == _jit._package_stamp()
+
+
+def test_every_dependency_is_bounded_to_the_releases_the_suite_runs_on() -> None:
+    """Each requirement of the package and of its test extra has a lower and an upper bound, and what is installed
+    (what this suite runs on) lies between them."""
+    import tomllib
+    from importlib.metadata import version
+    from pathlib import Path
+
+    from packaging.requirements import Requirement
+
+    project = tomllib.loads((Path(__file__).resolve().parent.parent / "pyproject.toml").read_text())["project"]
+    requirements = [Requirement(r) for r in [*project["dependencies"], *project["optional-dependencies"]["test"]]]
+    assert {"viser", "numba", "numpy", "scipy", "trimesh", "websockets"} <= {r.name for r in requirements}
+    for req in requirements:
+        operators = {spec.operator for spec in req.specifier}
+        assert ">=" in operators and "<" in operators, f"{req}: needs a lower and an upper bound"
+        installed = version(req.name)
+        assert req.specifier.contains(installed, prereleases=True), f"{req.name} {installed} is outside {req}"

@@ -8,7 +8,8 @@ array) and then ``np.array_equal``. With 30 clients that was a quarter (poses) a
 trail) of the server's time under the GIL. The senders here queue the same messages through the
 same viser queues and keep the handle's stored value in step; the caller has already decided that
 the value changed and gives it in the dtype viser stores (float64 for uPlot data, float32 for
-scene arrays). With a viser that lacks these internals they fall back to the public setters.
+scene arrays). With a viser that lacks these internals they fall back to the public setters (and
+tests/test_dependencies.py fails: pyproject bounds viser to the releases it ran on).
 """
 
 from __future__ import annotations

@@ -710,3 +710,19 @@ def test_a_client_dragging_sigma_does_not_slow_another_clients_robot(monkeypatch
     assert busy >= min(0.9, calm - 0.05), f"real-time factor {busy:.2f} while the other drags sigma, {calm:.2f} without"
     assert "stable for these gains" in shown
     print(f"real-time factor of the other robot: {calm:.3f} without the drag, {busy:.3f} with it")
+
+
+def test_a_check_that_fails_unexpectedly_still_refuses(bounded_app: App) -> None:
+    client, session = connect(bounded_app)
+    with client:
+        k_d = session.panel.gains["k_d"]
+        guard = session.panel._guard
+        assert guard is not None and guard.checked(k_d)
+
+        def broken(raw: Any) -> float:
+            return 1 / 0
+
+        guard.check(k_d, broken)
+        client.set_value(uuid_of(k_d), 0.5)
+        (note,) = wait_for(lambda: refusals(client, 0), what="the refusal")
+        assert "k_d" in note["body"] and k_d.value == session.loop.sim.gains.k_d == 0.8

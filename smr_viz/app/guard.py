@@ -259,10 +259,14 @@ class GuiGuard:
             self._refuse(client_id, handle, f"{label} is disabled right now")
             return
         check = self._checks.get(message.uuid) or _same_type(handle)
+        raw = updates["value"]
         try:
-            value = check(updates["value"])
+            value = check(raw)
         except ValueError as e:
             self._refuse(client_id, handle, str(e))
+            return
+        except (TypeError, ArithmeticError):  # a check that did not foresee this value: refuse it all the same
+            self._refuse(client_id, handle, f"{label}: {raw!r:.40} is not a value this control takes")
             return
         await self._viser_update(client_id, vm.GuiUpdateMessage(message.uuid, {"value": value}))
 

@@ -97,21 +97,38 @@ def test_the_app_draws_through_the_fast_senders() -> None:
 
 
 def test_numbas_cache_carries_the_package_stamp() -> None:
-    """smr_viz._jit puts its own cache locators in front of numba's, so a cached kernel is stamped with a hash of
-    every core source file (an edit of control/bounded.py must invalidate kernels.control's cache)."""
+    """smr_viz's jit module puts its own cache locators in front of numba's, so every cached kernel is stamped with a
+    hash of every core source file (an edit of control/bounded.py must invalidate the controller's cache)."""
+    import importlib
+    import sys
+
     from numba.core import caching
 
-    from smr_viz import _jit
-    from smr_viz import kernels as K
+    import smr_viz.analysis
+    import smr_viz.app.plots
+    import smr_viz.app.scene
+    import smr_viz.simulator
 
-    assert _jit.HAVE_NUMBA
-    impl = caching.CacheImpl
-    ours = [cls for cls in impl._locator_classes[:3] if cls.__module__ == "smr_viz._jit"]
-    assert len(ours) == 3, impl._locator_classes
-    locator = K.control._cache._impl._locator
-    assert type(locator).__module__ == "smr_viz._jit"
-    stamp = locator.get_source_stamp()
-    assert isinstance(stamp, tuple) and stamp[1] == _jit._package_stamp()
+    dispatchers = {
+        id(obj): obj
+        for name, module in list(sys.modules.items())
+        if name.startswith("smr_viz")
+        for obj in vars(module).values()
+        if hasattr(obj, "py_func") and hasattr(obj, "_cache")
+    }
+    assert len(dispatchers) > 20
+    modules = {type(d._cache._impl._locator).__module__ for d in dispatchers.values()}
+    (module,) = modules  # one locator family for all of them: the stamped one
+    assert module.startswith("smr_viz.") and module.rsplit(".", 1)[-1] == "_jit", module
+    jit = importlib.import_module(module)
+    assert [cls.__module__ for cls in caching.CacheImpl._locator_classes[:3]] == [module] * 3
+    stamp = jit._package_stamp()
+    for d in dispatchers.values():
+        source_stamp = d._cache._impl._locator.get_source_stamp()
+        assert isinstance(source_stamp, tuple) and source_stamp[1] == stamp, d.py_func.__qualname__
+    assert smr_viz.app.plots._argmin_argmax.py_func.__qualname__ in {
+        d.py_func.__qualname__ for d in dispatchers.values()
+    }
 
 
 def test_every_dependency_is_bounded_to_the_releases_the_suite_runs_on() -> None:

@@ -1,6 +1,8 @@
-"""Serve the live smr-viz app: ``python server.py [--host H] [--port P] [--scenario NAME|PATH] [--cheap-lighting] [--shared]``.
+"""Serve the live smr-viz app: ``python server.py [--host H] [--port P] [--scenario NAME|PATH ...] [--cheap-lighting] [--shared]``.
 
 ``--plot-hz HZ`` sets the refresh rate of the plots, trail and markers (default 10).
+The preset dropdown offers the bundled scenarios and the files named with ``--scenario``,
+loaded once at start; the first ``--scenario`` is the one shown first.
 Prints the URL to open and runs until interrupted (Ctrl-C stops every simulation
 loop, frees the port and exits with status 0). Bad flags or a bad scenario print
 one line saying what is wrong and exit with status 2.
@@ -42,6 +44,15 @@ def _plot_hz(text: str) -> float:
     return hz
 
 
+def _origin(text: str) -> str:
+    from smr_viz.app.guard import normalize_origin
+
+    try:
+        return normalize_origin(text)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+
+
 def _check_host(host: str) -> str | None:
     """Why ``host`` cannot be listened on, or None (viser retries ports forever on a bad address)."""
     try:
@@ -63,13 +74,19 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     )
     p.add_argument("--port", type=_port, default=8080, help="port (default 8080; the next free one if taken)")
     p.add_argument(
-        "--scenario", default=DEFAULT_SCENARIO,
-        help=f"bundled scenario ({', '.join(bundled_scenarios())}) or a path to a .json file (default {DEFAULT_SCENARIO})",
+        "--scenario", action="append", metavar="NAME|PATH",
+        help=f"bundled scenario ({', '.join(bundled_scenarios())}) or a path to a .json file, offered as a preset; "
+        f"repeat it to offer several; the first is shown first (default {DEFAULT_SCENARIO})",
     )  # fmt: skip
     p.add_argument("--cheap-lighting", action="store_true", help="no shadows, no environment map (software WebGL)")
     p.add_argument(
         "--shared", action="store_true", help="one robot for every client (a lecturer's demo) instead of one per tab"
     )
+    p.add_argument(
+        "--allow-origin", type=_origin, action="append", default=[], metavar="ORIGIN",
+        help="also let pages from ORIGIN (scheme://host[:port], e.g. a reverse proxy's) connect; repeatable. "
+        "Without it only the server's own address may (a page from anywhere else gets 403)",
+    )  # fmt: skip
     p.add_argument(
         "--plot-hz", type=_plot_hz, default=10.0,
         help="refresh rate of the plots, the trail and the markers (default 10; 5 halves their server cost)",
@@ -83,17 +100,34 @@ def main(argv: list[str] | None = None) -> int:
     if problem is not None:
         sys.stderr.write(f"server.py: error: {problem}\n")
         return 2
-    from smr_viz.app.app import App
-    from smr_viz.scenarios import ScenarioError, load_scenario
+    from smr_viz.app.app import DEFAULT_SCENARIO, App
+    from smr_viz.app.guard import is_loopback
+    from smr_viz.scenarios import Scenario, ScenarioError, load_scenario
 
+    loaded: list[Scenario] = []
     try:
-        scenario = load_scenario(args.scenario)
+        for text in args.scenario or [DEFAULT_SCENARIO]:
+            scn = load_scenario(text)
+            if any(s.name == scn.name and s != scn for s in loaded):
+                raise ScenarioError(
+                    f"{text}: another --scenario is also named {scn.name!r}; give each a name of its own"
+                )
+            loaded.append(scn)
+        # the server reads its scenario files here, once; a client only ever picks one of them by name
+        app = App(
+            args.host, args.port, loaded[0], scenarios=loaded, allow_origins=args.allow_origin,
+            cheap_lighting=args.cheap_lighting, shared=args.shared, plot_hz=args.plot_hz,
+        )  # fmt: skip
     except ScenarioError as e:
         sys.stderr.write(f"server.py: error: --scenario: {e}\n")
         return 2
-    app = App(
-        args.host, args.port, scenario, cheap_lighting=args.cheap_lighting, shared=args.shared, plot_hz=args.plot_hz
-    )
+    scenario = app.scenario
+    if not is_loopback(args.host):
+        sys.stderr.write(
+            f"server.py: warning: listening on {args.host}, which other machines can reach: anyone who reaches "
+            "the port can steer the robots and see every scene (there is no authentication); use the default "
+            "--host 127.0.0.1 unless you mean to serve a network you trust\n"
+        )
     done = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: done.set())
     try:

@@ -11,13 +11,26 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 from helpers import free_port, wait_for
 
 from smr_viz.app.app import App
-from smr_viz.app.loop import Frame, Kick, LoadScenario, Reset, SetGains, SetInitial, SetPaused, SetRobot, SimLoop, Step
+from smr_viz.app.loop import (
+    Change,
+    Frame,
+    Kick,
+    LoadScenario,
+    Reset,
+    SetGains,
+    SetInitial,
+    SetPaused,
+    SetRobot,
+    SimLoop,
+    Step,
+)
 from smr_viz.app.scene import quat_mul, quat_pitch, quat_yaw, wheel_angles
 from smr_viz.params import RobotParams
 from smr_viz.scenarios import load_scenario
@@ -102,7 +115,8 @@ def test_a_fall_pauses_with_a_message_and_reset_recovers() -> None:
             break
     assert frame.status == "fallen" and frame.paused
     assert events and events[0][0] == "The body fell" and "theta" in events[0][1]
-    assert not frame.sigma_stable
+    frame = wait_for(lambda: (f := loop.run_ticks(1)).stable_status == "ready" and f, what="the stability readout")
+    assert frame.stable is not None and not frame.sigma_stable
     loop.post(SetGains(scn.gains))
     loop.post(Reset())
     frame = loop.run_ticks(3)
@@ -606,3 +620,105 @@ def test_compiled_plot_plumbing_equals_numpy() -> None:
     got = PL._columns_of(p, q, r)
     np.testing.assert_array_equal(got, np.concatenate((p, q, r)).T)
     assert got.flags.c_contiguous
+
+
+# ---- what the loop does with a value it cannot use ------------------------------------------------------
+def test_a_command_the_simulator_refuses_keeps_the_values_in_force_without_an_error(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The simulator's setters store, then pack; a value the dataclass took but packing refuses (today e.g.
+    sigma = 5e-324: LinAlgError) must not leave the robot in "error" nor half-set."""
+    from smr_viz.app.app import Session
+    from smr_viz.simulator import Simulator
+
+    real = Simulator.set_gains
+
+    def picky(self: Simulator, gains: Any) -> None:
+        real(self, gains)
+        if gains.k_c == 7.0:
+            raise ArithmeticError("k_c = 7 cannot be packed")
+
+    monkeypatch.setattr(Simulator, "set_gains", picky)
+    scn = load_scenario("parallel-parking")
+    notes: list[tuple[str, str]] = []
+    session = Session(_FakeScene(), _FakeGui(), scn, lambda t, b: notes.append((t, b)))
+    loop, panel = session.loop, session.panel
+    loop.run_ticks(5)
+    params = loop.sim.params
+    panel.gains["k_c"].value = 7.0  # the control took it (the core's Gains accepts k_c = 7)
+    loop.post(SetGains(scn.gains.replace(k_c=7.0)))
+    frame = loop.run_ticks(1)
+    assert frame.status == "running" and loop.sim.gains == scn.gains
+    np.testing.assert_array_equal(loop.sim.params[:20], params[:20])  # packed as before
+    assert notes and notes[-1][0] == "Value not accepted" and "k_c = 7 cannot be packed" in notes[-1][1]
+    assert panel.gains["k_c"].value == 10.0  # the control shows the value in force again
+    loop.post(Change("gains", (("k_d", 0.5),)))  # another field of the group still changes
+    loop.run_ticks(1)
+    assert loop.sim.gains == scn.gains.replace(k_d=0.5)
+
+
+def test_a_change_applies_to_the_values_in_force_and_a_refused_one_changes_nothing() -> None:
+    scn = load_scenario("parallel-parking")
+    loop = SimLoop(scn)
+    loop.post(Change("gains", (("sigma", float("nan")),)))
+    loop.post(Change("gains", (("k_c", 7.0),)))
+    loop.post(Change("goal", (("x", 1e308),)))
+    loop.post(Change("robot", (("m_b", 20.0),)))
+    frame = loop.run_ticks(1)
+    assert frame.status == "running"
+    assert loop.sim.gains == scn.gains.replace(k_c=7.0) and loop.sim.goal == scn.goal
+    assert loop.pending_robot == scn.robot.replace(m_b=20.0) and frame.next_robot == loop.pending_robot
+    assert [type(c).__name__ for c in frame.refused] == ["Change", "Change"]
+    assert [t for t, _ in frame.events] == ["Value not accepted"] * 2
+    assert "sigma = nan" in frame.events[0][1] and "goal.x" in frame.events[1][1]
+
+
+@pytest.mark.parametrize("speed", [float("nan"), float("inf"), 0.0, 100.0, -1.0, "2", None, True, 2**64])
+def test_a_speed_outside_its_range_is_refused_when_made(speed: Any) -> None:
+    from smr_viz.app.loop import SetSpeed
+
+    with pytest.raises(ValueError, match=r"speed = .* is not allowed; choose a factor in \[0.1, 10\]"):
+        SetSpeed(speed)
+
+
+@pytest.mark.parametrize("push", [float("nan"), float("inf"), -float("inf"), "1", None, True])
+def test_a_push_that_is_not_a_number_is_refused_when_made(push: Any) -> None:
+    with pytest.raises(ValueError, match="the push is a finite number of rad/s"):
+        Kick(push)
+
+
+def test_the_stability_readout_is_computed_off_the_loop_and_a_newer_request_supersedes(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import threading
+
+    import smr_viz.app.loop as loop_module
+    from smr_viz.app.app import Session
+
+    real = loop_module.stable_sigma_interval
+    release = threading.Event()
+    asked: list[float] = []
+
+    def blocked(robot: RobotParams, gains: Any) -> Any:
+        asked.append(gains.sigma)
+        release.wait(20)
+        return real(robot, gains)
+
+    monkeypatch.setattr(loop_module, "stable_sigma_interval", blocked)
+    scn = load_scenario("parallel-parking")
+    scn = scn.replace(gains=scn.gains.replace(k_b=13.375))  # gains no other test has had analysed
+    session = Session(_FakeScene(), _FakeGui(), scn, lambda t, b: None)
+    loop = session.loop
+    frame = loop.run_ticks(6)  # the first request is being computed (blocked): the loop runs on
+    assert frame.t > 0 and frame.stable_status == "computing" and not frame.sigma_stable
+    assert "computing" in session.panel.sigma_info.content and not session.panel.warning.content.strip()
+    wait_for(lambda: asked == [-0.2], what="the worker to take the first request")
+    for sigma in (-0.3, -0.4, -0.5):  # a drag: each frame asks for the newest sigma only
+        loop.post(Change("gains", (("sigma", sigma),)))
+        loop.run_ticks(1)
+    release.set()
+    frame = wait_for(lambda: (f := loop.run_ticks(1)).stable_status == "ready" and f, what="the readout")
+    assert frame.gains.sigma == -0.5 and frame.stable == real(scn.robot, frame.gains)
+    assert asked == [-0.2, -0.5]  # -0.3 and -0.4 were superseded before the worker got to them
+    loop.run_ticks(6)
+    assert "computing" not in session.panel.sigma_info.content

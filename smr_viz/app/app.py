@@ -15,18 +15,19 @@ import asyncio
 import contextlib
 import math
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Mapping
 from typing import Any
 
 import numpy as np
 import viser
 
-from ..scenarios import Scenario, load_scenario
-from .loop import Frame, SimLoop
+from ..scenarios import Scenario, bundled_scenarios, load_scenario, scenario_dir
+from .guard import GuiGuard, OriginPolicy, origin_check
+from .loop import Frame, Kick, Reset, SetSpeed, SimLoop
 from .panel import Panel
 from .scene import RobotScene, setup_world
 
-__all__ = ["App", "Session", "DEFAULT_SCENARIO"]
+__all__ = ["App", "Session", "DEFAULT_SCENARIO", "scenario_map"]
 
 DEFAULT_SCENARIO = "parallel-parking"
 STATUS_EVERY = 6  # frames per status-line refresh (10 Hz at 60 fps)
@@ -45,6 +46,8 @@ class Session:
         atomic: Callable[[], Any] | None = None,
         fps: float = 60.0,
         plot_hz: float = 10.0,
+        presets: Mapping[str, Scenario] | None = None,
+        guard: GuiGuard | None = None,
     ) -> None:
         self._notify = notify
         self._count = 0
@@ -52,7 +55,7 @@ class Session:
         self._atomic = atomic if atomic is not None else contextlib.nullcontext
         self.scene = RobotScene(scene, scenario.robot, atomic=atomic)
         self.loop = SimLoop(scenario, render=self._render, fps=fps, plot_hz=plot_hz)
-        self.panel = Panel(gui, self.loop.post, scenario, self.scene)
+        self.panel = Panel(gui, self.loop.post, scenario, self.scene, presets=presets, guard=guard)
 
     def _render(self, frame: Frame) -> None:
         if self._closed.is_set():
@@ -60,6 +63,8 @@ class Session:
         # One atomic block per frame: viser wakes its event loop (a cross-thread call) once when the
         # block ends instead of once per queued message (poses, plot data, status text).
         with self._atomic():
+            if frame.refused:
+                self.panel.resync(frame)
             self.scene.update(frame)
             if frame.trace is not None:
                 self.panel.plots.update(frame)
@@ -97,8 +102,26 @@ def _camera_for(scn: Scenario) -> tuple[tuple[float, float, float], tuple[float,
     return pos, (float(mid[0]), float(mid[1]), 0.3)
 
 
+def scenario_map(extra: Iterable[Scenario] = ()) -> dict[str, Scenario]:
+    """The scenarios a server offers, by name: every bundled one, then ``extra`` (a name given twice: the later).
+
+    Loaded once, when the server starts: a client picks one of these by name and nothing a client
+    sends is ever used to open a file.
+    """
+    offered = {name: load_scenario(scenario_dir() / f"{name}.json") for name in bundled_scenarios()}
+    for scn in extra:
+        offered[scn.name] = scn
+    return offered
+
+
 class App:
-    """The live app. ``start()`` serves; ``stop()`` stops every loop and frees the port."""
+    """The live app. ``start()`` serves; ``stop()`` stops every loop and frees the port.
+
+    ``scenario`` is the one shown first: a name among the offered scenarios (the bundled ones and
+    ``scenarios``) or a Scenario, which is offered as well. The preset dropdown offers exactly these.
+    Only pages from the server's own address and from ``allow_origins`` may connect
+    (:class:`~smr_viz.app.guard.OriginPolicy`).
+    """
 
     def __init__(
         self,
@@ -106,6 +129,8 @@ class App:
         port: int = 8080,
         scenario: str | Scenario = DEFAULT_SCENARIO,
         *,
+        scenarios: Iterable[Scenario] = (),
+        allow_origins: Iterable[str] = (),
         cheap_lighting: bool = False,
         shared: bool = False,
         fps: float = 60.0,
@@ -113,8 +138,16 @@ class App:
     ) -> None:
         if not (math.isfinite(plot_hz) and 0 < plot_hz <= fps):
             raise ValueError(f"plot_hz = {plot_hz!r} is not allowed; choose a rate in (0, fps = {fps:g}] Hz")
-        self.scenario = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+        extra = [*scenarios, scenario] if isinstance(scenario, Scenario) else list(scenarios)
+        self.scenarios = scenario_map(extra)
+        if isinstance(scenario, Scenario):
+            self.scenario = scenario
+        elif scenario in self.scenarios:
+            self.scenario = self.scenarios[scenario]
+        else:
+            raise ValueError(f"unknown scenario {scenario!r}; offered: {', '.join(self.scenarios)}")
         self.host = host
+        self.origins = OriginPolicy(host, allow_origins)
         self.requested_port = port
         self.cheap_lighting = cheap_lighting
         self.shared = shared
@@ -148,7 +181,14 @@ class App:
 
     def start(self) -> None:
         _warm_up(self.scenario)
-        server = viser.ViserServer(host=self.host, port=self.requested_port, verbose=False)
+        with origin_check(self.origins) as checked:
+            server = viser.ViserServer(host=self.host, port=self.requested_port, verbose=False)
+        if server.get_port() not in checked:
+            server.stop()
+            raise RuntimeError(
+                f"viser {viser.__version__} did not start its server through websockets.asyncio.server.serve, "
+                "so the Origin check (smr_viz.app.guard) is not in place; refusing to serve"
+            )
         self.server = server
         server.gui.configure_theme(control_width="large", dark_mode=False, show_logo=False)
         setup_world(server.scene, cheap_lighting=self.cheap_lighting)
@@ -157,6 +197,12 @@ class App:
         server.initial_camera.look_at = look
         server.initial_camera.up = (0.0, 0.0, 1.0)
 
+        def refused(client_id: int, title: str, body: str) -> None:  # a value a client sent was not accepted
+            client = server.get_clients().get(client_id)
+            if client is not None:
+                client.add_notification(title, body, color="red", auto_close_seconds=8.0)
+
+        shared_guard = GuiGuard(server.gui, refused)  # what clients send to server.gui (the shared robot's panel)
         if self.shared:
 
             def notify_all(title: str, body: str) -> None:
@@ -171,6 +217,8 @@ class App:
                 atomic=server.atomic,
                 fps=self.fps,
                 plot_hz=self.plot_hz,
+                presets=self.scenarios,
+                guard=shared_guard,
             )
             self.shared_session.start()
             return
@@ -180,9 +228,10 @@ class App:
             def notify(title: str, body: str) -> None:
                 client.add_notification(title, body, color="red", auto_close_seconds=20.0)
 
+            guard = GuiGuard(client.gui, refused)
             session = Session(
                 client.scene, client.gui, self.scenario, notify, atomic=client.atomic, fps=self.fps,
-                plot_hz=self.plot_hz,
+                plot_hz=self.plot_hz, presets=self.scenarios, guard=guard,
             )  # fmt: skip
             with self._lock:
                 self.sessions[client.client_id] = session
@@ -210,9 +259,43 @@ class App:
             self.server = None
 
 
+class _Headless:
+    """Stands in for viser's scene and GUI APIs and for every handle they give: takes any call and assignment."""
+
+    def __getattr__(self, name: str) -> Any:
+        if name.startswith("__"):
+            raise AttributeError(name)
+        return _Headless()
+
+    def __call__(self, *args: Any, **kwargs: Any) -> Any:
+        return _Headless()
+
+    def __enter__(self) -> Any:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        return None
+
+
 def _warm_up(scn: Scenario) -> None:
-    """Compile (or load from the cache) the kernels before serving, so no callback waits for numba."""
-    sim = scn.simulator(record_every=10, capacity=16)
-    sim.step(20)
-    if not math.isfinite(sim.t):  # pragma: no cover - defensive
-        raise RuntimeError("the simulator did not start")
+    """Compile (or load from numba's cache) every kernel that frames and plot updates call, before serving.
+
+    A first call of a compiled function compiles it (or loads it from the cache) where it is made; made
+    in the shared stepping thread, the first frame, push or plot update that needed a kernel froze every
+    robot (11-30 s on a cold cache). So a robot runs here headless through the very views the app draws
+    with (scene, panel, plots on stand-ins for viser), long enough for the time plots to thin (> 400
+    rows) and to slide their buckets, with a push and a reset. numba compiles a kernel once per argument
+    layout: a run's first frame has a trace of one row, whose columns are contiguous (later ones are
+    strided views), so that frame is drawn too.
+    """
+    session = Session(_Headless(), _Headless(), scn, lambda title, body: None)
+    loop = session.loop
+    loop.run_ticks(1, wall_per_tick=0.0)  # the first frame of a run: a trace of one row
+    loop.post(SetSpeed(10.0))
+    loop.run_ticks(60)  # 10 s of simulated time: the plots fill and thin
+    loop.post(Kick(0.5))
+    loop.run_ticks(48)
+    loop.post(Reset())
+    frame = loop.run_ticks(12)
+    if frame.status == "error" or not math.isfinite(frame.t):
+        raise RuntimeError(f"the app's views failed on {scn.name!r} before serving: {frame.message}")

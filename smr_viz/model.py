@@ -11,9 +11,9 @@ import numpy as np
 from .control.baseline import lqr_gain
 from .control.budget import motion_budget
 from .kernels.record import BALANCE_CODE, CONTROLLER_CODE, SATURATION_CODE, KernelParams
-from .params import Gains, RobotParams, SimConfig
+from .params import FieldSpec, Gains, RobotParams, SimConfig
 
-__all__ = ["State", "Posture", "STATE_FIELDS", "kernel_params", "POSTURE_EPS"]
+__all__ = ["State", "Posture", "STATE_FIELDS", "field_range", "kernel_params", "POSTURE_EPS"]
 
 STATE_FIELDS: tuple[str, ...] = ("x", "y", "psi", "varphi", "theta", "psi_dot", "varphi_dot", "theta_dot")
 
@@ -38,6 +38,52 @@ _RANGES: dict[str, tuple[float, float, str, str]] = {
     "varphi_dot": _RATE,
     "theta_dot": _RATE,
 }
+
+
+# What a GUI offers for them: (slider range, step) and the label's words.
+_UI: dict[str, tuple[float, float, float]] = {
+    "x": (-10.0, 10.0, 0.01),
+    "y": (-10.0, 10.0, 0.01),
+    "psi": (-math.pi, math.pi, 0.01),
+    "varphi": (-10.0, 10.0, 0.01),
+    "theta": (-math.pi, math.pi, 0.01),
+    "psi_dot": (-10.0, 10.0, 0.01),
+    "varphi_dot": (-10.0, 10.0, 0.01),
+    "theta_dot": (-10.0, 10.0, 0.01),
+}
+_WORDS = {
+    "x": "x",
+    "y": "y",
+    "psi": "heading psi",
+    "varphi": "wheel angle varphi",
+    "theta": "pitch theta",
+    "psi_dot": "yaw rate psi_dot",
+    "varphi_dot": "wheel rate varphi_dot",
+    "theta_dot": "pitch rate theta_dot",
+}
+
+
+def field_range(cls: type, name: str) -> FieldSpec:
+    """The definition of field ``name`` of :class:`State` (an initial condition) or :class:`Posture` (the goal),
+    in the form of :func:`smr_viz.params.field_spec`: label, unit, allowed range, slider range."""
+    if cls not in (State, Posture) or name not in {f.name for f in dataclasses.fields(cls)}:
+        raise KeyError(name)
+    lo, hi, unit, what = _RANGES[name]
+    ui_min, ui_max, step = _UI[name]
+    goal = cls is Posture
+    return FieldSpec(
+        name=name,
+        label=f"goal {name}" if goal else f"{name}0",
+        unit=unit,
+        lo=lo,
+        hi=hi,
+        lo_open=False,
+        hi_open=False,
+        ui_min=ui_min,
+        ui_max=ui_max,
+        step=step,
+        doc=f"{'the goal' if goal else 'the initial'} {_WORDS[name]}; {what}",
+    )
 
 
 def _checked(owner: str, name: str, value: object) -> float:

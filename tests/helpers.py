@@ -2,10 +2,17 @@
 
 from __future__ import annotations
 
+import importlib.util
+import os
 import socket
+import subprocess
+import sys
 import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
+
+ROOT = Path(__file__).resolve().parent.parent
 
 
 def free_port() -> int:
@@ -24,3 +31,47 @@ def wait_for(pred: Callable[[], Any], timeout: float = 20.0, what: str = "condit
             return value
         time.sleep(poll)
     raise AssertionError(f"timed out after {timeout:g} s waiting for {what}")
+
+
+def port_is_free(port: int) -> bool:
+    with socket.socket() as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError:
+            return False
+        return True
+
+
+def server_process(*args: str) -> subprocess.Popen[str]:
+    """``python server.py ARGS`` in a subprocess, its output piped."""
+    return subprocess.Popen(
+        [sys.executable, str(ROOT / "server.py"), *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=ROOT,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
+
+
+def load_server_module() -> Any:
+    """server.py imported as a module (it is a script, not part of the package)."""
+    spec = importlib.util.spec_from_file_location("smr_viz_server_script", ROOT / "server.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def connect(app: Any, **kwargs: Any) -> tuple[Any, Any]:
+    """A raw websocket client connected to a running ``App`` and the session (robot) it got."""
+    from rawclient import RawClient
+
+    assert app.server is not None
+    before = set(app.sessions)
+    client = RawClient(app.port, **kwargs)
+    new = wait_for(lambda: set(app.sessions) - before, what="the client's session")
+    (client_id,) = new
+    client.uuid("sigma (CL constant)")  # the panel has arrived
+    return client, app.sessions[client_id]

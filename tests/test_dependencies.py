@@ -98,15 +98,14 @@ def test_the_app_draws_through_the_fast_senders() -> None:
 
 def test_numbas_cache_carries_the_package_stamp() -> None:
     """smr_viz's jit module puts its own cache locators in front of numba's, so every cached kernel is stamped with a
-    hash of every core source file (an edit of control/bounded.py must invalidate the controller's cache)."""
+    hash of every core source file (an edit of kernels/bounded.py must invalidate the controller's cache)."""
     import importlib
     import sys
 
     from numba.core import caching
 
     import smr_viz.analysis
-    import smr_viz.app.plots
-    import smr_viz.app.scene
+    import smr_viz.arrays
     import smr_viz.simulator
 
     dispatchers = {
@@ -126,9 +125,7 @@ def test_numbas_cache_carries_the_package_stamp() -> None:
     for d in dispatchers.values():
         source_stamp = d._cache._impl._locator.get_source_stamp()
         assert isinstance(source_stamp, tuple) and source_stamp[1] == stamp, d.py_func.__qualname__
-    assert smr_viz.app.plots._argmin_argmax.py_func.__qualname__ in {
-        d.py_func.__qualname__ for d in dispatchers.values()
-    }
+    assert smr_viz.arrays.argmin_argmax.py_func.__qualname__ in {d.py_func.__qualname__ for d in dispatchers.values()}
 
 
 def test_every_dependency_is_bounded_to_the_releases_the_suite_runs_on() -> None:

@@ -66,8 +66,8 @@ class Session:
             if frame.refused:
                 self.panel.resync(frame)
             self.scene.update(frame)
-            if frame.trace is not None:
-                self.panel.plots.update(frame)
+            if frame.views is not None:
+                self.panel.plots.update(frame.views)
             if self._count % STATUS_EVERY == 0 or frame.events:
                 self.panel.show(frame)
         self._count += 1
@@ -183,7 +183,7 @@ class App:
         _warm_up(self.scenario)
         with origin_check(self.origins) as checked:
             server = viser.ViserServer(host=self.host, port=self.requested_port, verbose=False)
-        if server.get_port() not in checked:
+        if not checked:  # the block wraps only this server's start: a port recorded means the check is in place
             server.stop()
             raise RuntimeError(
                 f"viser {viser.__version__} did not start its server through websockets.asyncio.server.serve, "

@@ -32,6 +32,7 @@ from ..params import Gains, RobotParams, SimConfig, sigma_interval_eq17
 from ..scenarios import Scenario
 from ..simulator import Simulator, inputs_at, posture_error
 from ..trace import Trace
+from .frames import TRAIL_WINDOW, ViewData, ViewPreparer, ViewSettings
 
 __all__ = [
     "Frame",
@@ -48,13 +49,11 @@ __all__ = [
     "SetSpeed",
     "Kick",
     "LoadScenario",
+    "SetView",
     "SPEED_RANGE",
-    "PLOT_WINDOW",
 ]
 
 SPEED_RANGE = (0.1, 10.0)  # simulated seconds per wall-clock second
-PLOT_WINDOW = 20.0  # s of history the plots show
-TRAIL_WINDOW = 30.0  # s of path the trail shows
 
 
 # ---- commands (the mailbox's vocabulary) ------------------------------------------------
@@ -163,6 +162,13 @@ class LoadScenario:
     scenario: Scenario
 
 
+@dataclass(frozen=True)
+class SetView:
+    """What the views show (markers, their interval, the trail): the loop prepares their data so."""
+
+    settings: ViewSettings
+
+
 Command = (
     SetGains
     | SetConfig
@@ -176,6 +182,7 @@ Command = (
     | SetSpeed
     | Kick
     | LoadScenario
+    | SetView
 )
 
 
@@ -219,7 +226,8 @@ class Frame:
     uses (the pending values, else those in force). ``refused`` lists the commands the
     simulator did not accept since the last frame (the values in force were kept): a view
     shows the values in force again. ``trace`` is the recent history (the last
-    :data:`TRAIL_WINDOW` s); it is set only on frames meant to refresh the plots.
+    TRAIL_WINDOW s) and ``views`` what the scene and the plots send from it
+    (:mod:`smr_viz.app.frames`); both are set only on frames meant to refresh the plots.
     The readouts (``inputs``, ``u_s``, ``error``, ``eq17``) are computed from the frame's
     own state and packed parameters when first read: the scene reads only the pose at
     60 Hz, the status line reads them at a few Hz. ``stable`` (the interval of sigma with
@@ -249,12 +257,13 @@ class Frame:
     stable_status: str = "computing"
     stable_error: str = ""
     trace: Trace | None = None
+    views: ViewData | None = None
     events: tuple[tuple[str, str], ...] = field(default=())
     refused: tuple[Command, ...] = field(default=())
 
     @_lazy
     def finite(self) -> bool:
-        return all(map(math.isfinite, self.state.tolist()))  # plain floats: 0.5 us, np.isfinite 3.6 us
+        return all(map(math.isfinite, self.state.tolist()))  # plain floats, not a numpy reduction
 
     @_lazy
     def _inputs(self) -> tuple[float, float, float]:
@@ -456,6 +465,8 @@ class SimLoop:
         self._refused: list[Command] = []
         self._error: str | None = None
         self._stability: tuple[RobotParams | None, Gains | None, Stability] = (None, None, ("computing", None, ""))
+        self._views = ViewPreparer()
+        self._view_settings = ViewSettings()
         self._load(scenario)
 
     # ---- public API (any thread) ----------------------------------------------------------
@@ -471,6 +482,11 @@ class SimLoop:
     @property
     def scenario(self) -> Scenario:
         return self._scenario
+
+    @property
+    def view_settings(self) -> ViewSettings:
+        """What the views show (the last :class:`SetView` applied)."""
+        return self._view_settings
 
     @property
     def pending_robot(self) -> RobotParams | None:
@@ -620,6 +636,8 @@ class SimLoop:
             self._speed = cmd.speed  # checked when the command was made
         elif isinstance(cmd, Kick):
             sim.kick(cmd.theta_dot)
+        elif isinstance(cmd, SetView):
+            self._view_settings = cmd.settings
         elif isinstance(cmd, LoadScenario):
             try:
                 self._load(cmd.scenario)
@@ -716,7 +734,7 @@ class SimLoop:
             return "paused"
         return "converged" if sim.converged() else "running"
 
-    def _make_frame(self, trace: Trace | None, *, take_events: bool = True) -> Frame:
+    def _make_frame(self, trace: Trace | None, views: ViewData | None = None, *, take_events: bool = True) -> Frame:
         sim = self._sim
         pending = tuple(
             name
@@ -752,15 +770,18 @@ class SimLoop:
             stable_status=stable_status,
             stable_error=stable_error,
             trace=trace,
+            views=views,
             events=events,
             refused=refused,
         )
 
     def _publish(self) -> None:
-        trace = None
+        trace = views = None
         if self._tick % self._plot_every == 0:
-            trace = self._sim.trace(since_t=self._sim.t - TRAIL_WINDOW)
-        frame = self._make_frame(trace)
+            sim = self._sim
+            trace = sim.trace(since_t=sim.t - TRAIL_WINDOW)
+            views = self._views.prepare(trace, sim.goal, sim.robot, self._epoch, self._view_settings)
+        frame = self._make_frame(trace, views)
         with self._lock:
             self._frame = frame
         if self._render is not None:

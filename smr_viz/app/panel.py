@@ -1,51 +1,52 @@
-"""The control panel of one robot (viser GUI, folders).
+"""The control panel of one robot (viser GUI): status, transport, the parameter folders, the plots.
 
-Every slider and number box is generated from the field metadata in
-:mod:`smr_viz.params` (``field_spec``: label, unit, allowed range, slider range),
-so there is no second table of ranges here. Callbacks only read the GUI and post
-commands to the robot's :class:`~smr_viz.app.loop.SimLoop`; each callback posts the
-whole object it belongs to (all gains, the whole config, ...), rebuilt from the
-current GUI values, so the order in which callbacks run does not matter.
-Callbacks are ``async def``: viser runs them in order on its event loop.
+The parameter inputs are generated from the parameter definitions (:mod:`smr_viz.app.controls`),
+one :class:`~smr_viz.app.controls.RecordControls` per record (the gains, the goal, the initial
+conditions, the robot), so there is no second table of ranges here; the option dropdowns offer
+the choices :mod:`smr_viz.params` lists. Callbacks only post commands to the robot's
+:class:`~smr_viz.app.loop.SimLoop`; each input posts a change of its own field, applied by the
+loop to the values in force, so a value the simulator refused for one field never rides along
+with a later change of another. Callbacks are ``async def``: viser runs them in order on its
+event loop. An echo guard (:func:`~smr_viz.app.controls.from_client`) keeps values the server
+writes into the inputs (a loaded scenario, a drag of the goal gizmo, a refused value put back)
+from posting commands.
 
-Every input has a check (:meth:`Panel.checks`): the value a client sends is validated before it
-reaches the control, by building the core's object with it (``Gains``, ``SimConfig``, ``Posture``,
-``State``, ``RobotParams``, ``SetSpeed``), so a control only ever holds a value the core accepts
-and the core's error (field, value, allowed range) is what the client is told. With a
-:class:`~smr_viz.app.guard.GuiGuard` the checks run in front of viser; a refused value is sent
-back to that client as the value in force.
+Every input has a check (:meth:`Panel.checks`): with a :class:`~smr_viz.app.guard.GuiGuard` the
+value a client sends is tried by building the core's object with it before it reaches the input,
+and a refused value is sent back to that client as the value in force, with the core's reason.
 """
 
 from __future__ import annotations
 
+import asyncio
 import dataclasses
 import math
 from collections.abc import Callable, Mapping
 from typing import Any
 
+from .. import sweep as sweeps
 from ..model import Posture, State
-from ..params import U_MAX_SPEC, Gains, RobotParams, SimConfig, field_spec
+from ..params import CONTROLLER_MODES, POSTURE_SIGNS, U_MAX_SPEC, Gains, RobotParams, SimConfig
 from ..scenarios import Scenario
-from .guard import NOTE_LIMIT, Check, GuiGuard
-from .loop import (
-    SPEED_RANGE,
-    Change,
-    Command,
-    Frame,
-    Group,
-    Kick,
-    LoadScenario,
-    Reset,
-    SetPaused,
-    SetSpeed,
-    Step,
+from .controls import (
+    RecordControls,
+    as_number,
+    click_check,
+    from_client,
+    shown,
+    switch_check,
+    within_check,
 )
+from .frames import ViewSettings
+from .guard import NOTE_LIMIT, Check, GuiGuard
+from .loop import SPEED_RANGE, Change, Command, Frame, Kick, LoadScenario, Reset, SetPaused, SetSpeed, SetView, Step
 from .plots import Plots
 from .scene import RobotScene
 from .senders import markdown_sender
 
 __all__ = ["Panel", "yaw_of", "fmt_interval"]
 
+SWEEP_BOUNDS = (2.0, 3.0, 5.0, 10.0, 20.0)  # N m, the sweep button's u_max values
 _STATE_WORDS = {
     "running": "running",
     "paused": "paused",
@@ -60,53 +61,6 @@ def yaw_of(wxyz: Any) -> float:
     """The yaw (rotation about +z) of a unit quaternion (w, x, y, z)."""
     w, x, y, z = (float(v) for v in wxyz)
     return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-
-
-def _shown(value: Any, limit: int = 40) -> str:
-    """``repr(value)`` cut to ``limit`` characters, for echoing what a client sent."""
-    text = repr(value)
-    return text if len(text) <= limit else f"{text[: limit - 3]}..."
-
-
-def _as_number(value: Any) -> Any:
-    """What a number box stores for ``value``: an int as a float (beyond the float range: +-inf, which the
-    core refuses with its range); anything else as it is, for the core to refuse by name."""
-    if isinstance(value, int) and not isinstance(value, bool):
-        try:
-            return float(value)
-        except OverflowError:
-            return math.copysign(math.inf, value)
-    return value
-
-
-def _switch(label: str) -> Check:
-    def check(raw: Any) -> bool:
-        if not isinstance(raw, bool):
-            raise ValueError(f"{label} is on or off (true or false), got {_shown(raw)}")
-        return raw
-
-    return check
-
-
-def _click(label: str) -> Check:
-    def check(raw: Any) -> bool:
-        if raw is not True:
-            raise ValueError(f"{label} is a button: a click sends true, got {_shown(raw)}")
-        return raw
-
-    return check
-
-
-def _within(name: str, lo: float, hi: float, unit: str) -> Check:
-    """A view setting of the app's own (its slider's range), not a parameter of the core."""
-
-    def check(raw: Any) -> float:
-        v = _as_number(raw)
-        if isinstance(v, bool) or not isinstance(v, float) or not lo <= v <= hi:
-            raise ValueError(f"{name} = {_shown(raw)} is not allowed; choose a value in [{lo:g}, {hi:g}] {unit}")
-        return v
-
-    return check
 
 
 def _gizmo_pose(handle: Any) -> tuple[float, float, float] | None:
@@ -149,10 +103,11 @@ class Panel:
         guard: GuiGuard | None = None,
     ) -> None:
         self._gui = gui
-        self._sweeping = False
+        self._guard = guard
         self._post = post
         self._scene = scene
         self._scenario = scenario
+        self._sweeping = False
         self._shown: dict[str, Any] = {}
         self._md_send: dict[str, Callable[[str], None]] = {}
         self._last_paused = False  # what the user last asked for (or the loop last reported)
@@ -160,157 +115,141 @@ class Panel:
         # the scenarios the dropdown offers (loaded once by the server): a client picks a name among them
         self.presets: dict[str, Scenario] = dict(presets or {})
         self.presets.setdefault(scenario.name, scenario)
-        self._guard = guard
+        self._base_config = scenario.config
+        self.gains = RecordControls(Gains, "gains", Gains)
+        self.goal = RecordControls(Posture, "goal", Posture)
+        self.initial = RecordControls(State, "initial", lambda **kw: self._scenario.initial.replace(**kw))
+        self.robot = RecordControls(RobotParams, "robot", RobotParams)
         self._build(scenario)
+        self._wire()
+        self._scene.set_goal_pose(scenario.goal.psi, scenario.goal.x, scenario.goal.y)
+        if guard is not None:
+            for handle, check in self.checks():
+                guard.check(handle, check)
 
     # ---- construction -------------------------------------------------------------------
-    def _slider(self, cls: type, name: str, value: float) -> Any:
-        s = field_spec(cls, name)
-        lo, hi = min(s.ui_min, value), max(s.ui_max, value)
-        unit = f" [{s.unit}]" if s.unit else ""
-        return self._gui.add_slider(
-            f"{s.label}{unit}" if unit else s.label, min=lo, max=hi, step=s.step, initial_value=float(value),
-            hint=f"{s.doc}; allowed {s.allowed()}",
-        )  # fmt: skip
-
-    def _number(self, cls: type, name: str, value: float) -> Any:
-        s = field_spec(cls, name)
-        unit = f" [{s.unit}]" if s.unit else ""
-        return self._gui.add_number(
-            f"{s.label}{unit}", float(value), min=s.ui_min if s.ui_min <= value else None,
-            max=s.ui_max if s.ui_max >= value else None, step=s.step, hint=f"{s.doc}; allowed {s.allowed()}",
-        )  # fmt: skip
-
     def _build(self, scn: Scenario) -> None:
         gui = self._gui
-        cfg = scn.config
-        self.status = gui.add_markdown("starting ...")
-        self.warning = gui.add_markdown("", visible=False)
-        self.pause = gui.add_button("Pause", hint="pause or resume the simulation")
-        self.step = gui.add_button("Step", hint="advance 10 ms of simulated time")
-        self.reset = gui.add_button(
-            "Reset", hint="back to the initial conditions (applies robot parameters and initial conditions)"
-        )
-        self.speed = gui.add_slider(
-            "speed (x real time)", min=SPEED_RANGE[0], max=SPEED_RANGE[1], step=0.1, initial_value=1.0,
-            marks=(0.1, 1.0, 5.0, 10.0), hint="simulated seconds per wall-clock second",
-        )  # fmt: skip
-        self.push_size = gui.add_slider(
-            "push size [rad/s]",
-            min=-5.0,
-            max=5.0,
-            step=0.1,
-            initial_value=1.0,
-            hint="the pitch-rate impulse theta_dot += size",
-        )
-        self.push = gui.add_button("Push", hint="kick the body: add the push size to theta_dot, now")
-
+        self.gui_status = gui.add_markdown("starting ...")
+        self.gui_warning = gui.add_markdown("", visible=False)
+        self._build_transport()
         with gui.add_folder("Scenario"):
-            self.preset = gui.add_dropdown(
+            self.gui_preset = gui.add_dropdown(
                 "preset", tuple(self.presets), initial_value=scn.name, hint="load a scenario (restarts the run)"
             )
-            self.description = gui.add_markdown(scn.description or "")
-
-        g = scn.gains
-        self.gains: dict[str, Any] = {}
+            self.gui_description = gui.add_markdown(scn.description or "")
         with gui.add_folder("Balance (eqs. 10-19)"):
-            self.gains["sigma"] = self._slider(Gains, "sigma", g.sigma)
-            self.sigma_info = gui.add_markdown("")
-            for name in ("k_c", "k_d"):
-                self.gains[name] = self._slider(Gains, name, getattr(g, name))
+            self.gains.add(gui, scn.gains, ("sigma",))
+            self.gui_sigma_info = gui.add_markdown("")
+            self.gains.add(gui, scn.gains, ("k_c", "k_d"))
         with gui.add_folder("Posture (eqs. 21-28)"):
-            self.gains["kappa"] = self._slider(Gains, "kappa", g.kappa)
-            self.kappa_info = gui.add_markdown("")
-            for name in ("k_b", "k_F"):
-                self.gains[name] = self._slider(Gains, name, getattr(g, name))
-            self.controller = gui.add_dropdown(
-                "controller",
-                ("full", "balance", "none"),
-                initial_value=cfg.controller,
-                hint="full = u_s + posture; balance = u_s only; none = no input",
-            )
-            self.sign = gui.add_dropdown(
-                "posture torque sign", ("working", "printed"), initial_value=cfg.posture_sign,
-                hint="working: u1 = u_s - u_b1; printed: u1 = u_s + u_b1 as in the paper (drives the robot away; docs/paper-notes.md)",
-            )  # fmt: skip
+            self.gains.add(gui, scn.gains, ("kappa",))
+            self.gui_kappa_info = gui.add_markdown("")
+            self.gains.add(gui, scn.gains, ("k_b", "k_F"))
+            self._build_posture_options(scn.config)
         with gui.add_folder("Saturation"):
-            self.bounded = gui.add_checkbox("bound the inputs", cfg.u_max is not None, hint="|u1|, |u2| <= u_max")
-            self.u_max = self._u_max_slider(cfg.u_max)
-            self.aware = gui.add_checkbox(
-                "saturation-aware",
-                cfg.saturation == "aware",
-                hint="SimConfig.saturation = aware: governed velocity reference, balance in the moving frame (docs/bounded.md)",
-            )
-            self.budget = gui.add_markdown("")
-            self.sweep = gui.add_button(
-                "sweep u_max 2 3 5 10 20", hint="run this setup with clip and aware for each bound (smr_viz.sweep)"
-            )
-            self.sweep_table = gui.add_markdown("")
+            self._build_saturation(scn.config)
         with gui.add_folder("Goal posture"):
-            self.goal = {
-                "psi": gui.add_number("goal psi [rad]", scn.goal.psi, step=0.01),
-                "x": gui.add_number("goal x [m]", scn.goal.x, step=0.01),
-                "y": gui.add_number("goal y [m]", scn.goal.y, step=0.01),
-            }
-            self.gizmo = gui.add_checkbox(
+            self.goal.add(gui, scn.goal, ("psi", "x", "y"), widget="number")
+            self.gui_gizmo = gui.add_checkbox(
                 "goal gizmo", True, hint="drag the goal in the scene (planar translation and yaw)"
             )
         with gui.add_folder("Initial conditions (apply on Reset)"):
-            init = scn.initial
-            self.initial = {
-                "psi": gui.add_number("psi0 [rad]", init.psi, step=0.01),
-                "x": gui.add_number("x0 [m]", init.x, step=0.01),
-                "y": gui.add_number("y0 [m]", init.y, step=0.01),
-                "theta": gui.add_number("theta0 [rad]", init.theta, step=0.01),
-            }
+            self.initial.add(gui, scn.initial, ("psi", "x", "y", "theta"), widget="number")
         with gui.add_folder("Robot parameters (apply on Reset)", expand_by_default=False):
             gui.add_markdown("Changes take effect when you press **Reset**.")
-            self.robot = {
-                f.name: self._number(RobotParams, f.name, getattr(scn.robot, f.name))
-                for f in dataclasses.fields(RobotParams)
-            }
+            self.robot.add(gui, scn.robot, [f.name for f in dataclasses.fields(RobotParams)], widget="number")
         with gui.add_folder("View"):
-            self.ghosts = gui.add_checkbox(
-                "robot-like markers", True, hint="ghost poses left along the path at a fixed interval"
-            )
-            self.ghost_interval = gui.add_slider("marker interval [s]", min=0.25, max=5.0, step=0.25, initial_value=1.0)
-            self.trail = gui.add_checkbox("trail", True)
-            self.show_tau = gui.add_checkbox(
-                "plot tau1, tau2", False, hint="the wheel torques tau1,2 = u1 +- (l / 2r) u2 (Lemma 1)"
-            )
-        self.plot_panel = gui.add_panel()
-        with self.plot_panel.add_tab("Plots (last 20 s)", "chart-line"):
+            self._build_view()
+        self.gui_plot_panel = gui.add_panel()
+        with self.gui_plot_panel.add_tab("Plots (last 20 s)", "chart-line"):
             self.plots = Plots(gui)
-        self.plot_panel.dock_left()
-        self.plot_panel.set_width(360)
-        self._base_config = cfg
-        self._wire()
-        self._scene.set_goal_pose(scn.goal.psi, scn.goal.x, scn.goal.y)
-        if self._guard is not None:
-            for handle, check in self.checks():
-                self._guard.check(handle, check)
+        self.gui_plot_panel.dock_left()
+        self.gui_plot_panel.set_width(360)
 
-    def _u_max_slider(self, u_max: float | None) -> Any:
+    def _build_transport(self) -> None:
+        gui = self._gui
+        self.gui_pause = gui.add_button("Pause", hint="pause or resume the simulation")
+        self.gui_step = gui.add_button("Step", hint="advance 10 ms of simulated time")
+        self.gui_reset = gui.add_button(
+            "Reset", hint="back to the initial conditions (applies robot parameters and initial conditions)"
+        )
+        self.gui_speed = gui.add_slider(
+            "speed (x real time)", min=SPEED_RANGE[0], max=SPEED_RANGE[1], step=0.1, initial_value=1.0,
+            marks=(0.1, 1.0, 5.0, 10.0), hint="simulated seconds per wall-clock second",
+        )  # fmt: skip
+        self.gui_push_size = gui.add_slider(
+            "push size [rad/s]", min=-5.0, max=5.0, step=0.1, initial_value=1.0,
+            hint="the pitch-rate impulse theta_dot += size",
+        )  # fmt: skip
+        self.gui_push = gui.add_button("Push", hint="kick the body: add the push size to theta_dot, now")
+
+    def _build_posture_options(self, cfg: SimConfig) -> None:
+        gui = self._gui
+        self.gui_controller = gui.add_dropdown(
+            "controller", CONTROLLER_MODES, initial_value=cfg.controller,
+            hint="full = u_s + posture; balance = u_s only; none = no input",
+        )  # fmt: skip
+        self.gui_sign = gui.add_dropdown(
+            "posture torque sign", POSTURE_SIGNS, initial_value=cfg.posture_sign,
+            hint="working: u1 = u_s - u_b1; printed: u1 = u_s + u_b1 as in the paper (drives the robot away; docs/paper-notes.md)",
+        )  # fmt: skip
+
+    def _build_saturation(self, cfg: SimConfig) -> None:
+        gui = self._gui
         s = U_MAX_SPEC
-        value = 5.0 if u_max is None else u_max
-        return self._gui.add_slider(
+        value = 5.0 if cfg.u_max is None else cfg.u_max
+        self.gui_bounded = gui.add_checkbox("bound the inputs", cfg.u_max is not None, hint="|u1|, |u2| <= u_max")
+        self.gui_u_max = gui.add_slider(
             f"{s.label} [{s.unit}]", min=min(s.ui_min, value), max=max(s.ui_max, value), step=s.step,
             initial_value=float(value), hint=f"{s.doc}; allowed {s.allowed()}",
         )  # fmt: skip
+        self.gui_aware = gui.add_checkbox(
+            "saturation-aware", cfg.saturation == "aware",
+            hint="SimConfig.saturation = aware: governed velocity reference, balance in the moving frame (docs/bounded.md)",
+        )  # fmt: skip
+        self.gui_budget = gui.add_markdown("")
+        self.gui_sweep = gui.add_button(
+            "sweep u_max " + " ".join(f"{u:g}" for u in SWEEP_BOUNDS),
+            hint="run this setup with clip and aware for each bound (smr_viz.sweep)",
+        )
+        self.gui_sweep_table = gui.add_markdown("")
+
+    def _build_view(self) -> None:
+        gui = self._gui
+        self.gui_markers = gui.add_checkbox("robot-like markers", True, hint="poses left along the path at an interval")
+        self.gui_marker_interval = gui.add_slider(
+            "marker interval [s]", min=0.25, max=5.0, step=0.25, initial_value=1.0
+        )
+        self.gui_trail = gui.add_checkbox("trail", True)
+        self.gui_show_tau = gui.add_checkbox(
+            "plot tau1, tau2",
+            False,
+            hint="the wheel torques: tau1 (right) = u1/2 + (r/l) u2, tau2 (left) = u1/2 - (r/l) u2",
+        )
 
     # ---- reading the GUI ------------------------------------------------------------------
-    # Each read_* builds the core's object from the controls, with the values in ``over`` (by field)
-    # in place of theirs: how a check tries a value a client sent before it reaches a control.
+    # Each read_* builds the core's object from the inputs, with the values in ``over`` (by field) in
+    # place of theirs: how a check tries a value a client sent before it reaches an input.
     def read_gains(self, over: Mapping[str, Any] | None = None) -> Gains:
-        return Gains(**({k: h.value for k, h in self.gains.items()} | dict(over or {})))
+        return self.gains.read(over)
+
+    def read_goal(self, over: Mapping[str, Any] | None = None) -> Posture:
+        return self.goal.read(over)
+
+    def read_initial(self, over: Mapping[str, Any] | None = None) -> State:
+        return self.initial.read(over)
+
+    def read_robot(self, over: Mapping[str, Any] | None = None) -> RobotParams:
+        return self.robot.read(over)
 
     def read_config(self, over: Mapping[str, Any] | None = None) -> SimConfig:
         v = {
-            "bounded": self.bounded.value,
-            "u_max": self.u_max.value,
-            "controller": self.controller.value,
-            "posture_sign": self.sign.value,
-            "aware": self.aware.value,
+            "bounded": self.gui_bounded.value,
+            "u_max": self.gui_u_max.value,
+            "controller": self.gui_controller.value,
+            "posture_sign": self.gui_sign.value,
+            "aware": self.gui_aware.value,
         } | dict(over or {})
         return self._base_config.replace(
             u_max=v["u_max"] if v["bounded"] else None,
@@ -319,56 +258,54 @@ class Panel:
             saturation="aware" if v["aware"] else "clip",
         )
 
-    def read_goal(self, over: Mapping[str, Any] | None = None) -> Posture:
-        return Posture(**({k: h.value for k, h in self.goal.items()} | dict(over or {})))
+    def read_view(self, over: Mapping[str, Any] | None = None) -> ViewSettings:
+        v = {
+            "markers": self.gui_markers.value,
+            "marker_interval": self.gui_marker_interval.value,
+            "trail": self.gui_trail.value,
+        } | dict(over or {})
+        return ViewSettings(
+            markers=bool(v["markers"]), marker_interval=float(v["marker_interval"]), trail=bool(v["trail"])
+        )
 
-    def read_initial(self, over: Mapping[str, Any] | None = None) -> State:
-        return self._scenario.initial.replace(**({k: h.value for k, h in self.initial.items()} | dict(over or {})))
-
-    def read_robot(self, over: Mapping[str, Any] | None = None) -> RobotParams:
-        return RobotParams(**({k: h.value for k, h in self.robot.items()} | dict(over or {})))
-
-    # ---- what a control accepts ---------------------------------------------------------------
+    # ---- what an input accepts ---------------------------------------------------------------
     def checks(self) -> list[tuple[Any, Check]]:
         """(input, its check) for every input: the value a client sent -> the value to store, or ValueError."""
-
-        def field(read: Callable[[Mapping[str, Any]], Any], name: str) -> Check:
-            return lambda raw: float(getattr(read({name: _as_number(raw)}), name))
-
-        checks: list[tuple[Any, Check]] = []
-        for read, handles in (
-            (self.read_gains, self.gains),
-            (self.read_goal, self.goal),
-            (self.read_initial, self.initial),
-            (self.read_robot, self.robot),
-        ):
-            for name, h in handles.items():
-                checks.append((h, field(read, name)))
+        checks = [*self.gains.checks(), *self.goal.checks(), *self.initial.checks(), *self.robot.checks()]
         checks += [
-            (self.u_max, self._u_max),
-            (self.controller, lambda raw: self.read_config({"controller": raw}).controller),
-            (self.sign, lambda raw: self.read_config({"posture_sign": raw}).posture_sign),
-            (self.speed, lambda raw: SetSpeed(_as_number(raw)).speed),
-            (self.push_size, _within("push size", self.push_size.min, self.push_size.max, "rad/s")),
-            (self.ghost_interval, _within("marker interval", self.ghost_interval.min, self.ghost_interval.max, "s")),
-            (self.preset, self._offered),
+            (self.gui_u_max, self._u_max),
+            (self.gui_controller, lambda raw: self.read_config({"controller": raw}).controller),
+            (self.gui_sign, lambda raw: self.read_config({"posture_sign": raw}).posture_sign),
+            (self.gui_speed, lambda raw: SetSpeed(as_number(raw)).speed),
+            (self.gui_push_size, within_check("push size", self.gui_push_size.min, self.gui_push_size.max, "rad/s")),
+            (
+                self.gui_marker_interval,
+                within_check("marker interval", self.gui_marker_interval.min, self.gui_marker_interval.max, "s"),
+            ),
+            (self.gui_preset, self._offered),
         ]
-        checks += [
-            (h, _switch(h.label))
-            for h in (self.bounded, self.aware, self.gizmo, self.ghosts, self.trail, self.show_tau)
-        ]
-        checks += [(h, _click(h.label)) for h in (self.pause, self.step, self.reset, self.push, self.sweep)]
+        switches = (
+            self.gui_bounded,
+            self.gui_aware,
+            self.gui_gizmo,
+            self.gui_markers,
+            self.gui_trail,
+            self.gui_show_tau,
+        )
+        checks += [(h, switch_check(h.label)) for h in switches]
+        buttons = (self.gui_pause, self.gui_step, self.gui_reset, self.gui_push, self.gui_sweep)
+        checks += [(h, click_check(h.label)) for h in buttons]
         return checks
 
     def _u_max(self, raw: Any) -> float:
-        u_max = self.read_config({"u_max": _as_number(raw), "bounded": True}).u_max
+        u_max = self.read_config({"u_max": as_number(raw), "bounded": True}).u_max
         if u_max is None:  # the slider holds a bound; "unbounded" is the checkbox's
             raise ValueError(f"u_max = None is not allowed: {U_MAX_SPEC.doc}; allowed range {U_MAX_SPEC.allowed()}")
         return u_max
 
     def _offered(self, raw: Any) -> str:
         if not isinstance(raw, str) or raw not in self.presets:
-            raise ValueError(f"preset {_shown(raw)} is not offered; choose one of {', '.join(self.presets)}")
+            raise ValueError(f"preset {shown(raw)} is not offered; choose one of {', '.join(self.presets)}")
         return raw
 
     # ---- callbacks: GUI -> mailbox ----------------------------------------------------------
@@ -378,198 +315,153 @@ class Panel:
         except ValueError as e:
             _note(client, "Value not accepted", str(e))
 
+    def _config(self, fields: Callable[[], dict[str, Any]]) -> Callable[[Any], Any]:
+        return from_client(lambda event: self._send(lambda: Change("config", tuple(fields().items())), event.client))
+
     def _wire(self) -> None:
-        # Each control posts a change of its own field (the loop applies it to the values in force), so a
-        # value the simulator refused for one field never rides along with a later change of another.
-        def posts(group: Group, fields: Callable[[], dict[str, Any]], after: Callable[[], None] | None = None) -> Any:
-            async def callback(event: Any) -> None:
-                self._send(lambda: Change(group, tuple(fields().items())), event.client)
-                if after is not None:
-                    after()
-
-            return callback
-
-        for group, handles in (("gains", self.gains), ("initial", self.initial), ("robot", self.robot)):
-            for name, h in handles.items():
-                h.on_update(posts(group, lambda name=name, h=h: {name: float(h.value)}))  # type: ignore[arg-type]
+        post = self._post
+        for record in (self.gains, self.initial, self.robot):
+            record.wire(post)
+        self.goal.wire(post, after=lambda _name: self._follow_goal())
 
         def u_max() -> dict[str, Any]:
-            return {"u_max": float(self.u_max.value) if self.bounded.value else None}
+            return {"u_max": float(self.gui_u_max.value) if self.gui_bounded.value else None}
 
-        self.bounded.on_update(posts("config", u_max))
-        self.u_max.on_update(posts("config", u_max))
-        self.controller.on_update(posts("config", lambda: {"controller": self.controller.value}))
-        self.sign.on_update(posts("config", lambda: {"posture_sign": self.sign.value}))
-        self.aware.on_update(posts("config", lambda: {"saturation": "aware" if self.aware.value else "clip"}))
+        self.gui_bounded.on_update(self._config(u_max))
+        self.gui_u_max.on_update(self._config(u_max))
+        self.gui_controller.on_update(self._config(lambda: {"controller": self.gui_controller.value}))
+        self.gui_sign.on_update(self._config(lambda: {"posture_sign": self.gui_sign.value}))
+        self.gui_aware.on_update(self._config(lambda: {"saturation": "aware" if self.gui_aware.value else "clip"}))
+        self._scene.goal_handle.on_update(from_client(self._dragged))
+        self.gui_gizmo.on_update(
+            from_client(lambda _: setattr(self._scene.goal_handle, "visible", self.gui_gizmo.value))
+        )
+        self.gui_pause.on_click(from_client(self._pause))
+        self.gui_step.on_click(from_client(self._step))
+        self.gui_reset.on_click(from_client(lambda _: post(Reset())))
+        self.gui_sweep.on_click(from_client(self._sweep))
+        self.gui_speed.on_update(
+            from_client(lambda e: self._send(lambda: SetSpeed(float(self.gui_speed.value)), e.client))
+        )
+        self.gui_push.on_click(
+            from_client(lambda e: self._send(lambda: Kick(float(self.gui_push_size.value)), e.client))
+        )
+        self.gui_preset.on_update(from_client(self._preset))
+        for h in (self.gui_markers, self.gui_trail, self.gui_marker_interval):
+            h.on_update(from_client(lambda e: self._send(lambda: SetView(self.read_view()), e.client)))
+        self.gui_show_tau.on_update(from_client(lambda _: self.plots.set_show_tau(bool(self.gui_show_tau.value))))
 
-        def follow() -> None:
-            g = self.read_goal()
-            # move the gizmo only for a typed change: the numbers a drag wrote (rounded to 1e-4) match it
-            pose = _gizmo_pose(self._scene.goal_handle)
-            if pose != (round(g.psi, 4), round(g.x, 4), round(g.y, 4)):
-                self._scene.set_goal_pose(g.psi, g.x, g.y, force=pose is None)
+    def _follow_goal(self) -> None:
+        """A typed goal moves the gizmo (a dragged one is already there: the numbers match it, rounded)."""
+        g = self.read_goal()
+        pose = _gizmo_pose(self._scene.goal_handle)
+        if pose != (round(g.psi, 4), round(g.x, 4), round(g.y, 4)):
+            self._scene.set_goal_pose(g.psi, g.x, g.y, force=pose is None)
 
-        for name, h in self.goal.items():
-            h.on_update(posts("goal", lambda name=name, h=h: {name: float(h.value)}, follow))
+    async def _dragged(self, event: Any) -> None:
+        pose = _gizmo_pose(event.target)  # what the client sent, as viser stored it
+        try:
+            if pose is None:
+                raise ValueError("the goal gizmo sent a pose that is not three coordinates and a rotation")
+            Posture(psi=pose[0], x=pose[1], y=pose[2])
+        except ValueError as e:
+            g = self.read_goal()  # the goal in force: put the gizmo back on it
+            self._scene.set_goal_pose(g.psi, g.x, g.y, force=True)
+            _note(event.client, "Value not accepted", str(e))
+            return
+        psi, x, y = pose
+        self.goal.show(Posture(psi=psi, x=x, y=y))  # echo-guarded: posts nothing
+        self._send(lambda: Change("goal", (("psi", psi), ("x", x), ("y", y))), event.client)
 
-        @self._scene.goal_handle.on_update
-        async def dragged(event: Any) -> None:
-            pose = _gizmo_pose(event.target)  # what the client sent, as viser stored it
-            try:
-                if pose is None:
-                    raise ValueError("the goal gizmo sent a pose that is not three coordinates and a rotation")
-                psi, x, y = pose
-                Posture(psi=psi, x=x, y=y)
-            except ValueError as e:
-                g = self.read_goal()  # the goal in force: put the gizmo back on it
-                self._scene.set_goal_pose(g.psi, g.x, g.y, force=True)
-                _note(event.client, "Value not accepted", str(e))
-                return
-            self.goal["x"].value = x
-            self.goal["y"].value = y
-            self.goal["psi"].value = psi
-            self._send(lambda: Change("goal", (("psi", psi), ("x", x), ("y", y))), event.client)
+    def _pause(self, _event: Any) -> None:
+        want = not self._last_paused
+        self._last_paused = want
+        self._post(SetPaused(want))
+        self.gui_pause.label = "Resume" if want else "Pause"
 
-        async def gizmo(_: Any) -> None:
-            self._scene.goal_handle.visible = bool(self.gizmo.value)
+    def _step(self, _event: Any) -> None:
+        self._last_paused = True
+        self._post(SetPaused(True))
+        self.gui_pause.label = "Resume"
+        self._post(Step(max(1, round(0.01 / self._base_config.dt))))
 
-        self.gizmo.on_update(gizmo)
+    async def _sweep(self, event: Any) -> None:
+        if self._sweeping:  # one sweep at a time (the button is disabled meanwhile; a client can click anyway)
+            _note(event.client, "Value not accepted", "a sweep is running; wait for its table")
+            return
+        try:
+            scn = self._scenario.replace(
+                robot=self.read_robot(), gains=self.read_gains(), config=self.read_config(),
+                initial=self.read_initial(), goal=self.read_goal(),
+            )  # fmt: skip
+        except ValueError as e:
+            self.gui_sweep_table.content = f"cannot sweep: {e}"
+            return
+        self._sweeping = True
+        self.gui_sweep.disabled = True
+        self.gui_sweep_table.content = "running the sweep ..."
+        try:  # off the event loop: ten full runs take a few seconds
+            rows = await asyncio.to_thread(sweeps.saturation_sweep, scn, SWEEP_BOUNDS)
+            self.gui_sweep_table.content = f"**{scn.name}**, {scn.config.duration:g} s\n\n" + sweeps.sweep_markdown(
+                rows
+            )
+        except Exception as e:  # the sweep's simulators refused this setup
+            self.gui_sweep_table.content = f"cannot sweep: {type(e).__name__}: {e}"
+        finally:
+            self._sweeping = False
+            self.gui_sweep.disabled = False
 
-        @self.pause.on_click
-        async def _(event: Any) -> None:
-            want = not self._last_paused
-            self._last_paused = want
-            self._post(SetPaused(want))
-            self.pause.label = "Resume" if want else "Pause"
+    def _preset(self, event: Any) -> None:
+        name = self.gui_preset.value
+        if name == self._scenario.name:
+            return
+        try:
+            scn = self.presets[self._offered(name)]
+        except ValueError as e:  # not offered (viser does not hold a dropdown to its options)
+            self.gui_preset.value = self._scenario.name
+            _note(event.client, "Value not accepted", str(e))
+            return
+        self.load(scn)
 
-        @self.step.on_click
-        async def _(event: Any) -> None:
-            self._last_paused = True
-            self._post(SetPaused(True))
-            self.pause.label = "Resume"
-            self._post(Step(max(1, round(0.01 / self._base_config.dt))))
-
-        @self.reset.on_click
-        async def _(event: Any) -> None:
-            self._post(Reset())
-
-        @self.sweep.on_click
-        async def _(event: Any) -> None:
-            import asyncio
-
-            from ..sweep import saturation_sweep, sweep_markdown
-
-            if self._sweeping:  # one sweep at a time (the button is disabled meanwhile; a client can click anyway)
-                _note(event.client, "Value not accepted", "a sweep is running; wait for its table")
-                return
-            try:
-                scn = self._scenario.replace(
-                    robot=self.read_robot(), gains=self.read_gains(), config=self.read_config(),
-                    initial=self.read_initial(), goal=self.read_goal(),
-                )  # fmt: skip
-            except ValueError as e:
-                self.sweep_table.content = f"cannot sweep: {e}"
-                return
-            self._sweeping = True
-            self.sweep.disabled = True
-            self.sweep_table.content = "running the sweep ..."
-            try:  # off the event loop: ten full runs take a few seconds
-                rows = await asyncio.to_thread(saturation_sweep, scn, (2.0, 3.0, 5.0, 10.0, 20.0))
-                self.sweep_table.content = f"**{scn.name}**, {scn.config.duration:g} s\n\n" + sweep_markdown(rows)
-            except Exception as e:  # the sweep's simulators refused this setup
-                self.sweep_table.content = f"cannot sweep: {type(e).__name__}: {e}"
-            finally:
-                self._sweeping = False
-                self.sweep.disabled = False
-
-        @self.speed.on_update
-        async def _(event: Any) -> None:
-            self._send(lambda: SetSpeed(float(self.speed.value)), event.client)
-
-        @self.push.on_click
-        async def _(event: Any) -> None:
-            self._send(lambda: Kick(float(self.push_size.value)), event.client)
-
-        @self.preset.on_update
-        async def _(event: Any) -> None:
-            name = self.preset.value
-            if name == self._scenario.name:
-                return
-            try:
-                scn = self.presets[self._offered(name)]
-            except ValueError as e:  # not offered (viser does not hold a dropdown to its options)
-                self.preset.value = self._scenario.name
-                _note(event.client, "Value not accepted", str(e))
-                return
-            self.load(scn)
-
-        async def view(_: Any) -> None:
-            self._scene.show_ghosts = bool(self.ghosts.value)
-            self._scene.show_trail = bool(self.trail.value)
-            self._scene.ghost_interval = float(self.ghost_interval.value)
-
-        for h in (self.ghosts, self.trail, self.ghost_interval):
-            h.on_update(view)
-
-        @self.show_tau.on_update
-        async def _(_: Any) -> None:
-            self.plots.set_show_tau(bool(self.show_tau.value))
+    # ---- showing values in force ---------------------------------------------------------------
+    def _show_config(self, cfg: SimConfig) -> None:
+        self._base_config = cfg
+        self.gui_controller.value = cfg.controller
+        self.gui_sign.value = cfg.posture_sign
+        self.gui_bounded.value = cfg.u_max is not None
+        if cfg.u_max is not None:
+            if cfg.u_max > self.gui_u_max.max:
+                self.gui_u_max.max = cfg.u_max
+            if cfg.u_max < self.gui_u_max.min:
+                self.gui_u_max.min = cfg.u_max
+            self.gui_u_max.value = cfg.u_max
+        self.gui_aware.value = cfg.saturation == "aware"
 
     def load(self, scn: Scenario) -> None:
         """Show a scenario's values in the GUI and start it in the loop."""
         self._scenario = scn
-        self._base_config = scn.config
-        self.preset.value = scn.name
-        self.description.content = scn.description or ""
-        for k, h in self.gains.items():
-            self._set(h, getattr(scn.gains, k))
-        for k, h in self.goal.items():
-            h.value = float(getattr(scn.goal, k))
-        for k, h in self.initial.items():
-            h.value = float(getattr(scn.initial, k))
-        for k, h in self.robot.items():
-            h.value = float(getattr(scn.robot, k))
-        cfg = scn.config
-        self.controller.value = cfg.controller
-        self.sign.value = cfg.posture_sign
-        self.bounded.value = cfg.u_max is not None
-        if cfg.u_max is not None:
-            self._set(self.u_max, cfg.u_max)
-        self.aware.value = cfg.saturation == "aware"
+        self.gui_preset.value = scn.name
+        self.gui_description.content = scn.description or ""
+        self.gains.show(scn.gains)
+        self.goal.show(scn.goal)
+        self.initial.show(scn.initial)
+        self.robot.show(scn.robot)
+        self._show_config(scn.config)
         self._scene.set_goal_pose(scn.goal.psi, scn.goal.x, scn.goal.y)
         self._post(LoadScenario(scn))
 
     def resync(self, frame: Frame) -> None:
-        """Show the values in force again (the simulator refused a command the controls had taken)."""
+        """Show the values in force again (the simulator refused a command the inputs had taken)."""
         if frame.scenario != self._scenario.name and frame.scenario in self.presets:
             self._scenario = self.presets[frame.scenario]
-            self.preset.value = frame.scenario
-            self.description.content = self._scenario.description or ""
-        self._base_config = frame.config
-        for k, h in self.gains.items():
-            self._set(h, getattr(frame.gains, k))
-        cfg = frame.config
-        self.controller.value = cfg.controller
-        self.sign.value = cfg.posture_sign
-        self.bounded.value = cfg.u_max is not None
-        if cfg.u_max is not None:
-            self._set(self.u_max, cfg.u_max)
-        self.aware.value = cfg.saturation == "aware"
-        for k, h in self.goal.items():
-            h.value = float(getattr(frame.goal, k))
+            self.gui_preset.value = frame.scenario
+            self.gui_description.content = self._scenario.description or ""
+        self.gains.show(frame.gains)
+        self._show_config(frame.config)
+        self.goal.show(frame.goal)
         self._scene.set_goal_pose(frame.goal.psi, frame.goal.x, frame.goal.y)
-        for k, h in self.initial.items():
-            h.value = float(getattr(frame.next_initial, k))
-        for k, h in self.robot.items():
-            h.value = float(getattr(frame.next_robot, k))
-
-    @staticmethod
-    def _set(slider: Any, value: float) -> None:
-        if value < slider.min:
-            slider.min = value
-        if value > slider.max:
-            slider.max = value
-        slider.value = float(value)
+        self.initial.show(frame.next_initial)
+        self.robot.show(frame.next_robot)
 
     # ---- loop -> GUI (status) ------------------------------------------------------------------
     def _show(self, key: str, handle: Any, content: str) -> None:
@@ -582,69 +474,75 @@ class Panel:
 
     def show(self, frame: Frame) -> None:
         """Status line, stability readouts and the torque budget from a frame (cheap; call at a few Hz)."""
-        rtf = f"{frame.rtf:.2f}x" if not frame.paused else "-"
-        slow = (
-            " (**slower than asked**: the machine cannot keep up)"
-            if not frame.paused and frame.rtf < 0.8 * frame.speed and frame.t > 1.0
-            else ""
-        )
-        dist, head = frame.error
-        lines = [
-            f"**{frame.scenario}** · t = {frame.t:.2f} s · {_STATE_WORDS.get(frame.status, frame.status)}",
-            f"real-time factor {rtf} of {frame.speed:.1f}x asked{slow}",
-            f"posture error {dist:.3f} m, {head:.3f} rad",
-        ]
-        if frame.status in ("fallen", "diverged", "error"):
-            lines.append(f"{frame.message}")
-        if frame.pending:
-            lines.append(f"pending until Reset: {', '.join(frame.pending)}")
-        self._show("status", self.status, "  \n".join(lines))
+        self._show("status", self.gui_status, _status_text(frame))
         if frame.paused != self._frame_paused:  # a transition (also an automatic pause on a fall)
             self._frame_paused = frame.paused
             self._last_paused = frame.paused
-            self.pause.label = "Resume" if frame.paused else "Pause"
-
-        sigma = frame.gains.sigma
-        if frame.stable_status == "ready":
-            stable = fmt_interval(frame.stable)
-        elif frame.stable_status == "computing":
-            stable = "computing ..."
-        else:
-            stable = f"cannot be computed for these values ({frame.stable_error[:120]})"
-        self._show(
-            "sigma",
-            self.sigma_info,
-            f"stable for these gains (linearization): {stable}  \n"
-            f"eq. 17 bound (CL law u_c alone): {fmt_interval(frame.eq17)}",
-        )
-        if frame.sigma_stable or frame.stable_status != "ready":
-            warn = ""
-        else:
-            warn = (
-                f"**Warning:** sigma = {sigma:.4g} is outside the stable interval "
-                f"({fmt_interval(frame.stable)}): the upright is not asymptotically stable for these gains."
-            )
-        self._show("warning", self.warning, warn or " ")
-        if self.warning.visible != bool(warn):
-            self.warning.visible = bool(warn)
-
+            self.gui_pause.label = "Resume" if frame.paused else "Pause"
+        self._show("sigma", self.gui_sigma_info, _sigma_text(frame))
+        warn = _sigma_warning(frame)
+        self._show("warning", self.gui_warning, warn or " ")
+        if self.gui_warning.visible != bool(warn):
+            self.gui_warning.visible = bool(warn)
         kappa = frame.gains.kappa
-        ok = kappa > 2.0
         self._show(
             "kappa",
-            self.kappa_info,
-            f"paper's condition kappa > 2: {'met' if ok else '**not met**'} (kappa = {kappa:.3g})",
+            self.gui_kappa_info,
+            f"paper's condition kappa > 2: {'met' if kappa > 2.0 else '**not met**'} (kappa = {kappa:.3g})",
         )
+        self._show("budget", self.gui_budget, _budget_text(frame))
 
-        u1, u2 = frame.inputs
-        us = frame.u_s
-        umax = frame.config.u_max
-        motion = u1 - us
-        if umax is None:
-            text = f"balance |u_s| = {abs(us):.2f} N m, motion u1 - u_s = {motion:+.2f} N m, u2 = {u2:+.2f} N m (unbounded)"
-        else:
-            text = (
-                f"budget u_max = {umax:.3g} N m: balance |u_s| = {abs(us):.2f} N m ({100 * abs(us) / umax:.0f} %), "
-                f"motion gets u1 - u_s = {motion:+.2f} N m ({100 * abs(motion) / umax:.0f} %)"
-            )
-        self._show("budget", self.budget, text)
+
+def _status_text(frame: Frame) -> str:
+    rtf = f"{frame.rtf:.2f}x" if not frame.paused else "-"
+    slow = (
+        " (**slower than asked**: the machine cannot keep up)"
+        if not frame.paused and frame.rtf < 0.8 * frame.speed and frame.t > 1.0
+        else ""
+    )
+    dist, head = frame.error
+    lines = [
+        f"**{frame.scenario}** · t = {frame.t:.2f} s · {_STATE_WORDS.get(frame.status, frame.status)}",
+        f"real-time factor {rtf} of {frame.speed:.1f}x asked{slow}",
+        f"posture error {dist:.3f} m, {head:.3f} rad",
+    ]
+    if frame.status in ("fallen", "diverged", "error"):
+        lines.append(f"{frame.message}")
+    if frame.pending:
+        lines.append(f"pending until Reset: {', '.join(frame.pending)}")
+    return "  \n".join(lines)
+
+
+def _sigma_text(frame: Frame) -> str:
+    if frame.stable_status == "ready":
+        stable = fmt_interval(frame.stable)
+    elif frame.stable_status == "computing":
+        stable = "computing ..."
+    else:
+        stable = f"cannot be computed for these values ({frame.stable_error[:120]})"
+    return (
+        f"stable for these gains (linearization): {stable}  \n"
+        f"eq. 17 bound (CL law u_c alone): {fmt_interval(frame.eq17)}"
+    )
+
+
+def _sigma_warning(frame: Frame) -> str:
+    if frame.sigma_stable or frame.stable_status != "ready":
+        return ""
+    return (
+        f"**Warning:** sigma = {frame.gains.sigma:.4g} is outside the stable interval "
+        f"({fmt_interval(frame.stable)}): the upright is not asymptotically stable for these gains."
+    )
+
+
+def _budget_text(frame: Frame) -> str:
+    u1, u2 = frame.inputs
+    us = frame.u_s
+    umax = frame.config.u_max
+    motion = u1 - us
+    if umax is None:
+        return f"balance |u_s| = {abs(us):.2f} N m, motion u1 - u_s = {motion:+.2f} N m, u2 = {u2:+.2f} N m (unbounded)"
+    return (
+        f"budget u_max = {umax:.3g} N m: balance |u_s| = {abs(us):.2f} N m ({100 * abs(us) / umax:.0f} %), "
+        f"motion gets u1 - u_s = {motion:+.2f} N m ({100 * abs(motion) / umax:.0f} %)"
+    )

@@ -17,7 +17,7 @@ at p_w + ell R_b e3 (docs/paper-notes.md item 1), so theta > 0 tilts the body fo
 
 from __future__ import annotations
 
-import functools
+import contextlib
 import math
 from typing import Any
 
@@ -26,61 +26,22 @@ import trimesh
 from trimesh.visual import TextureVisuals
 from trimesh.visual.material import PBRMaterial
 
-from ..kernels._jit import njit_holding_gil
 from ..params import RobotParams
-from ..trace import Trace
+from .frames import MAX_MARKERS, TRAIL_SEGMENTS, ViewData, quat_yaw, wheel_angles
 from .loop import Frame
 from .senders import pose_sender, prop_sender
 
-__all__ = [
-    "RobotScene",
-    "wheel_angles",
-    "quat_yaw",
-    "quat_pitch",
-    "quat_mul",
-    "robot_meshes",
-    "ghost_mesh",
-    "setup_world",
-    "trail_segments",
-    "ghost_rows",
-]
+__all__ = ["RobotScene", "robot_meshes", "marker_mesh", "setup_world"]
 
-TRAIL_SEGMENTS = 600
 POSE_EPS = 1e-4  # m: smaller moves of the robot are not sent (invisible at any sensible zoom)
 ANGLE_EPS = 1e-3  # rad: likewise for the yaw, the pitch and the wheels' rolling angles
-MAX_GHOSTS = 60
-GHOST_COLOR = (70, 90, 170)
+MARKER_COLOR = (70, 90, 170)
 TIRE = (45, 45, 48, 255)
 SPOKE = (245, 165, 35, 255)
 BODY = (70, 130, 200, 255)
 FRONT = (60, 185, 90, 255)
 COM = (20, 20, 20, 255)
 GOAL = (40, 170, 80)
-
-
-# ---- rotations (unit quaternions w, x, y, z) -------------------------------------------------
-def quat_yaw(psi: float) -> np.ndarray:
-    """Rotation by psi about +z."""
-    return np.array([math.cos(0.5 * psi), 0.0, 0.0, math.sin(0.5 * psi)])
-
-
-def quat_pitch(a: float) -> np.ndarray:
-    """Rotation by a about +y (the axle)."""
-    return np.array([math.cos(0.5 * a), 0.0, math.sin(0.5 * a), 0.0])
-
-
-def quat_mul(q: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """Hamilton product q p (rotate by p, then by q)."""
-    w1, x1, y1, z1 = q
-    w2, x2, y2, z2 = p
-    return np.array(
-        [
-            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
-            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
-        ]
-    )
 
 
 def _yaw_wxyz(psi: float) -> tuple[float, float, float, float]:
@@ -91,12 +52,6 @@ def _yaw_wxyz(psi: float) -> tuple[float, float, float, float]:
 def _pitch_wxyz(a: float) -> tuple[float, float, float, float]:
     """quat_pitch(a) as a tuple of floats."""
     return (math.cos(0.5 * a), 0.0, math.sin(0.5 * a), 0.0)
-
-
-def wheel_angles(varphi: float, psi: float, robot: RobotParams) -> tuple[float, float]:
-    """(phi1, phi2) = varphi +- (l / (2 r)) psi: the rolling angles of the right and left wheel (Lemma 1, eq. 2)."""
-    d = 0.5 * robot.l / robot.r * psi
-    return varphi + d, varphi - d
 
 
 # ---- meshes ------------------------------------------------------------------------------------
@@ -184,7 +139,7 @@ def robot_meshes(robot: RobotParams) -> dict[str, Any]:
     return {"body": body_mesh(robot), "wheel": wheel_mesh(robot), "axle": axle_mesh(robot)}
 
 
-def ghost_mesh(robot: RobotParams) -> trimesh.Trimesh:
+def marker_mesh(robot: RobotParams) -> trimesh.Trimesh:
     """One rigid mesh for a "robot-like marker": body and both wheels (plain discs), origin on the axle."""
     d = _dims(robot)
     parts = [trimesh.creation.box(extents=(d["body_d"], d["body_w"], d["body_h"]))]
@@ -245,75 +200,6 @@ def setup_world(scene: Any, *, cheap_lighting: bool, extent: int = 8) -> None:
         scene.configure_default_lights(enabled=True, cast_shadow=True)
 
 
-@functools.lru_cache(maxsize=8)
-def _trail_index(n: int) -> np.ndarray:
-    """min(n, TRAIL_SEGMENTS + 1) row indices spread evenly over n rows (first and last included)."""
-    idx = np.linspace(0, n - 1, min(n, TRAIL_SEGMENTS + 1)).round().astype(int)
-    idx.setflags(write=False)
-    return idx
-
-
-def trail_segments(xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
-    """The trail as TRAIL_SEGMENTS line segments (float32, [segment, end, xyz]) through up to
-    TRAIL_SEGMENTS + 1 points spread evenly over the path; unused segments are degenerate at its start."""
-    idx = _trail_index(len(xs))
-    seg = np.empty((TRAIL_SEGMENTS, 2, 3), dtype=np.float32)
-    _fill_trail(xs, ys, idx, seg)
-    return seg
-
-
-@njit_holding_gil
-def _fill_trail(xs, ys, idx, seg):
-    """seg[s] = the segment from point k - 1 to point k of the points (xs[idx], ys[idx], 0.004), the
-    last k segments; the first ones degenerate at point 0. Compiled and holding the GIL: numpy
-    releases it for arrays this size, and each release waits to get it back from a busy thread."""
-    k = len(idx) - 1
-    m = seg.shape[0]
-    z = np.float32(0.004)
-    x0, y0 = np.float32(xs[idx[0]]), np.float32(ys[idx[0]])
-    for s in range(m - k):
-        for e in range(2):
-            seg[s, e, 0], seg[s, e, 1], seg[s, e, 2] = x0, y0, z
-    for j in range(k):
-        s = m - k + j
-        seg[s, 0, 0], seg[s, 0, 1], seg[s, 0, 2] = np.float32(xs[idx[j]]), np.float32(ys[idx[j]]), z
-        seg[s, 1, 0], seg[s, 1, 1], seg[s, 1, 2] = np.float32(xs[idx[j + 1]]), np.float32(ys[idx[j + 1]]), z
-
-
-def ghost_rows(trace: Trace, interval: float, robot: RobotParams) -> np.ndarray:
-    """Row indices of the robot-like markers: the first row at (or within half an interval after) each
-    multiple of ``interval`` s, without markers that would overlap the previous one or the robot itself
-    (a robot at rest leaves one), the last MAX_GHOSTS of them.
-
-    Plain floats and one pass over the change points of ``floor(t / interval)`` (a trace's times never
-    decrease): this ran for every client at 10 Hz, and ``np.unique`` plus numpy scalars in the overlap
-    loop made it ~250 us a call.
-    """
-    t = trace["t"]
-    if len(t) == 0:
-        return np.zeros(0, dtype=np.int64)
-    k = np.floor(t / interval + 1e-9)
-    first = np.flatnonzero(k[1:] != k[:-1]) + 1
-    first = np.concatenate((np.zeros(1, dtype=first.dtype), first))
-    first = first[t[first] - k[first] * interval < 0.5 * interval]
-    gap = 0.5 * max(2 * robot.r, 0.2)
-    xs, ys, psis = trace["x"], trace["y"], trace["psi"]
-    cx, cy, cp = xs[first].tolist(), ys[first].tolist(), psis[first].tolist()
-    two_pi = 2 * math.pi
-
-    def apart(x1: float, y1: float, p1: float, x2: float, y2: float, p2: float) -> bool:
-        return math.hypot(x1 - x2, y1 - y2) > gap or abs(math.remainder(p1 - p2, two_pi)) > 0.35
-
-    keep: list[int] = []
-    for j in range(len(cx)):
-        if not keep or apart(cx[j], cy[j], cp[j], cx[keep[-1]], cy[keep[-1]], cp[keep[-1]]):
-            keep.append(j)
-    lx, ly, lp = float(xs[-1]), float(ys[-1]), float(psis[-1])
-    while keep and not apart(cx[keep[-1]], cy[keep[-1]], cp[keep[-1]], lx, ly, lp):
-        keep.pop()
-    return first[keep][-MAX_GHOSTS:].astype(np.int64)
-
-
 class RobotScene:
     """The nodes of one robot in a viser scene (``server.scene`` or a client's ``client.scene``)."""
 
@@ -325,11 +211,6 @@ class RobotScene:
         self._nodes: dict[str, Any] = {}
         self._last_pose: tuple[float, ...] | None = None
         self._epoch = -1
-        self.show_ghosts = True
-        self.show_trail = True
-        self.ghost_interval = 1.0
-        self._ghost_key: tuple[Any, ...] | None = None
-        self._trail_key: tuple[Any, ...] | None = None
         colors = np.linspace(0.0, 1.0, TRAIL_SEGMENTS)[:, None]
         rgb = (1.0 - colors) * np.array([235.0, 235.0, 240.0]) + colors * np.array([30.0, 90.0, 220.0])
         self._trail_colors = np.repeat(rgb[:, None, :], 2, axis=1).astype(np.uint8)
@@ -372,18 +253,17 @@ class RobotScene:
             )
             for part, mesh in meshes["wheel"].items():
                 n[f"wheel_{i}_{part}"] = sc.add_mesh_trimesh(self._name(f"/robot/wheel_{i}/{part}"), mesh)
-        g = ghost_mesh(robot)
-        self._ghost_vf = (np.asarray(g.vertices, dtype=np.float32), np.asarray(g.faces, dtype=np.uint32))
+        g = marker_mesh(robot)
+        v, f = np.asarray(g.vertices, dtype=np.float32), np.asarray(g.faces, dtype=np.uint32)
         n["trail"] = sc.add_line_segments(
             self._name("/trail"),
             np.zeros((TRAIL_SEGMENTS, 2, 3), dtype=np.float32),
             self._trail_colors,
             thickness=0.025,
         )
-        v, f = self._ghost_vf
-        n["ghosts"] = sc.add_batched_meshes_simple(
-            self._name("/ghosts"), v, f, np.tile(np.array([1.0, 0.0, 0.0, 0.0]), (MAX_GHOSTS, 1)),
-            np.zeros((MAX_GHOSTS, 3)), batched_scales=np.zeros(MAX_GHOSTS), batched_colors=GHOST_COLOR,
+        n["markers"] = sc.add_batched_meshes_simple(
+            self._name("/markers"), v, f, np.tile(np.array([1.0, 0.0, 0.0, 0.0]), (MAX_MARKERS, 1)),
+            np.zeros((MAX_MARKERS, 3)), batched_scales=np.zeros(MAX_MARKERS), batched_colors=MARKER_COLOR,
             opacity=0.4, cast_shadow=False, receive_shadow=False, lod="off",
         )  # fmt: skip
         self._send = {
@@ -391,14 +271,12 @@ class RobotScene:
             **{f"{node}_wxyz": pose_sender(n[node], "wxyz") for node in ("robot", "body", "wheel_1", "wheel_2")},
             "trail": prop_sender(n["trail"], "points"),
             **{
-                prop: prop_sender(n["ghosts"], prop)
+                prop: prop_sender(n["markers"], prop)
                 for prop in ("batched_wxyzs", "batched_positions", "batched_scales")
             },
         }
         self._robot = robot
         self._last_pose = None
-        self._ghost_key = None
-        self._trail_key: tuple[Any, ...] | None = None
 
     @property
     def goal_handle(self) -> Any:
@@ -417,16 +295,15 @@ class RobotScene:
         g.wxyz = tuple(quat_yaw(psi))
 
     def update(self, frame: Frame) -> None:
-        """Pose the robot (every frame); trail and ghosts when the frame carries a trace."""
+        """Pose the robot (every frame); the trail and the markers when the frame carries views."""
         if frame.robot != self._robot:
             self._build(frame.robot)
         robot = frame.robot
         if not frame.finite:
             return
-        px, py, psi, varphi, theta = frame.state[:5].tolist()  # plain floats: 60 times a second per client
+        px, py, psi, varphi, theta = frame.state[:5].tolist()  # plain floats, not numpy scalars
         phi1, phi2 = wheel_angles(varphi, psi, robot)
-        ctx = self._atomic() if self._atomic is not None else _Null()
-        with ctx:
+        with self._atomic() if self._atomic is not None else contextlib.nullcontext():
             last = self._last_pose
             # One message per node whose pose changed visibly since it was last sent (a robot at rest, or a
             # wheel that did not turn, sends nothing): each message costs the server a queue push and the
@@ -453,64 +330,27 @@ class RobotScene:
             else:
                 phi2 = last[5]
             self._last_pose = (px, py, psi, theta, phi1, phi2)
-            if frame.trace is not None:
-                self._update_trail(frame.trace, frame.epoch)
-                self._update_ghosts(frame.trace, robot, frame.epoch)
+            if frame.views is not None:
+                self._show_views(frame.views)
 
-    def _update_trail(self, trace: Trace, epoch: int) -> None:
+    def _show_views(self, views: ViewData) -> None:
+        """The trail and the markers as the frame's views have them (sent only where they changed)."""
         n = self._nodes
-        n["trail"].visible = self.show_trail
-        if not self.show_trail or len(trace) == 0:
-            return
-        xs, ys = trace["x"], trace["y"]
-        # The path in the window did not change (a robot at rest, or paused): nothing to resend.
-        key = (epoch, len(xs), float(xs[0]), float(ys[0]), float(xs[-1]), float(ys[-1]))
-        if key == self._trail_key:
-            return
-        self._trail_key = key
-        seg = trail_segments(xs, ys)
-        self._send["trail"](seg)
-
-    def _update_ghosts(self, trace: Trace, robot: RobotParams, epoch: int) -> None:
-        """Robot-like markers: the pose at every multiple of ``ghost_interval`` s.
-
-        One batched mesh with MAX_GHOSTS instances, made once; unused instances get scale 0. Only the
-        instance arrays change (same shapes), so adding a marker neither re-creates the node nor blinks.
-        """
-        n = self._nodes
-        ghosts = n["ghosts"]
-        ghosts.visible = self.show_ghosts
-        if not self.show_ghosts or len(trace) == 0:
-            return
-        t = trace["t"]
-        first = ghost_rows(trace, self.ghost_interval, robot)
-        key = (epoch, self.ghost_interval, tuple(t[first].tolist()))
-        if key == self._ghost_key:
-            return
-        self._ghost_key = key
-        m = len(first)
-        wxyz = np.tile(np.array([1.0, 0.0, 0.0, 0.0], dtype=np.float32), (MAX_GHOSTS, 1))
-        pos = np.zeros((MAX_GHOSTS, 3), dtype=np.float32)
-        scales = np.zeros(MAX_GHOSTS, dtype=np.float32)
-        if m:
-            psis, ths = trace["psi"][first], trace["theta"][first]
-            wxyz[:m] = [quat_mul(quat_yaw(a), quat_pitch(b)) for a, b in zip(psis, ths, strict=True)]
-            pos[:m] = np.stack([trace["x"][first], trace["y"][first], np.full(m, robot.r)], axis=1)
-            scales[:m] = 1.0
-        self._send["batched_wxyzs"](wxyz)
-        self._send["batched_positions"](pos)
-        self._send["batched_scales"](scales)
+        settings = views.settings
+        if n["trail"].visible != settings.trail:
+            n["trail"].visible = settings.trail
+        if n["markers"].visible != settings.markers:
+            n["markers"].visible = settings.markers
+        if views.trail is not None:
+            self._send["trail"](views.trail)
+        if views.markers is not None:
+            for prop, value in zip(
+                ("batched_wxyzs", "batched_positions", "batched_scales"), views.markers, strict=True
+            ):
+                self._send[prop](value)
 
     def remove(self) -> None:
         for handle in [*self._nodes.values(), self._goal_mesh, self._goal]:
             if handle is not None:
                 handle.remove()
         self._nodes = {}
-
-
-class _Null:
-    def __enter__(self) -> None:
-        return None
-
-    def __exit__(self, *exc: object) -> None:
-        return None

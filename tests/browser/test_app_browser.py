@@ -192,7 +192,7 @@ def test_push_changes_theta_dot_and_the_theta_plot_shows_it(browser: Any, app: A
         wait_for(lambda: loop.frame().paused, what="the loop to pause")
         before = float(loop.sim.state[7])
         set_number(page, "push size [rad/s]", 2.5)
-        wait_for(lambda: session.panel.push_size.value == 2.5, what="the push size to arrive")
+        wait_for(lambda: session.panel.gui_push_size.value == 2.5, what="the push size to arrive")
         page.get_by_role("button", name="Push").click()
         wait_for(lambda: abs(loop.sim.state[7] - (before + 2.5)) < 1e-9, what="theta_dot += 2.5 on the server")
 

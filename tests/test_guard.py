@@ -1,25 +1,50 @@
-"""The server against strangers: what a websocket client can and cannot make it do.
+"""The server against strangers (smr_viz.app.guard): a page from another origin is refused, and a value a
+websocket client sends is checked by the core, reverted when refused, and leaves no trace.
 
 Each client here is a raw websocket client (tests/rawclient.py) that sends what a hostile page or
-script would: file paths for the preset dropdown, foreign origins, values no widget produces.
-"""
+script would: foreign origins, values no widget produces, props that are not a value."""
 
 from __future__ import annotations
 
-import json
-import pathlib
+import subprocess
+import sys
+import time
 from collections.abc import Iterator
-from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
-from helpers import free_port, wait_for
+from helpers import ROOT, connect, free_port, load_server_module, wait_for
 from rawclient import RawClient
 
 from smr_viz.app.app import App, Session
-from smr_viz.scenarios import load_scenario
 
 pytestmark = pytest.mark.filterwarnings("ignore:Queued a .* on a closed connection:UserWarning")
+
+
+NUMBERS: list[Any] = [
+    float("nan"), float("inf"), float("-inf"), 1e308, -1e308, 5e-324, -5e-324, 0, 0.0, -1.0, -1e6, 100,
+    2**63 - 1, -(2**63), 2**64 - 1, True, "abc", "1.0", "", [1.0], [], {"a": 1}, None,
+]  # fmt: skip
+
+
+CHOICES: list[Any] = ["evil", "", "/etc/passwd", "x" * 5000, 5, 1.5, None, True, ["full"], {"a": 1}, float("nan")]
+
+
+SWITCHES: list[Any] = ["true", "no", "", 1, 0, 1.0, None, [True], {"a": 1}, float("nan")]
+
+
+INTERNAL: list[dict[str, Any]] = [
+    {"update_cb": 1},
+    {"sync_cb": None},
+    {"removed": True},
+    {"is_button": True},
+    {"disabled": True},
+    {"min": -1e9, "max": 1e9},
+    {"label": "evil"},
+    {"uuid": "other"},
+    {},
+]
 
 
 @pytest.fixture(scope="module")
@@ -28,106 +53,6 @@ def app() -> Iterator[App]:
     a.start()
     yield a
     a.stop()
-
-
-def connect(app: App, **kwargs: Any) -> tuple[RawClient, Session]:
-    """A raw client connected to ``app`` and the session (robot) it got."""
-    assert app.server is not None
-    before = set(app.sessions)
-    client = RawClient(app.port, **kwargs)
-    new = wait_for(lambda: set(app.sessions) - before, what="the client's session")
-    (client_id,) = new
-    client.uuid("sigma (CL constant)")  # the panel has arrived
-    return client, app.sessions[client_id]
-
-
-# ---- item 7: a client chooses among the server's scenarios, never a file ----------------------------
-def test_the_preset_dropdown_only_picks_a_scenario_the_server_loaded(
-    app: App, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    secret = tmp_path / "secret.json"
-    secret.write_text(json.dumps({"name": "secret", "description": "TOP-SECRET-CONTENT"}))
-    (tmp_path / "not-json.json").write_text("TOP-SECRET-CONTENT, not a scenario")
-    (tmp_path / "deep.json").write_text("[" * 100_000 + "]" * 100_000)
-    touched: list[str] = []
-    for method in ("read_text", "read_bytes", "open", "exists", "is_file", "stat"):
-        original = getattr(pathlib.Path, method)
-
-        def spy(self: pathlib.Path, *args: Any, _original: Any = original, **kwargs: Any) -> Any:
-            if str(tmp_path) in str(self) or "etc" in str(self):
-                touched.append(f"{_original.__name__} {self}")
-            return _original(self, *args, **kwargs)
-
-        monkeypatch.setattr(pathlib.Path, method, spy)
-
-    client, session = connect(app)
-    with client:
-        preset = client.uuid("preset")
-        assert "parallel-parking" in client.options[preset]
-        hostile = [
-            str(secret),
-            str(tmp_path / "not-json.json"),
-            str(tmp_path / "deep.json"),
-            str(tmp_path / "missing.json"),
-            "../" * 12 + str(secret).lstrip("/"),
-            "/etc/hostname",
-            "secret",
-            "",
-            "x" * 5000,
-        ]
-        for value in hostile:
-            n = len(client.notifications)
-            client.set_value(preset, value)
-            (note,) = wait_for(lambda n=n: client.notes_since(n), what=f"a refusal of {value[:40]!r}")
-            assert "TOP-SECRET" not in note["body"] and "exist" not in note["body"] and "JSON" not in note["body"]
-            assert "preset" in note["body"] and "parallel-parking" in note["body"]  # the field and what is offered
-            assert len(note["body"]) < 400  # a 5000-character value is not echoed whole
-            wait_for(lambda: client.shown(preset) == "parallel-parking", what="the dropdown to be reverted")
-            assert session.panel.preset.value == "parallel-parking"
-            assert session.loop.scenario.name == "parallel-parking"
-        assert touched == []  # no client string reached a file path
-        assert set(client.options[preset]) == set(app.scenarios)
-        client.set_value(preset, "attitude")  # the event loop still serves a valid choice
-        wait_for(lambda: session.loop.scenario.name == "attitude", what="the offered preset to load")
-        assert session.loop.scenario == load_scenario("attitude")
-
-
-def test_a_scenario_named_on_the_command_line_is_offered_by_name_and_only_by_name(tmp_path: Path) -> None:
-    path = tmp_path / "mine.json"
-    path.write_text(json.dumps({"name": "mine", "initial": {"theta": 0.05}, "goal": {"x": 1.0}}))
-    mine = load_scenario(path)
-    app = App("127.0.0.1", free_port(), "parallel-parking", scenarios=[mine], cheap_lighting=True)
-    app.start()
-    try:
-        client, session = connect(app)
-        with client:
-            preset = client.uuid("preset")
-            assert "mine" in client.options[preset]
-            n = len(client.notifications)
-            client.set_value(preset, str(path))
-            wait_for(lambda: client.notes_since(n), what="the refusal of the path")
-            assert session.loop.scenario.name == "parallel-parking"
-            client.set_value(preset, "mine")
-            wait_for(lambda: session.loop.scenario.name == "mine", what="the named scenario to load")
-            assert session.loop.scenario == mine
-    finally:
-        app.stop()
-
-
-def test_an_unknown_start_scenario_is_refused_with_what_is_offered() -> None:
-    with pytest.raises(ValueError, match=r"unknown scenario '/etc/passwd'; offered: attitude"):
-        App("127.0.0.1", free_port(), "/etc/passwd")
-
-
-def test_server_py_refuses_two_scenario_files_of_one_name(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    from test_app_smoke import _load_server_module
-
-    for stem in ("a", "b"):
-        (tmp_path / f"{stem}.json").write_text(json.dumps({"name": "same", "goal": {"x": len(stem) + (stem == "b")}}))
-    code = _load_server_module().main(["--scenario", str(tmp_path / "a.json"), "--scenario", str(tmp_path / "b.json")])
-    assert code == 2
-    (line,) = capsys.readouterr().err.strip().splitlines()
-    assert "another --scenario is also named 'same'" in line
 
 
 # ---- item 8: only pages from the server's own address may connect ----------------------------------------
@@ -249,11 +174,7 @@ def test_a_wildcard_host_accepts_this_machines_addresses_only() -> None:
 
 @pytest.mark.parametrize(("host", "warned"), [("127.0.0.1", False), ("localhost", False), ("0.0.0.0", True)])
 def test_server_py_warns_when_it_listens_beyond_this_machine(host: str, warned: bool) -> None:
-    import subprocess
-    import sys
     import time
-
-    from test_app_smoke import ROOT
 
     port = free_port()
     proc = subprocess.Popen(
@@ -278,33 +199,12 @@ def test_server_py_warns_when_it_listens_beyond_this_machine(host: str, warned: 
 
 @pytest.mark.parametrize("bad", ["evil.example", "ftp://x.example", "http://x.example/path", "http://x:99999"])
 def test_server_py_refuses_a_malformed_allow_origin(bad: str, capsys: pytest.CaptureFixture[str]) -> None:
-    from test_app_smoke import _load_server_module
 
     with pytest.raises(SystemExit) as e:
-        _load_server_module().main(["--allow-origin", bad])
+        load_server_module().main(["--allow-origin", bad])
     assert e.value.code == 2
     (line,) = capsys.readouterr().err.strip().splitlines()
     assert "--allow-origin" in line and "is not an origin" in line
-
-
-# ---- item 9: a client's value is checked by the core, and a refusal leaves no trace ---------------------
-NUMBERS: list[Any] = [
-    float("nan"), float("inf"), float("-inf"), 1e308, -1e308, 5e-324, -5e-324, 0, 0.0, -1.0, -1e6, 100,
-    2**63 - 1, -(2**63), 2**64 - 1, True, "abc", "1.0", "", [1.0], [], {"a": 1}, None,
-]  # fmt: skip
-CHOICES: list[Any] = ["evil", "", "/etc/passwd", "x" * 5000, 5, 1.5, None, True, ["full"], {"a": 1}, float("nan")]
-SWITCHES: list[Any] = ["true", "no", "", 1, 0, 1.0, None, [True], {"a": 1}, float("nan")]
-INTERNAL: list[dict[str, Any]] = [
-    {"update_cb": 1},
-    {"sync_cb": None},
-    {"removed": True},
-    {"is_button": True},
-    {"disabled": True},
-    {"min": -1e9, "max": 1e9},
-    {"label": "evil"},
-    {"uuid": "other"},
-    {},
-]
 
 
 class Control:
@@ -333,28 +233,28 @@ def controls(session: Session) -> list[Control]:
                 )
             )  # fmt: skip
 
-    group("gains", panel.gains, lambda: loop.sim.gains)
-    group("goal", panel.goal, lambda: loop.sim.goal)
-    group("initial", panel.initial, lambda: loop.pending_initial or loop.sim.initial)
-    group("robot", panel.robot, lambda: loop.pending_robot or loop.sim.robot)
+    group("gains", panel.gains.gui, lambda: loop.sim.gains)
+    group("goal", panel.goal.gui, lambda: loop.sim.goal)
+    group("initial", panel.initial.gui, lambda: loop.pending_initial or loop.sim.initial)
+    group("robot", panel.robot.gui, lambda: loop.pending_robot or loop.sim.robot)
     cfg = lambda: loop.sim.config  # noqa: E731
-    ctrl = (panel.controller, lambda: cfg().controller, ["full", "balance"])
-    sign = (panel.sign, lambda: cfg().posture_sign, ["working", "printed"])
+    ctrl = (panel.gui_controller, lambda: cfg().controller, ["full", "balance"])
+    sign = (panel.gui_sign, lambda: cfg().posture_sign, ["working", "printed"])
     for name, handle, in_force, (sib, sib_in_force, values) in (
-        ("config.u_max", panel.u_max, lambda: cfg().u_max, ctrl),
-        ("config.controller", panel.controller, lambda: cfg().controller, sign),
-        ("config.posture_sign", panel.sign, lambda: cfg().posture_sign, ctrl),
-        ("config.bounded", panel.bounded, lambda: cfg().u_max is not None, sign),
-        ("config.aware", panel.aware, lambda: cfg().saturation == "aware", ctrl),
-        ("speed", panel.speed, lambda: loop.frame().speed, (panel.speed, lambda: loop.frame().speed, [1.0, 2.0])),
-        ("push size", panel.push_size, lambda: panel.push_size.value, (panel.push_size, lambda: panel.push_size.value, [1.0, 1.5])),
-        ("marker interval", panel.ghost_interval, lambda: scene.ghost_interval,
-         (panel.ghost_interval, lambda: scene.ghost_interval, [1.0, 1.25])),
-        ("view.ghosts", panel.ghosts, lambda: scene.show_ghosts, (panel.trail, lambda: scene.show_trail, [True, False])),
-        ("view.trail", panel.trail, lambda: scene.show_trail, (panel.ghosts, lambda: scene.show_ghosts, [True, False])),
-        ("view.show_tau", panel.show_tau, lambda: panel.plots.show_tau, (panel.trail, lambda: scene.show_trail, [True, False])),
-        ("view.gizmo", panel.gizmo, lambda: bool(scene.goal_handle.visible), (panel.trail, lambda: scene.show_trail, [True, False])),
-        ("preset", panel.preset, lambda: loop.scenario.name, (panel.speed, lambda: loop.frame().speed, [1.0, 2.0])),
+        ("config.u_max", panel.gui_u_max, lambda: cfg().u_max, ctrl),
+        ("config.controller", panel.gui_controller, lambda: cfg().controller, sign),
+        ("config.posture_sign", panel.gui_sign, lambda: cfg().posture_sign, ctrl),
+        ("config.bounded", panel.gui_bounded, lambda: cfg().u_max is not None, sign),
+        ("config.aware", panel.gui_aware, lambda: cfg().saturation == "aware", ctrl),
+        ("speed", panel.gui_speed, lambda: loop.frame().speed, (panel.gui_speed, lambda: loop.frame().speed, [1.0, 2.0])),
+        ("push size", panel.gui_push_size, lambda: panel.gui_push_size.value, (panel.gui_push_size, lambda: panel.gui_push_size.value, [1.0, 1.5])),
+        ("marker interval", panel.gui_marker_interval, lambda: loop.view_settings.marker_interval,
+         (panel.gui_marker_interval, lambda: loop.view_settings.marker_interval, [1.0, 1.25])),
+        ("view.ghosts", panel.gui_markers, lambda: loop.view_settings.markers, (panel.gui_trail, lambda: loop.view_settings.trail, [True, False])),
+        ("view.trail", panel.gui_trail, lambda: loop.view_settings.trail, (panel.gui_markers, lambda: loop.view_settings.markers, [True, False])),
+        ("view.show_tau", panel.gui_show_tau, lambda: panel.plots.show_tau, (panel.gui_trail, lambda: loop.view_settings.trail, [True, False])),
+        ("view.gizmo", panel.gui_gizmo, lambda: bool(scene.goal_handle.visible), (panel.gui_trail, lambda: loop.view_settings.trail, [True, False])),
+        ("preset", panel.gui_preset, lambda: loop.scenario.name, (panel.gui_speed, lambda: loop.frame().speed, [1.0, 2.0])),
     ):  # fmt: skip
         out.append(Control(name, handle, in_force, sib, sib_in_force, values))
     return out
@@ -463,18 +363,18 @@ def test_a_button_takes_only_a_click(bounded_app: App) -> None:
         epoch, paused = loop.frame().epoch, loop.frame().paused
         for raw in (False, "yes", 1, 0, None, [True], {"a": 1}, float("nan")):
             n = len(client.notifications)
-            for button in (panel.pause, panel.reset, panel.step, panel.push):
+            for button in (panel.gui_pause, panel.gui_reset, panel.gui_step, panel.gui_push):
                 client.set_value(uuid_of(button), raw)
             wait_for(lambda n=n: len(refusals(client, n)) >= 4, what=f"refusals of {raw!r}")
         assert loop.frame().epoch == epoch and loop.frame().paused == paused  # no reset, no pause
-        client.set_value(uuid_of(panel.reset), True)  # a real click still works
+        client.set_value(uuid_of(panel.gui_reset), True)  # a real click still works
         wait_for(lambda: loop.frame().epoch != epoch, what="the reset")
 
 
 def test_a_file_upload_aimed_at_a_control_does_not_reach_it(bounded_app: App) -> None:
     client, session = connect(bounded_app)
     with client:
-        sigma = session.panel.gains["sigma"]
+        sigma = session.panel.gains.gui["sigma"]
         for part_count in (0, 1):
             client.send(
                 {"type": "FileTransferStartUpload", "source_component_uuid": uuid_of(sigma), "transfer_uuid": f"t{part_count}",
@@ -485,7 +385,7 @@ def test_a_file_upload_aimed_at_a_control_does_not_reach_it(bounded_app: App) ->
                     {"type": "FileTransferPart", "source_component_uuid": uuid_of(sigma), "transfer_uuid": "t1",
                      "part_index": 0, "content": b"abc"}
                 )  # fmt: skip
-        client.set_value(uuid_of(session.panel.gains["k_c"]), 7.0)
+        client.set_value(uuid_of(session.panel.gains.gui["k_c"]), 7.0)
         wait_for(lambda: session.loop.sim.gains.k_c == 7.0, what="the valid change after the uploads")
         assert sigma.value == session.loop.sim.gains.sigma == -0.2
         assert session.loop.frame().status != "error"
@@ -507,7 +407,6 @@ def test_a_file_upload_aimed_at_a_control_does_not_reach_it(bounded_app: App) ->
 def test_a_goal_gizmo_pose_that_is_not_a_goal_is_refused_and_the_gizmo_put_back(
     bounded_app: App, pose: dict[str, Any]
 ) -> None:
-    import numpy as np
 
     client, session = connect(bounded_app)
     with client:
@@ -523,7 +422,7 @@ def test_a_goal_gizmo_pose_that_is_not_a_goal_is_refused_and_the_gizmo_put_back(
             lambda: np.array_equal(np.asarray(handle.position, dtype=float), [goal.x, goal.y, 0.0]), what="the gizmo"
         )
         assert session.loop.sim.goal == goal and session.panel.read_goal() == goal
-        client.set_value(uuid_of(session.panel.goal["x"]), 1.5)  # the goal still takes a valid change
+        client.set_value(uuid_of(session.panel.goal.gui["x"]), 1.5)  # the goal still takes a valid change
         wait_for(lambda: session.loop.sim.goal.x == 1.5, what="the typed goal")
         wait_for(lambda: tuple(np.round(handle.position, 6)) == (1.5, goal.y, 0.0), what="the gizmo to follow")
         client.send(
@@ -536,7 +435,6 @@ def test_a_goal_gizmo_pose_that_is_not_a_goal_is_refused_and_the_gizmo_put_back(
 
 def test_one_sweep_per_client_at_a_time(bounded_app: App, monkeypatch: pytest.MonkeyPatch) -> None:
     import threading
-    import time
 
     import smr_viz.sweep
 
@@ -561,14 +459,14 @@ def test_one_sweep_per_client_at_a_time(bounded_app: App, monkeypatch: pytest.Mo
     with a, b:
         n_a = len(a.notifications)
         for _ in range(12):
-            a.set_value(uuid_of(session_a.panel.sweep), True)
-        b.set_value(uuid_of(session_b.panel.sweep), True)  # another client's own sweep may run meanwhile
+            a.set_value(uuid_of(session_a.panel.gui_sweep), True)
+        b.set_value(uuid_of(session_b.panel.gui_sweep), True)  # another client's own sweep may run meanwhile
         wait_for(lambda: peak["calls"] == 2, what="both clients' sweeps to start")
         wait_for(lambda: len(refusals(a, n_a)) >= 11, what="11 refusals")
         assert all("sweep" in note["body"] for note in refusals(a, n_a))
-        wait_for(lambda: session_a.panel.sweep_table.content.endswith("swept"), what="the first sweep's table")
+        wait_for(lambda: session_a.panel.gui_sweep_table.content.endswith("swept"), what="the first sweep's table")
         assert peak == {"n": 2, "calls": 2}
-        a.set_value(uuid_of(session_a.panel.sweep), True)  # once it is done, a new one may start
+        a.set_value(uuid_of(session_a.panel.gui_sweep), True)  # once it is done, a new one may start
         wait_for(lambda: peak["calls"] == 3, what="a sweep after the first")
 
 
@@ -597,125 +495,15 @@ def test_in_a_shared_session_a_refused_value_never_reaches_the_other_clients() -
             wait_for(lambda: session.loop.sim.gains.k_c == 7.0, what="b's change")
             wait_for(lambda: a.shown(k_c) == 7.0, what="a to see b's change")
             assert all(v == -0.2 for v in seen) and b.shown(sigma) == -0.2 and not refusals(b, 0)
-            assert session.loop.sim.gains.sigma == -0.2 and session.panel.gains["sigma"].value == -0.2
+            assert session.loop.sim.gains.sigma == -0.2 and session.panel.gains.gui["sigma"].value == -0.2
     finally:
         app.stop()
-
-
-# ---- item 10: the shared stepping thread only steps -------------------------------------------------------
-_NO_COMPILE_AFTER_START = r"""
-import json, sys, threading, time
-from numba.core import dispatcher, sigutils
-
-compiled = []
-original = dispatcher.Dispatcher.compile
-
-def spy(self, sig):
-    args, _ = sigutils.normalize_signature(sig)
-    if tuple(args) not in self.overloads:  # a first call: compiled here, or loaded from the cache here
-        compiled.append((threading.current_thread().name, self.py_func.__qualname__))
-    return original(self, sig)
-
-dispatcher.Dispatcher.compile = spy
-from smr_viz.app.app import App
-from smr_viz.app.loop import Kick, Reset, SetPaused, SetSpeed
-
-app = App("127.0.0.1", int(sys.argv[1]), "parallel-parking", cheap_lighting=True, shared=True)
-app.start()  # warms up, then serves: the shared robot runs in the stepping thread from here on
-served = len(compiled)
-loop = app.shared_session.loop
-loop.post(SetSpeed(10.0))
-deadline = time.monotonic() + 120
-while loop.sim.t < 14.0 and time.monotonic() < deadline:  # the plots fill, thin and slide
-    time.sleep(0.05)
-loop.post(Kick(0.5))
-time.sleep(0.5)
-t = loop.sim.t
-loop.post(SetPaused(True))
-loop.post(Reset())  # paused: the next frames' traces hold one row
-time.sleep(0.5)
-loop.post(SetPaused(False))
-time.sleep(0.5)
-app.stop()
-print(json.dumps({"t": t, "before": served, "after": compiled[served:]}))
-"""
-
-
-def test_nothing_compiles_in_the_stepping_thread_once_the_app_serves() -> None:
-    """In a fresh interpreter: every kernel the frames, pushes and plot updates need was compiled (or loaded
-    from the cache) by the warm-up, before the first client could be served; none in the stepping thread."""
-    import subprocess
-    import sys
-
-    from test_app_smoke import ROOT
-
-    out = subprocess.run(
-        [sys.executable, "-c", _NO_COMPILE_AFTER_START, str(free_port())],
-        capture_output=True, text=True, cwd=ROOT, timeout=600,
-    )  # fmt: skip
-    assert out.returncode == 0, out.stderr[-2000:]
-    result = json.loads(out.stdout.strip().splitlines()[-1])
-    assert result["t"] > 14.0 and result["before"] > 0
-    assert result["after"] == [], result["after"]
-
-
-def test_a_client_dragging_sigma_does_not_slow_another_clients_robot(monkeypatch: pytest.MonkeyPatch) -> None:
-    """Two robots on the shared stepping thread, drawn through the app's views; one gets a new sigma every
-    50 ms for 4 s. The stability analysis must never run in the stepping thread, and the other robot keeps
-    its real-time factor (>= 0.9, or within 0.05 of the same window without the drag on a machine too
-    loaded to reach 0.9 at all). The analysis is made ~5x slower, as on a busy machine (1-3 s there)."""
-    import threading
-    import time
-
-    from test_app_smoke import _FakeGui, _FakeScene
-
-    import smr_viz.app.loop as loop_module
-    from smr_viz.app.loop import Change
-
-    real = loop_module.stable_sigma_interval
-    threads: list[str] = []
-
-    def busy_analysis(robot: Any, gains: Any) -> Any:
-        threads.append(threading.current_thread().name)
-        for _ in range(4):
-            real(robot, gains)
-        return real(robot, gains)
-
-    monkeypatch.setattr(loop_module, "stable_sigma_interval", busy_analysis)
-    scn = load_scenario("parallel-parking")
-    dragged, other = (Session(_FakeScene(), _FakeGui(), scn, lambda t, b: None) for _ in range(2))
-    for s in (dragged, other):
-        s.start()
-    try:
-        wait_for(lambda: other.loop.frame().stable_status == "ready", what="the first stability readout")
-
-        def window(drag: bool, seconds: float = 4.0) -> float:
-            t0, w0 = other.loop.sim.t, time.perf_counter()
-            i = 0
-            while time.perf_counter() - w0 < seconds:
-                if drag:
-                    sigma = -0.2 - 0.3 * (i % 40) / 40 - 1e-6 * i  # a new value each time, never cached
-                    dragged.loop.post(Change("gains", (("sigma", sigma),)))
-                    i += 1
-                time.sleep(0.05)
-            return (other.loop.sim.t - t0) / (time.perf_counter() - w0)
-
-        calm = window(drag=False)
-        busy = window(drag=True)
-        shown = dragged.panel.sigma_info.content
-    finally:
-        for s in (dragged, other):
-            s.close()
-    assert "sim-loops" not in threads and len(threads) >= 5, threads  # analyses ran, never in the stepping thread
-    assert busy >= min(0.9, calm - 0.05), f"real-time factor {busy:.2f} while the other drags sigma, {calm:.2f} without"
-    assert "stable for these gains" in shown
-    print(f"real-time factor of the other robot: {calm:.3f} without the drag, {busy:.3f} with it")
 
 
 def test_a_check_that_fails_unexpectedly_still_refuses(bounded_app: App) -> None:
     client, session = connect(bounded_app)
     with client:
-        k_d = session.panel.gains["k_d"]
+        k_d = session.panel.gains.gui["k_d"]
         guard = session.panel._guard
         assert guard is not None and guard.checked(k_d)
 

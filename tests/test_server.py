@@ -1,0 +1,232 @@
+"""The server: start and stop, server.py's flags, the scenarios it offers, nothing compiled while it serves."""
+
+from __future__ import annotations
+
+import json
+import pathlib
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+from helpers import ROOT, connect, free_port, load_server_module, port_is_free, server_process, wait_for
+
+from smr_viz.app.app import App
+from smr_viz.scenarios import load_scenario
+
+pytestmark = pytest.mark.filterwarnings("ignore:Queued a .* on a closed connection:UserWarning")
+
+
+_NO_COMPILE_AFTER_START = r"""
+import json, sys, threading, time
+from numba.core import dispatcher, sigutils
+
+compiled = []
+original = dispatcher.Dispatcher.compile
+
+def spy(self, sig):
+    args, _ = sigutils.normalize_signature(sig)
+    if tuple(args) not in self.overloads:  # a first call: compiled here, or loaded from the cache here
+        compiled.append((threading.current_thread().name, self.py_func.__qualname__))
+    return original(self, sig)
+
+dispatcher.Dispatcher.compile = spy
+from smr_viz.app.app import App
+from smr_viz.app.loop import Kick, Reset, SetPaused, SetSpeed
+
+app = App("127.0.0.1", int(sys.argv[1]), "parallel-parking", cheap_lighting=True, shared=True)
+app.start()  # warms up, then serves: the shared robot runs in the stepping thread from here on
+served = len(compiled)
+loop = app.shared_session.loop
+loop.post(SetSpeed(10.0))
+deadline = time.monotonic() + 120
+while loop.sim.t < 14.0 and time.monotonic() < deadline:  # the plots fill, thin and slide
+    time.sleep(0.05)
+loop.post(Kick(0.5))
+time.sleep(0.5)
+t = loop.sim.t
+loop.post(SetPaused(True))
+loop.post(Reset())  # paused: the next frames' traces hold one row
+time.sleep(0.5)
+loop.post(SetPaused(False))
+time.sleep(0.5)
+app.stop()
+print(json.dumps({"t": t, "before": served, "after": compiled[served:]}))
+"""
+
+
+@pytest.fixture(scope="module")
+def app() -> Iterator[App]:
+    a = App("127.0.0.1", free_port(), "parallel-parking", cheap_lighting=True)
+    a.start()
+    yield a
+    a.stop()
+
+
+# ---- the server ------------------------------------------------------------------------------------------
+def test_server_runs_a_few_hundred_steps_stops_and_frees_the_port() -> None:
+    port = free_port()
+    app = App("127.0.0.1", port, "parallel-parking", cheap_lighting=True, shared=True)
+    app.start()
+    try:
+        assert app.url == f"http://127.0.0.1:{app.port}"
+        with socket.create_connection(("127.0.0.1", app.port), timeout=5):
+            pass
+        session = app.shared_session
+        assert session is not None
+        wait_for(lambda: session.loop.sim.steps >= 300, timeout=30, what="300 simulation steps")
+        assert session.loop.frame().status in ("running", "converged")
+    finally:
+        app.stop()
+    assert not session.loop.running
+    wait_for(lambda: port_is_free(port), timeout=10, what="the port to be freed")
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["--port", "http"], "argument --port: must be an integer in 1..65535, got 'http'"),
+        (["--port", "70000"], "argument --port: must be an integer in 1..65535, got 70000"),
+        (["--scenario", "no-such-scenario"], "unknown scenario 'no-such-scenario'; bundled scenarios are: attitude"),
+        (["--colour"], "unrecognized arguments: --colour"),
+        (["--host", "999.1.1.1"], "--host '999.1.1.1' is not an address of this machine"),
+    ],
+)
+def test_bad_flags_give_one_line_and_exit_2(args: list[str], needle: str, capsys: pytest.CaptureFixture[str]) -> None:
+    server = load_server_module()
+    try:
+        code = server.main(args)
+    except SystemExit as e:
+        code = e.code
+    assert code == 2
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1 and needle in lines[0], err
+
+
+def test_server_py_prints_the_url_and_ctrl_c_exits_cleanly() -> None:
+    port = free_port()
+    proc = server_process("--port", str(port), "--cheap-lighting")
+    try:
+        assert proc.stdout is not None
+        line = ""
+        deadline = time.monotonic() + 90
+        while "Open http" not in line and time.monotonic() < deadline:
+            line = proc.stdout.readline()
+            assert line or proc.poll() is None, proc.stderr.read() if proc.stderr else ""
+        assert f"http://127.0.0.1:{port}" in line
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0
+    assert "stopped" in out
+    wait_for(lambda: port_is_free(port), timeout=10, what="the port to be freed")
+
+
+# ---- item 7: a client chooses among the server's scenarios, never a file ----------------------------
+def test_the_preset_dropdown_only_picks_a_scenario_the_server_loaded(
+    app: App, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    secret = tmp_path / "secret.json"
+    secret.write_text(json.dumps({"name": "secret", "description": "TOP-SECRET-CONTENT"}))
+    (tmp_path / "not-json.json").write_text("TOP-SECRET-CONTENT, not a scenario")
+    (tmp_path / "deep.json").write_text("[" * 100_000 + "]" * 100_000)
+    touched: list[str] = []
+    for method in ("read_text", "read_bytes", "open", "exists", "is_file", "stat"):
+        original = getattr(pathlib.Path, method)
+
+        def spy(self: pathlib.Path, *args: Any, _original: Any = original, **kwargs: Any) -> Any:
+            if str(tmp_path) in str(self) or "etc" in str(self):
+                touched.append(f"{_original.__name__} {self}")
+            return _original(self, *args, **kwargs)
+
+        monkeypatch.setattr(pathlib.Path, method, spy)
+
+    client, session = connect(app)
+    with client:
+        preset = client.uuid("preset")
+        assert "parallel-parking" in client.options[preset]
+        hostile = [
+            str(secret),
+            str(tmp_path / "not-json.json"),
+            str(tmp_path / "deep.json"),
+            str(tmp_path / "missing.json"),
+            "../" * 12 + str(secret).lstrip("/"),
+            "/etc/hostname",
+            "secret",
+            "",
+            "x" * 5000,
+        ]
+        for value in hostile:
+            n = len(client.notifications)
+            client.set_value(preset, value)
+            (note,) = wait_for(lambda n=n: client.notes_since(n), what=f"a refusal of {value[:40]!r}")
+            assert "TOP-SECRET" not in note["body"] and "exist" not in note["body"] and "JSON" not in note["body"]
+            assert "preset" in note["body"] and "parallel-parking" in note["body"]  # the field and what is offered
+            assert len(note["body"]) < 400  # a 5000-character value is not echoed whole
+            wait_for(lambda: client.shown(preset) == "parallel-parking", what="the dropdown to be reverted")
+            assert session.panel.gui_preset.value == "parallel-parking"
+            assert session.loop.scenario.name == "parallel-parking"
+        assert touched == []  # no client string reached a file path
+        assert set(client.options[preset]) == set(app.scenarios)
+        client.set_value(preset, "attitude")  # the event loop still serves a valid choice
+        wait_for(lambda: session.loop.scenario.name == "attitude", what="the offered preset to load")
+        assert session.loop.scenario == load_scenario("attitude")
+
+
+def test_a_scenario_named_on_the_command_line_is_offered_by_name_and_only_by_name(tmp_path: Path) -> None:
+    path = tmp_path / "mine.json"
+    path.write_text(json.dumps({"name": "mine", "initial": {"theta": 0.05}, "goal": {"x": 1.0}}))
+    mine = load_scenario(path)
+    app = App("127.0.0.1", free_port(), "parallel-parking", scenarios=[mine], cheap_lighting=True)
+    app.start()
+    try:
+        client, session = connect(app)
+        with client:
+            preset = client.uuid("preset")
+            assert "mine" in client.options[preset]
+            n = len(client.notifications)
+            client.set_value(preset, str(path))
+            wait_for(lambda: client.notes_since(n), what="the refusal of the path")
+            assert session.loop.scenario.name == "parallel-parking"
+            client.set_value(preset, "mine")
+            wait_for(lambda: session.loop.scenario.name == "mine", what="the named scenario to load")
+            assert session.loop.scenario == mine
+    finally:
+        app.stop()
+
+
+def test_an_unknown_start_scenario_is_refused_with_what_is_offered() -> None:
+    with pytest.raises(ValueError, match=r"unknown scenario '/etc/passwd'; offered: attitude"):
+        App("127.0.0.1", free_port(), "/etc/passwd")
+
+
+def test_server_py_refuses_two_scenario_files_of_one_name(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+
+    for stem in ("a", "b"):
+        (tmp_path / f"{stem}.json").write_text(json.dumps({"name": "same", "goal": {"x": len(stem) + (stem == "b")}}))
+    code = load_server_module().main(["--scenario", str(tmp_path / "a.json"), "--scenario", str(tmp_path / "b.json")])
+    assert code == 2
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert "another --scenario is also named 'same'" in line
+
+
+def test_nothing_compiles_in_the_stepping_thread_once_the_app_serves() -> None:
+    """In a fresh interpreter: every kernel the frames, pushes and plot updates need was compiled (or loaded
+    from the cache) by the warm-up, before the first client could be served; none in the stepping thread."""
+
+    out = subprocess.run(
+        [sys.executable, "-c", _NO_COMPILE_AFTER_START, str(free_port())],
+        capture_output=True, text=True, cwd=ROOT, timeout=600,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr[-2000:]
+    result = json.loads(out.stdout.strip().splitlines()[-1])
+    assert result["t"] > 14.0 and result["before"] > 0
+    assert result["after"] == [], result["after"]

@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from dataclasses import dataclass
 
 import numpy as np
 
 from . import kernels as K
-from .params import Gains, RobotParams, SimConfig
+from .params import Gains, RobotParams, SimConfig, shown
 
 __all__ = ["State", "Posture", "STATE_FIELDS", "pack", "POSTURE_EPS"]
 
@@ -42,12 +43,12 @@ def _checked(owner: str, name: str, value: object) -> float:
     """value as a float if it is a number in the allowed range of field ``name``, else ValueError."""
     lo, hi, unit, what = _RANGES[name]
     allowed = f"[{lo:g}, {hi:g}] {unit}" if name != "theta" else "[-3.14159, 3.14159] rad"
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ValueError(f"{owner}.{name} must be a number in {allowed}, got {value!r}")
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ValueError(f"{owner}.{name} must be a number in {allowed}, got {shown(value)}")
     try:
         v = float(value)
     except OverflowError:  # an int too large for a float
-        raise ValueError(f"{owner}.{name} = {value!r:.40} is not allowed: {what}; allowed {allowed}") from None
+        raise ValueError(f"{owner}.{name} = {shown(value)} is not allowed: {what}; allowed {allowed}") from None
     if not (math.isfinite(v) and lo <= v <= hi):
         raise ValueError(f"{owner}.{name} = {v!r} is not allowed: {what}; allowed {allowed}")
     return v

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -22,6 +23,7 @@ __all__ = [
     "field_spec",
     "PARAM_GROUPS",
     "sigma_interval_eq17",
+    "shown",
 ]
 
 
@@ -49,7 +51,8 @@ class FieldSpec:
     def allowed(self) -> str:
         left = "(" if self.lo_open else "["
         right = ")" if self.hi_open else "]"
-        return f"{left}{_fmt(self.lo)}, {_fmt(self.hi)}{right}"
+        unit = f" {self.unit}" if self.unit else ""
+        return f"{left}{_fmt(self.lo)}, {_fmt(self.hi)}{right}{unit}"
 
     def contains(self, value: float) -> bool:
         if not math.isfinite(value):
@@ -57,6 +60,55 @@ class FieldSpec:
         if value < self.lo or (self.lo_open and value == self.lo):
             return False
         return not (value > self.hi or (self.hi_open and value == self.hi))
+
+    def check(self, value: object, owner: str = "") -> float:
+        """``value`` as a float if it is an allowed value of this field, else ValueError naming the field
+        (``owner.name`` if ``owner`` is given), the value (shortened) and the allowed range."""
+        name = f"{owner}.{self.name}" if owner else self.name
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
+            raise ValueError(f"{name} must be a number in {self.allowed()}, got {shown(value)}")
+        try:
+            v = float(value)
+        except OverflowError:  # an integer too large for a float
+            v = math.inf
+        if not self.contains(v):
+            raise ValueError(f"{name} = {shown(value)} is not allowed: {self.doc}; allowed range {self.allowed()}")
+        return v
+
+
+def shown(value: object, width: int = 40) -> str:
+    """``value`` for an error message: one printable line of at most ``width`` characters or so.
+
+    Strings are quoted and every character that is not printable (control characters, lone
+    surrogates, line breaks) is escaped, so nothing from a file or a command line reaches the
+    terminal raw; integers too long for a float are described by their number of digits; other
+    containers by their type and size (never by their content, which may nest without end).
+    """
+    if isinstance(value, bool) or value is None or isinstance(value, float):
+        return repr(value)
+    if isinstance(value, int):
+        if abs(value) < 10**width:
+            return str(value)
+        return f"a {_digits(value)}-digit integer"
+    if isinstance(value, str):
+        # repr escapes what is not printable (str.isprintable): control characters, surrogates, line breaks
+        return repr(value) if len(value) <= width else f"{repr(value[:width])[:-1]}...' ({len(value)} characters)"
+    if isinstance(value, dict):
+        return f"an object with {len(value)} key{'s' if len(value) != 1 else ''}"
+    if isinstance(value, (list, tuple)):
+        return f"an array of {len(value)} item{'s' if len(value) != 1 else ''}"
+    return f"a {type(value).__name__}"
+
+
+def _digits(value: int) -> int:
+    """The number of decimal digits of ``value`` (without converting it to text: Python limits that)."""
+    n = abs(value)
+    d = max(1, int(n.bit_length() * 0.30102999566398120))
+    while n >= 10**d:
+        d += 1
+    while d > 1 and n < 10 ** (d - 1):
+        d -= 1
+    return d
 
 
 def _fmt(v: float) -> str:
@@ -72,10 +124,10 @@ def _f(
     label: str,
     unit: str,
     lo: float,
-    hi: float = math.inf,
+    hi: float,
     *,
     lo_open: bool = False,
-    hi_open: bool = True,
+    hi_open: bool = False,
     ui: tuple[float, float, float],
     doc: str,
 ) -> Any:
@@ -112,73 +164,87 @@ def _validate(obj: Any) -> None:
             continue
         value = getattr(obj, f.name)
         spec = field_spec(type(obj), f.name)
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ValueError(f"{f.name} must be a number in {spec.allowed()}, got {value!r}")
-        if not spec.contains(float(value)):
-            raise ValueError(f"{f.name} = {value!r} is not allowed: {spec.doc}; allowed range {spec.allowed()}")
-        object.__setattr__(obj, f.name, float(value))
+        object.__setattr__(obj, f.name, spec.check(value))
 
 
-_POS: dict[str, Any] = {"lo": 0.0, "lo_open": True}
+# The ranges below describe robots, from a toy to a heavy vehicle, and gains a user may explore:
+# closed, finite and away from 0 where the model divides by a parameter (c4 = J_w2 + 2 r^2 J / l^2,
+# rho = -(1 + h r / a) / sigma of eq. 10, psi^2 / kappa in eq. 23). Within them every derived
+# constant (m, J, h, a, b, c3, c4), eq. 17's interval, the linearized balance loop and one step of
+# the simulator are finite: the largest products stay below 1e15 and the smallest above 1e-30
+# (tests/test_ranges.py checks this over the whole space). A run at extreme values may of course
+# fall or diverge; that is its status, not an error.
+_MASS = (1e-3, 1e4)  # kg: a 1 g toy wheel to a 10 t vehicle
+_INERTIA = (1e-9, 1e4)  # kg m^2: a 1 g disc of 1.4 mm radius to 10 t at 1 m
+_LENGTH = (1e-3, 100.0)  # m: 1 mm to 100 m
+_GAIN = (0.0, 1e4)  # 1000 times the paper's gains, far stiffer than a fixed step can integrate
 
 
 @dataclass(frozen=True)
 class RobotParams:
     """Physical parameters of the SMR (Table 1; values of sec. 5.2)."""
 
-    m_w: float = _f(3.5, "wheel mass m_w", "kg", **_POS, ui=(0.1, 20, 0.1), doc="mass of one wheel, must be positive")
-    m_b: float = _f(15.0, "body mass m_b", "kg", **_POS, ui=(1, 100, 0.5), doc="mass of the body, must be positive")
+    m_w: float = _f(
+        3.5, "wheel mass m_w", "kg", *_MASS, ui=(0.1, 20, 0.1), doc="mass of one wheel, 1 g (a toy) to 10 t"
+    )
+    m_b: float = _f(15.0, "body mass m_b", "kg", *_MASS, ui=(1, 100, 0.5), doc="mass of the body, 1 g to 10 t")
     J_w2: float = _f(
         0.15,
         "wheel inertia J_w2 (axle)",
         "kg m^2",
-        **_POS,
+        *_INERTIA,
         ui=(0.005, 2, 0.005),
-        doc="wheel inertia about its axle, must be positive",
+        doc="wheel inertia about its axle, 1e-9 (a 1 g disc of 1.4 mm radius) to 1e4 kg m^2 (10 t at 1 m)",
     )
     J_w3: float = _f(
         0.1,
         "wheel inertia J_w3 (yaw)",
         "kg m^2",
-        **_POS,
+        *_INERTIA,
         ui=(0.005, 2, 0.005),
-        doc="wheel inertia about the vertical, must be positive",
+        doc="wheel inertia about the vertical, 1e-9 to 1e4 kg m^2",
     )
     J_b2: float = _f(
         0.45,
         "body inertia J_b2 (pitch)",
         "kg m^2",
-        **_POS,
+        *_INERTIA,
         ui=(0.01, 5, 0.01),
-        doc="body inertia about the axle, must be positive",
+        doc="body inertia about the axle, 1e-9 to 1e4 kg m^2",
     )
     J_b3: float = _f(
         0.3,
         "body inertia J_b3 (yaw)",
         "kg m^2",
-        **_POS,
+        *_INERTIA,
         ui=(0.01, 5, 0.01),
-        doc="body inertia about the vertical, must be positive",
+        doc="body inertia about the vertical, 1e-9 to 1e4 kg m^2",
     )
     l: float = _f(
         0.2,
         "wheel distance l",
         "m",
-        **_POS,
+        *_LENGTH,
         ui=(0.05, 2, 0.01),
-        doc="distance between the two wheels, must be positive",
+        doc="distance between the two wheels, 1 mm to 100 m",
     )
     ell: float = _f(
         0.3,
         "CoM height ell",
         "m",
-        **_POS,
+        *_LENGTH,
         ui=(0.02, 2, 0.01),
-        doc="distance from the axle to the body's centre of mass, must be positive",
+        doc="distance from the axle to the body's centre of mass, 1 mm to 100 m",
     )
-    r: float = _f(0.2, "wheel radius r", "m", **_POS, ui=(0.02, 1, 0.01), doc="wheel radius, must be positive")
+    r: float = _f(0.2, "wheel radius r", "m", *_LENGTH, ui=(0.02, 1, 0.01), doc="wheel radius, 1 mm to 100 m")
     g: float = _f(
-        9.81, "gravity g", "m/s^2", **_POS, ui=(1, 25, 0.01), doc="gravitational acceleration, must be positive"
+        9.81,
+        "gravity g",
+        "m/s^2",
+        0.1,
+        100.0,
+        ui=(1, 25, 0.01),
+        doc="gravitational acceleration, 0.1 (a small moon; Pluto has 0.62) to 100 m/s^2 (Jupiter has 24.8)",
     )
 
     def __post_init__(self) -> None:
@@ -232,32 +298,33 @@ class Gains:
         -0.2,
         "sigma (CL constant)",
         "",
-        -math.inf,
-        0.0,
-        lo_open=True,
-        hi_open=True,
+        -1e3,
+        -1e-3,
         ui=(-5.0, -0.01, 0.01),
-        doc="the controlled-Lagrangian constant of eq. 10, must be negative (eq. 17)",
+        doc=(
+            "the controlled-Lagrangian constant of eq. 10, negative (eq. 17): -1000 (the shaping all but "
+            "vanishes) to -0.001 (the loop's fastest pole grows like 1/sigma, ~-3e4 /s there for the paper's robot)"
+        ),
     )
     kappa: float = _f(
         5.0,
         "kappa (heading gain)",
         "",
-        0.0,
-        **{"lo_open": True},
+        1e-3,
+        1e3,
         ui=(0.5, 20, 0.1),
-        doc="the heading gain of eq. 22, must be positive (the paper asks kappa > 2)",
+        doc="the heading gain of eq. 22, 0.001 to 1000 (the paper asks kappa > 2)",
     )
     k_d: float = _f(
-        0.8, "k_d (dissipation)", "", 0.0, ui=(0, 10, 0.05), doc="the dissipation gain of eq. 19, must be >= 0"
+        0.8, "k_d (dissipation)", "", *_GAIN, ui=(0, 10, 0.05), doc="the dissipation gain of eq. 19, 0 to 1e4"
     )
     k_c: float = _f(
-        10.0, "k_c (CL gain)", "", 0.0, ui=(0, 50, 0.1), doc="the controlled-Lagrangian gain of eq. 19, must be >= 0"
+        10.0, "k_c (CL gain)", "", *_GAIN, ui=(0, 50, 0.1), doc="the controlled-Lagrangian gain of eq. 19, 0 to 1e4"
     )
     k_b: float = _f(
-        10.0, "k_b (backstepping)", "", 0.0, ui=(0, 50, 0.1), doc="the backstepping gain of eq. 28, must be >= 0"
+        10.0, "k_b (backstepping)", "", *_GAIN, ui=(0, 50, 0.1), doc="the backstepping gain of eq. 28, 0 to 1e4"
     )
-    k_F: float = _f(100.0, "k_F (Lyapunov weight)", "", 0.0, ui=(0, 500, 1), doc="the weight of eq. 23, must be >= 0")
+    k_F: float = _f(100.0, "k_F (Lyapunov weight)", "", 0.0, 1e5, ui=(0, 500, 1), doc="the weight of eq. 23, 0 to 1e5")
 
     def __post_init__(self) -> None:
         _validate(self)
@@ -296,12 +363,10 @@ class SimConfig:
         1e-3,
         "time step dt",
         "s",
-        0.0,
+        1e-6,
         0.1,
-        lo_open=True,
-        hi_open=False,
         ui=(1e-4, 1e-2, 1e-4),
-        doc="the fixed integration step, must be in (0, 0.1] s",
+        doc="the fixed integration step, 1 us to 0.1 s",
     )
     duration: float = _f(
         40.0,
@@ -310,9 +375,8 @@ class SimConfig:
         0.0,
         1e6,
         lo_open=True,
-        hi_open=False,
         ui=(1, 120, 1),
-        doc="the simulated time, must be positive",
+        doc="the simulated time, positive and at most 1e6 s (a run is also limited in steps, see smr_viz.limits)",
     )
     theta_limit: float = _f(
         math.pi / 2,
@@ -321,7 +385,6 @@ class SimConfig:
         0.0,
         10.0,
         lo_open=True,
-        hi_open=False,
         ui=(0.2, 3.2, 0.01),
         doc="|theta| at which the body counts as fallen, in (0, 10] rad",
     )
@@ -334,14 +397,7 @@ class SimConfig:
     def __post_init__(self) -> None:
         _validate(self)
         if self.u_max is not None:
-            if isinstance(self.u_max, bool) or not isinstance(self.u_max, (int, float)):
-                raise ValueError(f"u_max must be a positive number or null, got {self.u_max!r}")
-            if not (math.isfinite(self.u_max) and self.u_max > 0):
-                raise ValueError(
-                    f"u_max = {self.u_max!r} is not allowed: the input bound must be a positive "
-                    "finite number in N m, or null for unbounded inputs"
-                )
-            object.__setattr__(self, "u_max", float(self.u_max))
+            object.__setattr__(self, "u_max", U_MAX_SPEC.check(self.u_max))
         for name, allowed in (
             ("controller", CONTROLLER_MODES),
             ("posture_sign", POSTURE_SIGNS),
@@ -349,8 +405,8 @@ class SimConfig:
             ("balance", BALANCE_LAWS),
         ):
             value = getattr(self, name)
-            if value not in allowed:
-                raise ValueError(f"{name} = {value!r} is not allowed; choose one of {', '.join(allowed)}")
+            if not (isinstance(value, str) and value in allowed):
+                raise ValueError(f"{name} = {shown(value)} is not allowed; choose one of {', '.join(allowed)}")
 
     def replace(self, **changes: Any) -> SimConfig:
         return dataclasses.replace(self, **changes)
@@ -358,6 +414,9 @@ class SimConfig:
 
 PARAM_GROUPS: dict[str, type] = {"robot": RobotParams, "gains": Gains, "sim": SimConfig}
 
+# An input bound is not a property of the robot: any positive bound is meaningful (one above the
+# largest input the controller asks for is "unbounded" in effect, and the motion budget and the
+# kernels take any finite bound; tests/test_ranges.py), so only 0, negatives, inf and nan are refused.
 U_MAX_SPEC = FieldSpec(
     name="u_max",
     label="input bound u_max",
@@ -369,7 +428,7 @@ U_MAX_SPEC = FieldSpec(
     ui_min=0.5,
     ui_max=300.0,
     step=0.5,
-    doc="the bound on |u1| and |u2|, must be positive (or null for unbounded)",
+    doc="the bound on |u1| and |u2|, a positive finite number (or null for unbounded inputs)",
 )
 
 

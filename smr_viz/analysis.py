@@ -8,14 +8,16 @@ the tests check against a finite-difference Jacobian of the kernels.
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import asdict, dataclass
 
 import numpy as np
 
 from . import kernels as K
 from ._jit import njit
+from .limits import MAX_STEPS, check_batch, check_run, check_work
 from .model import State, pack
-from .params import Gains, RobotParams, SimConfig, sigma_interval_eq17
+from .params import Gains, RobotParams, SimConfig, field_spec, shown, sigma_interval_eq17
 
 __all__ = [
     "balance_linearization",
@@ -43,6 +45,8 @@ def balance_linearization(robot: RobotParams, gains: Gains) -> np.ndarray:
     sigma, k_c, k_d = gains.sigma, gains.k_c, gains.k_d
     hr = h * r
     D0 = b + a * (1.0 + hr / a) ** 2 / sigma - hr * hr / a
+    if D0 == 0.0:  # sigma exactly at the lower edge of eq. 17, where u_c of eq. 15 is singular at the upright
+        raise ValueError(f"sigma = {sigma!r} is the lower edge of eq. 17's interval: u_c (eq. 15) is singular there")
     Kc = h * g * (a + hr) / (sigma * D0)
     det = a * b - hr * hr
     w1, w2 = (b + hr) / det, -(a + hr) / det
@@ -73,7 +77,10 @@ def _hurwitz_stable(robot: RobotParams, gains: Gains, sigma: float) -> bool:
     consistent) so that a marginal loop (a zero or purely imaginary root), e.g. k_d = 0 or k_c = 1, counts as not asymptotically stable
     despite rounding; this is better conditioned than eigenvalues when one root is stiff.
     """
-    A = balance_linearization(robot, gains.replace(sigma=sigma))
+    try:
+        A = balance_linearization(robot, gains.replace(sigma=sigma))
+    except ValueError:  # the singular sigma of eq. 17's edge: not asymptotically stable
+        return False
     c2 = -float(np.trace(A))
     c1 = float(A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0] + A[0, 0] * A[2, 2] - A[0, 2] * A[2, 0])
     c1 += float(A[1, 1] * A[2, 2] - A[1, 2] * A[2, 1])
@@ -151,6 +158,27 @@ PAPER_TABLE2: dict[float, tuple[float, float, float]] = {
 FALL_MARGIN = 0.1  # rad
 FALL_HORIZON = 5.0  # s
 TABLE2_DT = 1e-4  # s, fine enough for the sharp peak at theta0 = 2
+
+
+# falls() is called once for max_input * 1.01, then halves [0, hi] until it is 1e-6 hi wide: 20 times
+TABLE2_BISECTIONS = 21
+TABLE2_MIN_THETA0 = 1e-6  # rad: below it the peak input underflows towards 0
+
+
+def _table2_theta0(value: object) -> float:
+    """theta0 as a float if 1e-6 <= |theta0| < pi, else ValueError."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ValueError(f"theta0 must be a number of rad, got {shown(value)}")
+    try:
+        theta0 = float(value)
+    except OverflowError:
+        theta0 = math.inf
+    if not (TABLE2_MIN_THETA0 <= abs(theta0) < math.pi):
+        raise ValueError(
+            f"theta0 = {shown(value)} rad is not allowed: |theta0| must be in [{TABLE2_MIN_THETA0:g}, pi) "
+            "(a deviation from the upright, not the upright itself)"
+        )
+    return theta0
 
 
 @dataclass(frozen=True)
@@ -240,11 +268,16 @@ def table2(
     which the body falls (see FALL_MARGIN), next to the closed-form holding torque u*.
     """
     robot = robot or RobotParams()
+    sigma = Gains(sigma=sigma).sigma  # refuses a sigma out of its range
+    theta0s = [_table2_theta0(v) for v in theta0s]
+    if not theta0s:
+        raise ValueError("theta0: give at least one initial deviation in rad")
+    per_row = check_run(duration, TABLE2_DT, 1) + TABLE2_BISECTIONS * check_run(FALL_HORIZON, 1e-3)
+    check_work(
+        len(theta0s) * per_row, f"a Table 2 of {len(theta0s)} rows", f"ask for at most {MAX_STEPS // per_row} rows"
+    )
     out: list[Table2Row] = []
     for theta0 in theta0s:
-        theta0 = float(theta0)
-        if not (0.0 < abs(theta0) < math.pi):
-            raise ValueError(f"theta0 = {theta0!r} rad is not allowed: it must be in (-pi, pi) and non-zero")
         limit = abs(theta0) + FALL_MARGIN
         status, rows, p = _free_oscillation(robot, sigma, theta0, duration, None, limit, TABLE2_DT, True)
         if status != K.STATUS_OK:
@@ -345,6 +378,21 @@ class RoaMap:
         return head + "\n" + "\n".join(rows)
 
 
+def _grid_values(name: str, field: str, values: object) -> np.ndarray:
+    """The grid ``values`` as a flat float64 array if each is an allowed initial ``field`` of a State."""
+    try:
+        arr = np.asarray(values, dtype=np.float64).ravel()
+    except (TypeError, ValueError, OverflowError):
+        raise ValueError(f"{name} must be numbers, got {shown(values)}") from None
+    bad = arr[~np.isfinite(arr)]
+    for v in bad[:1] if bad.size else (arr.min(), arr.max()) if arr.size else ():
+        try:
+            State(**{field: float(v)})  # the range of the initial state, e.g. theta within [-pi, pi]
+        except ValueError as e:
+            raise ValueError(f"{name}: {e}") from None
+    return arr
+
+
 def roa_map(
     theta0: np.ndarray,
     theta_dot0: np.ndarray,
@@ -362,12 +410,12 @@ def roa_map(
     robot = robot or RobotParams()
     gains = gains or Gains()
     config = config or SimConfig(controller="balance")
-    th = np.asarray(theta0, dtype=np.float64).ravel()
-    td = np.asarray(theta_dot0, dtype=np.float64).ravel()
+    th = _grid_values("theta0", "theta", theta0)
+    td = _grid_values("theta_dot0", "theta_dot", theta_dot0)
     if th.size == 0 or td.size == 0:
         raise ValueError("the region-of-attraction grid needs at least one theta0 and one theta_dot0")
-    if not (math.isfinite(duration) and duration > 0):
-        raise ValueError(f"duration = {duration!r} s is not allowed: it must be positive")
+    duration = field_spec(SimConfig, "duration").check(duration)
+    check_batch(th.size * td.size, duration, config.dt)
     TD, TH = np.meshgrid(td, th, indexing="ij")
     X = np.zeros((TH.size, 8))
     X[:, 4] = TH.ravel()

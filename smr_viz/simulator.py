@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import kernels as K
+from .limits import check_run
 from .model import Posture, State, pack
 from .params import Gains, RobotParams, SimConfig
 from .trace import History, Trace
@@ -86,6 +87,7 @@ class Simulator:
         self.config = config or SimConfig()
         self.initial = initial or State()
         self.goal = goal or Posture()
+        check_run(self.config.duration, self.config.dt, record_every, capacity)  # steps and memory (smr_viz.limits)
         if record_every < 1:
             raise ValueError(f"record_every must be a positive number of steps, got {record_every}")
         self.record_every = int(record_every)

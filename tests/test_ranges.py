@@ -167,3 +167,14 @@ def test_corners_of_robot_and_gains_build_a_simulator_and_its_analyses(corner, s
                 assert known(e, config), e
                 continue
             assert sim.step(10) in STATUS_NAMES.values()
+
+
+def test_the_singular_sigma_at_eq17s_edge_is_refused_by_the_linearization_not_divided_by():
+    # at sigma = eq. 17's lower edge the denominator of u_c (eq. 15) vanishes at the upright; for this
+    # robot it is exactly 0.0 in floating point, and the closed form used to raise ZeroDivisionError
+    robot = RobotParams(m_b=15.0, ell=0.5)
+    gains = Gains(sigma=sigma_interval_eq17(robot)[0])
+    with pytest.raises(ValueError, match="lower edge of eq. 17's interval"):
+        balance_linearization(robot, gains)
+    interval = stable_sigma_interval(robot, gains)  # the scan and the bisection step over it
+    assert interval is not None and interval[0] < interval[1] <= 0.0

@@ -20,15 +20,33 @@ import dataclasses
 import json
 import math
 import os
+import re
+import stat
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from .model import Posture, State
-from .params import Gains, RobotParams, SimConfig
+from .params import Gains, RobotParams, SimConfig, shown
 from .simulator import Simulator
 
-__all__ = ["Scenario", "ScenarioError", "load_scenario", "bundled_scenarios", "scenario_dir", "parse_scenario"]
+__all__ = [
+    "Scenario",
+    "ScenarioError",
+    "load_scenario",
+    "bundled_scenarios",
+    "scenario_dir",
+    "parse_scenario",
+    "MAX_NAME",
+    "MAX_DESCRIPTION",
+    "MAX_FILE_BYTES",
+    "MAX_DEPTH",
+]
+
+MAX_NAME = 80  # characters of a scenario's name
+MAX_DESCRIPTION = 1000  # characters of its description
+MAX_FILE_BYTES = 1_000_000  # a scenario file is a few hundred bytes; 1 MB leaves room for comments in descriptions
+MAX_DEPTH = 16  # nesting of objects and arrays in a scenario file (the format needs 2)
 
 
 class ScenarioError(ValueError):
@@ -52,6 +70,17 @@ class Scenario:
     config: SimConfig = field(default_factory=SimConfig)
     initial: State = field(default_factory=State)
     goal: Posture = field(default_factory=Posture)
+
+    def __post_init__(self) -> None:
+        """Refuse fields of the wrong kind with a ValueError naming the field and the value."""
+        _check_text("name", self.name, MAX_NAME, empty=False)
+        _check_text("description", self.description, MAX_DESCRIPTION, empty=True)
+        for name, cls in (
+            ("robot", RobotParams), ("gains", Gains), ("config", SimConfig), ("initial", State), ("goal", Posture),
+        ):  # fmt: skip
+            value = getattr(self, name)
+            if not isinstance(value, cls):
+                raise ValueError(f"{name} must be a {cls.__name__}, got {shown(value)}")
 
     @property
     def duration(self) -> float:
@@ -91,19 +120,57 @@ _TOP_KEYS = {
 _SECTIONS: dict[str, type] = {"initial": State, "goal": Posture, "robot": RobotParams, "gains": Gains}
 
 
+def _check_text(name: str, value: Any, longest: int, *, empty: bool) -> None:
+    """A name or description: a string of printable characters (no control characters, line breaks
+    or lone surrogates, so that it can be printed anywhere), non-blank unless ``empty``, not too long."""
+    what = "a printable string" if empty else "a non-empty printable string"
+    if not (isinstance(value, str) and len(value) <= longest and value.isprintable() and (empty or value.strip())):
+        raise ValueError(f"{name} must be {what} of at most {longest} characters, got {shown(value)}")
+
+
+class _HugeInteger(float):
+    """An integer literal of a scenario file too long for a float: infinite, and shown by its length."""
+
+    digits: int
+
+    def __new__(cls, digits: int) -> _HugeInteger:
+        self = super().__new__(cls, math.inf)
+        self.digits = digits
+        return self
+
+    def __repr__(self) -> str:
+        return f"a {self.digits}-digit integer"
+
+
+def _parse_int(text: str) -> int | float:
+    # Python refuses to convert more than 4300 digits (and a float holds at most 309); keep the
+    # length so that the key it belongs to is refused by name, with the length in the message
+    return int(text) if len(text.lstrip("-")) <= 300 else _HugeInteger(len(text.lstrip("-")))
+
+
 def _number(where: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ScenarioError(f"{where}: expected a finite number, got {json.dumps(value)}")
-    return float(value)
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ScenarioError(f"{where}: expected a finite number, got {shown(value)}")
+    try:
+        v = float(value)
+    except OverflowError:  # an int too large for a float
+        v = math.inf
+    if not math.isfinite(v):
+        raise ScenarioError(f"{where}: expected a finite number, got {shown(value)}")
+    return v
+
+
+def _keys(where: str, raw: dict[Any, Any], allowed: set[str]) -> None:
+    """Refuse the first unknown key (in sorted order, keys that are not strings first)."""
+    unknown = [k for k in raw if not isinstance(k, str)][:1] or sorted(k for k in raw if k not in allowed)
+    if unknown:
+        raise ScenarioError(f"{where}: unknown key {shown(unknown[0])}; allowed keys are {', '.join(sorted(allowed))}")
 
 
 def _section(where: str, cls: type, raw: Any) -> Any:
     if not isinstance(raw, dict):
-        raise ScenarioError(f"{where}: expected an object with keys from {_names(cls)}, got {json.dumps(raw)}")
-    allowed = {f.name for f in dataclasses.fields(cls)}
-    unknown = sorted(set(raw) - allowed)
-    if unknown:
-        raise ScenarioError(f"{where}: unknown key {unknown[0]!r}; allowed keys are {_names(cls)}")
+        raise ScenarioError(f"{where}: expected an object with keys from {_names(cls)}, got {shown(raw)}")
+    _keys(where, raw, {f.name for f in dataclasses.fields(cls)})
     values = {k: _number(f"{where}.{k}", v) for k, v in raw.items()}
     try:
         return cls(**values)
@@ -115,21 +182,24 @@ def _names(cls: type) -> str:
     return ", ".join(f.name for f in dataclasses.fields(cls))
 
 
+def _label(text: str, width: int = 60) -> str:
+    """A file name or source label for the start of a message: as is if printable, else escaped."""
+    if len(text) > width:
+        text = text[:width] + "..."
+    return text if text.isprintable() else repr(text)[1:-1]
+
+
 def parse_scenario(doc: Any, source: str = "scenario") -> Scenario:
-    """Validate a decoded JSON document and build the Scenario; errors name the key."""
+    """Validate a decoded JSON document and build the Scenario; errors name the key.
+
+    Raises ScenarioError (a ValueError) for anything but a valid scenario document, whatever it holds.
+    """
+    source = _label(str(source))
     if not isinstance(doc, dict):
-        raise ScenarioError(f"{source}: a scenario must be a JSON object, got {type(doc).__name__}")
-    unknown = sorted(set(doc) - _TOP_KEYS)
-    if unknown:
-        raise ScenarioError(f"{source}: unknown key {unknown[0]!r}; allowed keys are {', '.join(sorted(_TOP_KEYS))}")
+        raise ScenarioError(f"{source}: a scenario must be a JSON object, got {shown(doc)}")
+    _keys(source, doc, _TOP_KEYS)
     if "name" not in doc:
         raise ScenarioError(f"{source}: missing key 'name' (a short identifier, e.g. \"parallel-parking\")")
-    name = doc["name"]
-    if not isinstance(name, str) or not name.strip():
-        raise ScenarioError(f"{source}: 'name' must be a non-empty string, got {json.dumps(name)}")
-    description = doc.get("description", "")
-    if not isinstance(description, str):
-        raise ScenarioError(f"{source}: 'description' must be a string, got {json.dumps(description)}")
     parts = {k: _section(f"{source}: {k}", cls, doc[k]) for k, cls in _SECTIONS.items() if k in doc}
     cfg: dict[str, Any] = {}
     for key in ("duration", "dt", "theta_limit"):
@@ -140,34 +210,97 @@ def parse_scenario(doc: Any, source: str = "scenario") -> Scenario:
     for key in ("controller", "posture_sign", "saturation", "balance"):
         if key in doc:
             if not isinstance(doc[key], str):
-                raise ScenarioError(f"{source}: {key} must be a string, got {json.dumps(doc[key])}")
+                raise ScenarioError(f"{source}: {key} must be a string, got {shown(doc[key])}")
             cfg[key] = doc[key]
     try:
         config = SimConfig(**cfg)
+        return Scenario(name=doc["name"], description=doc.get("description", ""), config=config, **parts)
     except ValueError as e:
         raise ScenarioError(f"{source}: {e}") from None
-    return Scenario(name=name, description=description, config=config, **parts)
+
+
+# A JSON string (with its escapes): removed before the brackets are counted
+_JSON_STRING = re.compile(r'"[^"\\]*(?:\\.[^"\\]*)*"', re.S)
+_BRACKETS = re.compile(r"[^\[\]{}]+")
+
+
+def _depth(text: str) -> int:
+    """How deep objects and arrays nest in the JSON text (counted, not parsed: no recursion)."""
+    depth = deepest = 0
+    for ch in _BRACKETS.sub("", _JSON_STRING.sub('""', text)):
+        depth += 1 if ch in "[{" else -1
+        if depth > deepest:
+            deepest = depth
+            if deepest > MAX_DEPTH:
+                break
+    return deepest
+
+
+def _exists(path: Path) -> bool:
+    try:
+        return path.exists()
+    except (OSError, ValueError):  # a name too long, a NUL character
+        return False
+
+
+def _read(path: Path, label: str) -> str:
+    """The text of a scenario file: a regular file of at most MAX_FILE_BYTES, UTF-8."""
+    flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0)
+    try:
+        fd = os.open(path, flags)  # non-blocking: opening a FIFO must not wait for a writer
+    except FileNotFoundError:
+        raise ScenarioError(f"scenario file {label} does not exist") from None
+    except IsADirectoryError:
+        raise ScenarioError(f"scenario file {label} is a directory, not a file") from None
+    except (OSError, ValueError) as e:
+        raise ScenarioError(f"scenario file {label} cannot be opened: {getattr(e, 'strerror', None) or e}") from None
+    try:
+        st = os.fstat(fd)
+        if stat.S_ISDIR(st.st_mode):
+            raise ScenarioError(f"scenario file {label} is a directory, not a file")
+        if not stat.S_ISREG(st.st_mode):
+            raise ScenarioError(f"scenario file {label} is not a regular file (a device, a FIFO or a socket)")
+        with os.fdopen(fd, "rb", closefd=False) as f:
+            data = f.read(MAX_FILE_BYTES + 1)
+    except OSError as e:
+        raise ScenarioError(f"scenario file {label} cannot be read: {e.strerror}") from None
+    finally:
+        os.close(fd)
+    if len(data) > MAX_FILE_BYTES:
+        raise ScenarioError(
+            f"scenario file {label} is larger than {MAX_FILE_BYTES / 1e6:g} MB; a scenario is a few hundred bytes"
+        )
+    try:
+        return data.decode("utf-8-sig")  # a byte-order mark is allowed
+    except UnicodeDecodeError as e:
+        raise ScenarioError(f"scenario file {label} is not UTF-8 text: {e.reason} at byte {e.start}") from None
 
 
 def load_scenario(name_or_path: str | os.PathLike[str]) -> Scenario:
-    """A bundled scenario by name, or a scenario file by path."""
-    text = str(name_or_path)
+    """A bundled scenario by name, or a scenario file by path (ScenarioError if neither is usable)."""
+    text = os.fspath(name_or_path)
+    if not isinstance(text, str):
+        raise ScenarioError(f"a scenario is given by a name or a path string, got {shown(text)}")
+    if "\0" in text:
+        raise ScenarioError(f"scenario name or path {shown(text)} contains a NUL character")
     path = Path(text)
-    if not (text.endswith(".json") or os.sep in text or path.exists()):
+    if not (text.endswith(".json") or os.sep in text or _exists(path)):
         path = scenario_dir() / f"{text}.json"
-        if not path.exists():
+        if not _exists(path):
             names = ", ".join(bundled_scenarios()) or "(none found)"
             raise ScenarioError(
-                f"unknown scenario {text!r}; bundled scenarios are: {names} (or give a path to a .json file)"
+                f"unknown scenario {shown(text)}; bundled scenarios are: {names} (or give a path to a .json file)"
             )
-    if not path.is_file():
-        raise ScenarioError(f"scenario file {text!r} does not exist")
+    label = _label(path.name)
+    content = _read(path, shown(text, width=160))  # paths: long enough to keep the file's name
+    if _depth(content) > MAX_DEPTH:
+        raise ScenarioError(f"{label}: objects or arrays nest more than {MAX_DEPTH} levels deep (a scenario needs 2)")
     try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
+        doc = json.loads(content, parse_int=_parse_int)
     except json.JSONDecodeError as e:
-        raise ScenarioError(f"{path.name}: not valid JSON: {e.msg} at line {e.lineno}, column {e.colno}") from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise ScenarioError(f"{path.name}: cannot be read: {e}") from None
+        raise ScenarioError(f"{label}: not valid JSON: {e.msg} at line {e.lineno}, column {e.colno}") from None
+    except RecursionError:  # not reached after the depth check; kept so that no input can raise it
+        raise ScenarioError(f"{label}: objects or arrays nest too deep") from None
     return parse_scenario(doc, path.name)
 
 

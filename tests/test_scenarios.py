@@ -1,12 +1,27 @@
 """Scenario files: the bundled set, defaults, and refusal of malformed files with the reason."""
 
+import dataclasses
 import json
 import math
+import os
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
+from smr_viz.model import Posture, State
 from smr_viz.params import Gains, RobotParams
-from smr_viz.scenarios import ScenarioError, bundled_scenarios, load_scenario, parse_scenario
+from smr_viz.scenarios import (
+    _TOP_KEYS,
+    MAX_FILE_BYTES,
+    Scenario,
+    ScenarioError,
+    bundled_scenarios,
+    load_scenario,
+    parse_scenario,
+)
+
+_SECTION_KEYS = {f.name for cls in (RobotParams, Gains, State, Posture) for f in dataclasses.fields(cls)}
 
 BUNDLED = {"free-oscillation", "parallel-parking", "switching", "switching-saturated", "attitude", "attitude-tilted"}
 
@@ -49,12 +64,12 @@ def test_round_trip_through_the_file_format(tmp_path):
         ({"name": "x", "speed": 3}, "unknown key 'speed'"),
         ({"name": "x", "gains": {"sigma": -0.2, "gamma": 1}}, "gains: unknown key 'gamma'"),
         ({"name": "x", "gains": {"sigma": 0.5}}, "gains: sigma = 0.5 is not allowed"),
-        ({"name": "x", "robot": {"m_b": "15"}}, 'robot.m_b: expected a finite number, got "15"'),
+        ({"name": "x", "robot": {"m_b": "15"}}, "robot.m_b: expected a finite number, got '15'"),
         ({"name": "x", "initial": [0, 0]}, "initial: expected an object"),
         ({"name": "x", "controller": "turbo"}, "controller = 'turbo' is not allowed"),
         ({"name": "x", "u_max": -5}, "u_max = -5.0 is not allowed"),
         ({"name": "x", "dt": 0}, "dt = 0.0 is not allowed"),
-        ({"name": "", "dt": 0.001}, "'name' must be a non-empty string"),
+        ({"name": "", "dt": 0.001}, "name must be a non-empty printable string"),
         ({"name": "x", "goal": {"z": 1}}, "goal: unknown key 'z'"),
     ],
 )
@@ -75,3 +90,177 @@ def test_unparseable_json_names_the_position(tmp_path):
 def test_unknown_names_list_the_bundled_ones():
     with pytest.raises(ScenarioError, match="unknown scenario 'nowhere'; bundled scenarios are: attitude"):
         load_scenario("nowhere")
+
+
+# ---- the Scenario dataclass refuses what is not a scenario -------------------------------------
+@pytest.mark.parametrize(
+    ("kwargs", "needle"),
+    [
+        ({"name": 123}, "name must be a non-empty printable string of at most 80 characters, got 123"),
+        ({"name": "   "}, "name must be a non-empty printable string"),
+        ({"name": "red\x1b[31m"}, "got 'red\\x1b[31m'"),
+        ({"name": "\ud800"}, "got '\\ud800'"),
+        ({"name": "two\nlines"}, "got 'two\\nlines'"),
+        ({"name": "n" * 81}, "(81 characters)"),
+        ({"name": "x", "description": 5}, "description must be a printable string"),
+        ({"name": "x", "description": "\x07bell"}, "got '\\x07bell'"),
+        ({"name": "x", "robot": {"m_b": 15}}, "robot must be a RobotParams, got an object with 1 key"),
+        ({"name": "x", "config": None}, "config must be a SimConfig, got None"),
+        ({"name": "x", "initial": (0, 0)}, "initial must be a State"),
+    ],
+)
+def test_the_scenario_dataclass_refuses_bad_fields_with_a_value_error(kwargs, needle):
+    with pytest.raises(ValueError) as e:
+        Scenario(**kwargs)
+    assert needle in str(e.value) and str(e.value).isprintable()
+
+
+def test_a_scenario_name_of_80_printable_characters_is_fine():
+    assert Scenario(name="Ünïcode-" + "n" * 72).name.startswith("Ü")
+
+
+# ---- scenario files: what is read, and how far ----------------------------------------------------
+def write(tmp_path, text, name="s.json"):
+    path = tmp_path / name
+    path.write_text(text, encoding="utf-8", errors="surrogatepass")
+    return str(path)
+
+
+@pytest.mark.parametrize(
+    ("text", "needle"),
+    [
+        (
+            '{"name": "x", "robot": {"m_b": 1' + "0" * 400 + "}}",
+            "s.json: robot.m_b: expected a finite number, got a 401-digit integer",
+        ),
+        (
+            '{"name": "x", "robot": {"m_b": 1' + "0" * 5000 + "}}",
+            "robot.m_b: expected a finite number, got a 5001-digit integer",
+        ),
+        (
+            '{"name": "x", "duration": -1' + "0" * 5000 + "}",
+            "duration: expected a finite number, got a 5001-digit integer",
+        ),
+        ("[" * 100_000 + "]" * 100_000, "s.json: objects or arrays nest more than 16 levels deep"),
+        ('{"a":' * 50_000 + "1" + "}" * 50_000, "nest more than 16 levels deep"),
+        ('{"name": "x", "robot": ' + "[" * 3000 + "]" * 3000 + "}", "nest more than 16 levels deep"),
+        (
+            '{"name": "\\ud800"}',
+            "s.json: name must be a non-empty printable string of at most 80 characters, got '\\ud800'",
+        ),
+        ('{"name": "\\u001b[31mred"}', "got '\\x1b[31mred'"),
+        ('{"name": "x", "robot": {"m_b": 1e308}}', "robot: m_b = 1e+308 is not allowed: mass of the body"),
+        ('{"name": "x", "robot": {"m_b": 1e999}}', "robot.m_b: expected a finite number, got inf"),
+        (
+            '{"name": "x", "description": "' + "d" * 5000 + '"}',
+            "description must be a printable string of at most 1000",
+        ),
+        (
+            '{"name": "x", "robot": {"m_b": "' + "9" * 10000 + '"}}',
+            "got '9999999999999999999999999999999999999999...' (10000 characters)",
+        ),
+        ('{"name": "x", "gains": {"\\u001b": 1}}', "gains: unknown key '\\x1b'"),
+        ('{"name": "x", "dt": NaN}', "dt: expected a finite number, got nan"),
+    ],
+)
+def test_malformed_files_are_refused_with_a_scenario_error_naming_the_key(tmp_path, text, needle):
+    # each of these used to end in OverflowError, ValueError (int parsing), RecursionError, a
+    # UnicodeEncodeError when printed, an overflow in the derived constants, or an echo of the whole value
+    with pytest.raises(ScenarioError) as e:
+        load_scenario(write(tmp_path, text))
+    msg = str(e.value)
+    assert needle in msg
+    assert msg.isprintable() and len(msg) < 400
+
+
+def test_a_byte_order_mark_is_allowed(tmp_path):
+    assert load_scenario(write(tmp_path, '\ufeff{"name": "bom"}')).name == "bom"
+
+
+def test_a_directory_a_fifo_and_a_device_are_not_scenario_files(tmp_path):
+    # all three used to be reported as "does not exist"; /dev/zero would have been read forever
+    d = tmp_path / "d.json"
+    d.mkdir()
+    with pytest.raises(ScenarioError, match="d.json' is a directory"):
+        load_scenario(str(d))
+    fifo = tmp_path / "f.json"
+    os.mkfifo(fifo)
+    with pytest.raises(ScenarioError, match="f.json' is not a regular file"):
+        load_scenario(str(fifo))  # returns at once: the FIFO is opened without waiting for a writer
+    with pytest.raises(ScenarioError, match="'/dev/zero' is not a regular file"):
+        load_scenario("/dev/zero")
+    with pytest.raises(ScenarioError, match="nope.json' does not exist"):
+        load_scenario(str(tmp_path / "nope.json"))
+
+
+def test_a_file_larger_than_the_limit_is_refused_unread(tmp_path):
+    path = tmp_path / "big.json"
+    path.write_text('{"name": "x", "description": "' + "a" * MAX_FILE_BYTES + '"}')
+    with pytest.raises(ScenarioError, match="big.json' is larger than 1 MB"):
+        load_scenario(str(path))
+
+
+def test_bad_names_and_paths_are_refused_with_a_scenario_error(tmp_path):
+    with pytest.raises(ScenarioError, match="contains a NUL character"):
+        load_scenario("a\0b")
+    with pytest.raises(ScenarioError, match=r"unknown scenario 'xxxxxxxxxx.*\(5000 characters\)"):
+        load_scenario("x" * 5000)  # used to raise OSError: File name too long
+    with pytest.raises(ScenarioError, match="cannot be opened: File name too long"):
+        load_scenario(str(tmp_path / ("y" * 5000 + ".json")))
+    with pytest.raises(ScenarioError, match=r"unknown scenario '\\x1b\[2J'"):
+        load_scenario("\x1b[2J")
+
+
+def test_a_file_name_with_control_characters_is_escaped_in_messages(tmp_path):
+    path = write(tmp_path, '{"name": 1}', name="\x1b[2J.json")
+    with pytest.raises(ScenarioError) as e:
+        load_scenario(path)
+    assert str(e.value).startswith("\\x1b[2J.json: name must be")
+
+
+# ---- fuzz: parse_scenario refuses anything but a scenario with a ScenarioError ----------------
+json_scalars = st.one_of(
+    st.none(),
+    st.booleans(),
+    st.integers(),
+    st.integers(min_value=10**300, max_value=10**320),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.sampled_from([5e-324, 1e308, -0.0, 0.0, 1.0, -0.2, 0.001, 15.0]),
+    st.text(max_size=30),
+    st.sampled_from(["full", "balance", "none", "clip", "aware", "cl", "lqr", "working", "printed"]),
+)
+json_docs = st.recursive(
+    json_scalars,
+    lambda inner: st.one_of(
+        st.lists(inner, max_size=4),
+        st.dictionaries(st.text(max_size=12), inner, max_size=4),
+        st.dictionaries(st.sampled_from(sorted(_TOP_KEYS | _SECTION_KEYS)), inner, max_size=6),
+    ),
+    max_leaves=30,
+)
+scenario_like = st.fixed_dictionaries(
+    {"name": st.one_of(st.text(max_size=90), json_scalars)},
+    optional={k: json_docs for k in sorted(_TOP_KEYS - {"name"})},
+)
+
+
+@settings(max_examples=400, deadline=None, derandomize=True)
+@given(doc=st.one_of(json_docs, scenario_like))
+def test_parse_scenario_gives_a_scenario_or_a_scenario_error_for_any_json_document(doc):
+    try:
+        s = parse_scenario(doc, "fuzz.json")
+    except ScenarioError as e:
+        assert str(e).startswith("fuzz.json") and str(e).isprintable() and len(str(e)) < 600, str(e)
+        return
+    assert isinstance(s, Scenario) and s.name == doc["name"]
+    assert json.loads(json.dumps(s.to_dict())) == s.to_dict()  # what was accepted is a valid document
+
+
+def test_deeply_nested_documents_are_refused_without_recursion():
+    nested: object = 1
+    for _ in range(100_000):
+        nested = {"robot": nested}
+    with pytest.raises(ScenarioError, match="robot.m_b: expected a finite number, got an object with 1 key"):
+        parse_scenario({"name": "x", "robot": {"m_b": nested}})
+    with pytest.raises(ScenarioError, match="a scenario must be a JSON object, got an array of 1 item"):
+        parse_scenario([nested])

@@ -1,6 +1,9 @@
 """The headless command line: ``smr-viz scenarios | simulate | table2 | stability ...``.
 
-Bad arguments exit with status 2 and one line naming the problem (no traceback).
+Exit status 0: done; 1: the run fell or diverged; 2: a bad argument, reported in one line on
+stderr naming the flag, the value and what is allowed (never a traceback). Every request is
+checked against the limits of :mod:`smr_viz.limits` before anything is computed, so no argument
+makes the command hang, and every value echoed from the command line or a file is escaped.
 """
 
 from __future__ import annotations
@@ -9,27 +12,48 @@ import argparse
 import dataclasses
 import json
 import math
+import os
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
 from .analysis import FALL_HORIZON, FALL_MARGIN, balance_eigenvalues, roa_map, stable_sigma_interval, table2
+from .limits import check_batch, check_run
 from .model import Posture, State
-from .params import Gains, RobotParams, SimConfig, sigma_interval_eq17
+from .params import FieldSpec, Gains, RobotParams, SimConfig, field_spec, shown, sigma_interval_eq17
 from .scenarios import Scenario, ScenarioError, bundled_scenarios, load_scenario
 from .simulator import posture_error
 
-__all__ = ["main", "apply_overrides", "UsageError"]
+__all__ = ["main", "apply_overrides", "UsageError", "number_arg", "check_out"]
 
 
 class UsageError(Exception):
     """A bad command-line argument; the message is printed as one line, exit status 2."""
 
 
+class _Exit(Exception):
+    """argparse finished early (``--help``): exit with this status."""
+
+    def __init__(self, status: int) -> None:
+        super().__init__(status)
+        self.status = status
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> NoReturn:
         raise UsageError(f"{self.prog}: {message} (see {self.prog} --help)")
+
+    def exit(self, status: int = 0, message: str | None = None) -> NoReturn:
+        if message:
+            print(message, file=sys.stderr, end="")
+        raise _Exit(status)
+
+
+def _one_line(message: str, longest: int = 2000) -> str:
+    """``message`` as one printable line: what is not printable is escaped, the rest is kept."""
+    text = "".join(c if c.isprintable() else repr(c)[1:-1] for c in message[: longest + 1])
+    return text if len(message) <= longest else text[:longest] + "..."
 
 
 _SIM_FLOATS = ("dt", "duration", "theta_limit")
@@ -48,9 +72,9 @@ def _parse_float(name: str, text: str) -> float:
     try:
         value = float(text)
     except ValueError:
-        raise UsageError(f"--set {name}={text}: {text!r} is not a number") from None
+        raise UsageError(f"--set {shown(name)}: {shown(text)} is not a number") from None
     if not math.isfinite(value):
-        raise UsageError(f"--set {name}={text}: the value must be finite")
+        raise UsageError(f"--set {shown(name)}: the value must be a finite number, got {shown(text)}")
     return value
 
 
@@ -65,7 +89,7 @@ def apply_overrides(scenario: Scenario, assignments: Sequence[str]) -> Scenario:
         name, sep, text = item.partition("=")
         name, text = name.strip(), text.strip()
         if not sep or not name:
-            raise UsageError(f"--set expects NAME=VALUE, got {item!r}")
+            raise UsageError(f"--set expects NAME=VALUE, got {shown(item)}")
         if name in robot_names:
             groups["robot"][name] = _parse_float(name, text)
         elif name in gain_names:
@@ -81,7 +105,9 @@ def apply_overrides(scenario: Scenario, assignments: Sequence[str]) -> Scenario:
         elif name.startswith("goal.") and name[5:] in goal_names:
             groups["goal"][name[5:]] = _parse_float(name, text)
         else:
-            raise UsageError(f"--set: unknown parameter {name!r}; settable names are {', '.join(settable_names())}")
+            raise UsageError(
+                f"--set: unknown parameter {shown(name)}; settable names are {', '.join(settable_names())}"
+            )
     try:
         return scenario.replace(
             robot=dataclasses.replace(scenario.robot, **groups["robot"]),
@@ -94,17 +120,76 @@ def apply_overrides(scenario: Scenario, assignments: Sequence[str]) -> Scenario:
         raise UsageError(f"--set: {e}") from None
 
 
-def _positive(what: str) -> Callable[[str], float]:
+def number_arg(spec: FieldSpec) -> Callable[[str], float]:
+    """An argparse type: a number allowed by ``spec`` (argparse names the flag in its message)."""
+
     def parse(text: str) -> float:
         try:
             v = float(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{what} must be a number of seconds, got {text!r}") from None
-        if not (math.isfinite(v) and v > 0):
-            raise argparse.ArgumentTypeError(f"{what} must be a positive number of seconds, got {text!r}")
-        return v
+            raise argparse.ArgumentTypeError(f"expected a number in {spec.allowed()}, got {shown(text)}") from None
+        try:
+            return spec.check(v)
+        except ValueError as e:
+            raise argparse.ArgumentTypeError(str(e)) from None
 
     return parse
+
+
+SAMPLE_DT_SPEC = FieldSpec(
+    name="sample_dt",
+    label="sample interval",
+    unit="s",
+    lo=1e-6,
+    hi=1e6,
+    lo_open=False,
+    hi_open=False,
+    ui_min=1e-3,
+    ui_max=1.0,
+    step=1e-3,
+    doc="the interval between recorded samples, a whole multiple of dt",
+)
+
+
+def check_out(flag: str, text: str | None, suffixes: tuple[str, ...] = (".csv", ".json")) -> Path | None:
+    """The output path of ``flag`` if a file can be written there (checked before any computing)."""
+    if text is None:
+        return None
+    where = f"{flag} {shown(text)}"
+    path = Path(text)
+    if path.suffix.lower() not in suffixes:
+        raise UsageError(f"{where}: the output file must end in {' or '.join(suffixes)}")
+    try:
+        if "\0" in text:
+            raise UsageError(f"{where}: a file name cannot contain a NUL character")
+        if path.is_dir():
+            raise UsageError(f"{where}: is a directory; give a file name")
+        parent = path.parent
+        if not parent.is_dir():
+            raise UsageError(f"{where}: the directory {shown(str(parent))} does not exist")
+        if not os.access(parent, os.W_OK | os.X_OK) or (path.exists() and not os.access(path, os.W_OK)):
+            raise UsageError(f"{where}: cannot write there (permission denied)")
+    except OSError as e:  # e.g. a name too long
+        raise UsageError(f"{where}: cannot write there: {e.strerror}") from None
+    return path
+
+
+def _probe(flag: str, path: Path | None) -> None:
+    """Open the output file for appending, just before computing: a write that would fail fails now."""
+    if path is None:
+        return
+    try:
+        with path.open("a"):
+            pass
+    except OSError as e:
+        raise UsageError(f"{flag} {shown(str(path))}: cannot write there: {e.strerror}") from None
+
+
+def _write(flag: str, path: Path, write: Callable[[Path], object]) -> None:
+    try:
+        write(path)
+    except OSError as e:
+        raise UsageError(f"{flag} {shown(str(path))}: cannot write: {e.strerror}") from None
 
 
 def _load(name: str) -> Scenario:
@@ -114,37 +199,54 @@ def _load(name: str) -> Scenario:
         raise UsageError(str(e)) from None
 
 
+def _refused(what: str, e: ValueError) -> UsageError:
+    """A ValueError of the API (a refused value or a limit) as a usage error."""
+    return UsageError(f"{what}: {e}" if what else str(e))
+
+
 # ---- subcommands -----------------------------------------------------------------------
 def cmd_scenarios(args: argparse.Namespace) -> int:
     del args
     names = bundled_scenarios()
     width = max((len(n) for n in names), default=0)
+    failed = False
     for n in names:
-        s = load_scenario(n)
+        try:
+            s = load_scenario(n)
+        except ScenarioError as e:
+            print(_one_line(f"{n:<{width}}  cannot be loaded: {e}"))
+            failed = True
+            continue
         print(f"{n:<{width}}  {s.duration:>5g} s  {s.description}")
-    return 0
+    return 1 if failed else 0
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
+    out = check_out("--out", args.out)
     scenario = apply_overrides(_load(args.scenario), args.set or [])
-    cfg = scenario.config
-    if args.dt is not None:
-        cfg = cfg.replace(dt=args.dt)
-    if args.duration is not None:
-        cfg = cfg.replace(duration=args.duration)
+    changes = {k: v for k, v in (("dt", args.dt), ("duration", args.duration)) if v is not None}
     try:
-        cfg = SimConfig(**dataclasses.asdict(cfg))
+        cfg = scenario.config.replace(**changes)
     except ValueError as e:
-        raise UsageError(str(e)) from None
+        raise _refused("--dt/--duration", e) from None
     ratio = args.sample_dt / cfg.dt
     record_every = round(ratio)
     if record_every < 1 or abs(ratio - record_every) > 1e-9 * ratio:
         raise UsageError(f"--sample-dt {args.sample_dt:g} must be a whole multiple of dt = {cfg.dt:g} s")
-    out: Path | None = Path(args.out) if args.out else None
-    if out is not None and out.suffix.lower() not in (".csv", ".json"):
-        raise UsageError(f"--out {args.out}: the output file must end in .csv or .json")
-    scenario = scenario.replace(config=cfg)
-    sim = scenario.simulator(record_every=record_every)
+    try:
+        check_run(
+            cfg.duration,
+            cfg.dt,
+            record_every,
+            duration_name="--duration" if args.duration is not None else "the scenario's duration",
+            dt_name="--dt" if args.dt is not None else "dt",
+            sample_name="--sample-dt",
+        )
+        scenario = scenario.replace(config=cfg)
+        sim = scenario.simulator(record_every=record_every)
+    except ValueError as e:
+        raise _refused("", e) from None
+    _probe("--out", out)
     sim.run_until(cfg.duration)
     result = sim.result()
     tr = result.trace
@@ -152,11 +254,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     status = "converged" if sim.converged() else result.status
     if out is not None:
         meta = {"scenario": scenario.to_dict(), "status": status, "message": result.message}
-        try:
-            tr.write(out, meta)
-        except OSError as e:
-            raise UsageError(f"--out {args.out}: cannot write: {e.strerror}") from None
-        print(f"wrote {len(tr)} samples to {out} ({status})")
+        _write("--out", out, lambda path: tr.write(path, meta))
+        print(f"wrote {len(tr)} samples to {_one_line(str(out))} ({status})")
     else:
         print(f"scenario        {scenario.name}")
         print(f"status          {status}: {result.message}")
@@ -172,14 +271,14 @@ def cmd_table2(args: argparse.Namespace) -> int:
         name = item.partition("=")[0].strip()
         if name not in allowed:
             raise UsageError(
-                f"--set {name}: table2 is made with u1 = u_c alone (k_c = 1, k_d = 0) as in the paper; "
+                f"--set {shown(name)}: table2 is made with u1 = u_c alone (k_c = 1, k_d = 0) as in the paper; "
                 f"it accepts the robot parameters and sigma: {', '.join(sorted(allowed))}"
             )
     scenario = apply_overrides(Scenario(name="table2"), args.set or [])
     try:
         rows = table2(args.theta0, scenario.robot, scenario.gains.sigma)
     except ValueError as e:
-        raise UsageError(str(e)) from None
+        raise _refused("table2", e) from None
     if args.json:
         doc = [
             {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in r.as_dict().items()}
@@ -205,9 +304,12 @@ def cmd_table2(args: argparse.Namespace) -> int:
 def cmd_stability(args: argparse.Namespace) -> int:
     scenario = apply_overrides(Scenario(name="stability"), args.set or [])
     robot, gains = scenario.robot, scenario.gains
-    lo17, hi17 = sigma_interval_eq17(robot)
-    interval = stable_sigma_interval(robot, gains)
-    ev = balance_eigenvalues(robot, gains)
+    try:
+        lo17, hi17 = sigma_interval_eq17(robot)
+        interval = stable_sigma_interval(robot, gains)
+        ev = balance_eigenvalues(robot, gains)
+    except ValueError as e:
+        raise _refused("stability", e) from None
     data = {
         "sigma": gains.sigma,
         "eq17_interval": [lo17, hi17],
@@ -234,28 +336,29 @@ def _grid(flag: str, values: Sequence[float]) -> Any:
     lo, hi, n = values
     if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
         raise UsageError(f"{flag} {lo:g} {hi:g} {n:g}: MIN and MAX must be finite with MIN <= MAX")
-    if n != int(n) or not (1 <= n <= 1001):
+    if not (math.isfinite(n) and n == int(n) and 1 <= n <= 1001):
         raise UsageError(f"{flag} ... {n:g}: N must be a whole number of grid points from 1 to 1001")
     return np.linspace(lo, hi, int(n))
 
 
 def cmd_roa(args: argparse.Namespace) -> int:
+    out = check_out("--out", args.out)
     scenario = apply_overrides(Scenario(name="roa", config=SimConfig(controller="balance")), args.set or [])
     th = _grid("--theta0", args.theta0)
     td = _grid("--theta-dot0", args.theta_dot0)
     try:
+        check_batch(th.size * td.size, args.duration, scenario.config.dt, duration_name="--duration")
+    except ValueError as e:
+        raise _refused("roa", e) from None
+    _probe("--out", out)
+    try:
         m = roa_map(th, td, scenario.robot, scenario.gains, scenario.config, duration=args.duration)
     except ValueError as e:
-        raise UsageError(str(e)) from None
-    if args.out:
-        out = Path(args.out)
-        if out.suffix.lower() == ".csv":
-            out.write_text(m.to_csv())
-        elif out.suffix.lower() == ".json":
-            out.write_text(json.dumps(m.as_dict()))
-        else:
-            raise UsageError(f"--out {args.out}: the output file must end in .csv or .json")
-        print(f"wrote {m.code.size} grid points to {out}")
+        raise _refused("roa", e) from None
+    if out is not None:
+        text = m.to_csv() if out.suffix.lower() == ".csv" else json.dumps(m.as_dict())
+        _write("--out", out, lambda path: path.write_text(text))
+        print(f"wrote {m.code.size} grid points to {_one_line(str(out))}")
     elif args.json:
         print(json.dumps(m.as_dict()))
     else:
@@ -285,11 +388,13 @@ def build_parser() -> _Parser:
     )
     p = sub.add_parser("simulate", help="run a scenario and print a summary or write a CSV/JSON trace")
     p.add_argument("scenario", help="a bundled scenario name (see 'smr-viz scenarios') or a path to a .json file")
-    p.add_argument("--duration", type=_positive("--duration"), help="simulated time in s (default: the scenario's)")
-    p.add_argument("--dt", type=_positive("--dt"), help="integration step in s (default: the scenario's, 0.001)")
+    p.add_argument("--duration", type=number_arg(field_spec(SimConfig, "duration")),
+                   help="simulated time in s (default: the scenario's)")  # fmt: skip
+    p.add_argument("--dt", type=number_arg(field_spec(SimConfig, "dt")),
+                   help="integration step in s (default: the scenario's, 0.001)")  # fmt: skip
     p.add_argument("--set", action="append", metavar="NAME=VALUE", help=set_help)
     p.add_argument(
-        "--sample-dt", type=_positive("--sample-dt"), default=0.01,
+        "--sample-dt", type=number_arg(SAMPLE_DT_SPEC), default=0.01,
         help="output sample interval in s, a multiple of dt (default 0.01); samples start at t = 0 and end at the final time",
     )  # fmt: skip
     p.add_argument("--out", metavar="FILE", help="write the trace to FILE.csv or FILE.json instead of a summary")
@@ -332,7 +437,8 @@ def build_parser() -> _Parser:
                    help="grid of initial pitch angles in rad (default -1.5 1.5 31)")  # fmt: skip
     p.add_argument("--theta-dot0", type=float, nargs=3, default=[-6.0, 6.0, 25], metavar=("MIN", "MAX", "N"),
                    help="grid of initial pitch rates in rad/s (default -6 6 25)")  # fmt: skip
-    p.add_argument("--duration", type=_positive("--duration"), default=5.0, help="horizon in s (default 5)")
+    p.add_argument("--duration", type=number_arg(field_spec(SimConfig, "duration")), default=5.0,
+                   help="horizon in s (default 5)")  # fmt: skip
     p.add_argument("--set", action="append", metavar="NAME=VALUE", help="robot parameters, gains, options")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.add_argument("--out", metavar="FILE", help="write FILE.csv (one row per grid point) or FILE.json")
@@ -358,8 +464,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         args = parser.parse_args(argv)
         return int(args.func(args))
+    except _Exit as e:  # --help
+        return e.status
     except UsageError as e:
-        print(f"error: {e}", file=sys.stderr)
+        print(f"error: {_one_line(str(e))}", file=sys.stderr)
         return 2
     except BrokenPipeError:
         return 0

@@ -191,11 +191,13 @@ def sweep_markdown(rows: Sequence[dict[str, Any]]) -> str:
 
 
 # ---- command line (registered by smr_viz.cli) --------------------------------------------
-def _bound(text: str) -> float:
-    try:
-        return _check_bound(float(text))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--umax takes positive numbers in N m, got {text!r}") from None
+SMALLEST_LO = 0.01  # N m, where --smallest starts doubling
+SMALLEST_HI = 1024.0  # N m, where it gives up
+
+
+def _smallest_runs(lo: float = SMALLEST_LO, hi: float = SMALLEST_HI, rel_tol: float = 0.02) -> int:
+    """At most how many runs :func:`smallest_bound` makes: lo, the doublings to hi, the bisection."""
+    return 1 + math.ceil(math.log2(hi / lo)) + math.ceil(math.log2(1.0 / rel_tol))
 
 
 def _fmt(v: float | None, spec: str) -> str:
@@ -204,14 +206,24 @@ def _fmt(v: float | None, spec: str) -> str:
 
 def cmd_saturation_sweep(args: argparse.Namespace) -> int:
     from .cli import UsageError
+    from .limits import MAX_STEPS, check_run, check_work
 
     try:
         sc = load_scenario(args.scenario)
     except ScenarioError as e:
         raise UsageError(str(e)) from None
-    rows = saturation_sweep(sc, args.umax)
-    lo = 0.01
-    smallest = {m: smallest_bound(sc, m, lo=lo) for m in MODES} if args.smallest else None
+    lo = SMALLEST_LO
+    extra = len(MODES) * _smallest_runs() if args.smallest else 0
+    runs = len(args.umax) * len(MODES) + extra
+    try:
+        steps = check_run(sc.config.duration, sc.config.dt, 10, duration_name="the scenario's duration")
+        most = (MAX_STEPS // max(steps, 1) - extra) // len(MODES)
+        change = f"give at most {most} bounds" if most >= 1 else "choose a shorter scenario"
+        check_work(runs * steps, f"a sweep of {runs} runs of {sc.config.duration:g} s", change)
+        rows = saturation_sweep(sc, args.umax)
+        smallest = {m: smallest_bound(sc, m, lo=lo, hi=SMALLEST_HI) for m in MODES} if args.smallest else None
+    except ValueError as e:
+        raise UsageError(f"saturation-sweep: {e}") from None
     if args.json:
         doc: dict[str, Any] = {"scenario": sc.name, "duration": sc.config.duration, "rows": rows}
         if smallest is not None:
@@ -233,13 +245,16 @@ def cmd_saturation_sweep(args: argparse.Namespace) -> int:
         )
     if smallest is not None:
         for m, v in smallest.items():
-            text = "none up to 1024 N m" if v is None else (f"<= {lo:g} N m" if v <= lo else f"{v:.3g} N m")
+            text = f"none up to {SMALLEST_HI:g} N m" if v is None else (f"<= {lo:g} N m" if v <= lo else f"{v:.3g} N m")
             print(f"smallest u_max that reaches the goal with {m}: {text}")
     return 0
 
 
 def add_cli(sub: Any) -> None:
     """Register ``smr-viz saturation-sweep SCENARIO --umax ... [--json] [--smallest]``."""
+    from .cli import number_arg
+    from .params import U_MAX_SPEC
+
     p = sub.add_parser(
         "saturation-sweep",
         help="for each input bound u_max: does plain clipping / the saturation-aware layer reach the goal?",
@@ -252,7 +267,7 @@ def add_cli(sub: Any) -> None:
         ),
     )
     p.add_argument("scenario", help="a bundled scenario name (see 'smr-viz scenarios') or a path to a .json file")
-    p.add_argument("--umax", type=_bound, nargs="+", default=[2.0, 3.0, 5.0, 10.0, 20.0], metavar="N_M",
+    p.add_argument("--umax", type=number_arg(U_MAX_SPEC), nargs="+", default=[2.0, 3.0, 5.0, 10.0, 20.0], metavar="N_M",
                    help="input bounds in N m (default: 2 3 5 10 20)")  # fmt: skip
     p.add_argument("--smallest", action="store_true", help="also bisect for the smallest bound of each mode")
     p.add_argument("--json", action="store_true", help="print JSON")

@@ -100,7 +100,7 @@ def test_stability_reports_both_intervals(capsys):
         (["simulate", "switching", "--set", "sigma=abc"], "'abc' is not a number"),
         (["simulate", "switching", "--set", "sigma=0.5"], "sigma = 0.5 is not allowed"),
         (["simulate", "switching", "--set", "sigma"], "expects NAME=VALUE"),
-        (["simulate", "switching", "--dt", "-1"], "--dt must be a positive number"),
+        (["simulate", "switching", "--dt", "-1"], "argument --dt: dt = -1.0 is not allowed"),
         (["simulate", "switching", "--sample-dt", "0.0015"], "must be a whole multiple of dt"),
         (["simulate", "switching", "--out", "run.txt"], "must end in .csv or .json"),
         (["table2", "--theta0", "x"], "invalid float value"),

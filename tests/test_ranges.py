@@ -29,7 +29,8 @@ from smr_viz.simulator import STATUS_NAMES, Simulator
 KNOWN_BUDGET_CRASH = "zero-size array to reduction operation maximum which has no identity"
 # - control/baseline.py lqr_gain: scipy's Riccati solver gives up for some extreme robots (LinAlgError
 #   "The associated Hamiltonian pencil has eigenvalues too close to the imaginary axis" or "Failed to
-#   find a finite solution"), e.g. every field at its low edge but r = 100 m.
+#   find a finite solution"): 32 of the 1024 corners, e.g. every field at its low edge but J_b2 = 1e4 kg m^2
+#   (a feather-light, nearly uncontrollable pitch: h g = 1e-7 N m against J_b2 = 1e4).
 
 DERIVED = ("m", "J", "h", "a", "b", "c3", "c4")
 SMALLEST_POSITIVE_GAIN = 1e-6  # log-uniform draws of a gain whose range starts at 0 start here (0 is an edge)

@@ -3,9 +3,9 @@
 A request beyond a limit is refused at once with a ValueError that names the limit, the amount
 asked for and what to change; nothing starts computing first. The limits are generous for what
 the tool is for (the paper's runs are 40,000 steps; the default region-of-attraction map is 4e6
-robot-steps) and keep the longest allowed request well under a minute of computing at the rates
-of docs/performance.md (one robot 1.5-2e6 steps/s; a batch 1.6e7 robot-steps/s on two cores,
-4.5e6 on an older AVX2-only machine), and at about 1e6 steps/s for one robot:
+robot-steps) and keep the longest allowed request well under a minute of computing, even at 1e6
+steps/s for one robot (docs/performance.md measures 1.5-2e6 steps/s for one robot, and for a batch
+1.6e7 robot-steps/s on two cores, 4.5e6 on an older AVX2-only machine):
 
 ``MAX_STEPS``        integration steps of one run, duration / dt: 2e7, e.g. 20,000 s at dt = 1 ms
                      (about 10-20 s of computing). Also the budget of a whole Table 2 and of a
@@ -36,7 +36,7 @@ __all__ = [
 MAX_STEPS = 20_000_000
 MAX_TRACE_ROWS = 2_000_000
 MAX_BATCH_STEPS = 100_000_000
-TRACE_ROW_BYTES = 15 * 8  # a trace row: 15 float64 columns (smr_viz.trace.TRACE_FIELDS)
+TRACE_ROW_BYTES = 15 * 8  # a trace row: 15 float64 columns (smr_viz.trace.TRACE_FIELDS; not imported: no numba here)
 
 _RUN = f"a run is limited to {MAX_STEPS:.0e} steps (about 20 s of computing)"
 _TRACE = f"a trace is limited to {MAX_TRACE_ROWS:.0e} samples ({MAX_TRACE_ROWS * TRACE_ROW_BYTES / 1e6:.0f} MB)"

@@ -299,7 +299,7 @@ def load_scenario(name_or_path: str | os.PathLike[str]) -> Scenario:
         doc = json.loads(content, parse_int=_parse_int)
     except json.JSONDecodeError as e:
         raise ScenarioError(f"{label}: not valid JSON: {e.msg} at line {e.lineno}, column {e.colno}") from None
-    except RecursionError:  # not reached after the depth check; kept so that no input can raise it
+    except RecursionError:  # a safety net: the count above reads valid JSON as the parser does
         raise ScenarioError(f"{label}: objects or arrays nest too deep") from None
     return parse_scenario(doc, path.name)
 

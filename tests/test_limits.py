@@ -4,10 +4,19 @@ import numpy as np
 import pytest
 
 from smr_viz.analysis import roa_map, table2
-from smr_viz.limits import MAX_BATCH_STEPS, MAX_STEPS, MAX_TRACE_ROWS, check_batch, check_run, check_work
+from smr_viz.limits import (
+    MAX_BATCH_STEPS,
+    MAX_STEPS,
+    MAX_TRACE_ROWS,
+    TRACE_ROW_BYTES,
+    check_batch,
+    check_run,
+    check_work,
+)
 from smr_viz.params import SimConfig
 from smr_viz.scenarios import load_scenario
 from smr_viz.simulator import Simulator, simulate
+from smr_viz.trace import TRACE_FIELDS
 
 
 def test_a_run_within_the_limits_counts_its_steps():
@@ -35,6 +44,10 @@ def test_too_many_steps_are_refused_naming_the_limit_and_what_to_change(duration
 def test_the_names_of_the_quantities_can_be_the_flags():
     with pytest.raises(ValueError, match=r"^--duration 1e\+06 s at --dt 0.001 s is 1e\+09"):
         check_run(1e6, 1e-3, duration_name="--duration", dt_name="--dt")
+
+
+def test_a_trace_row_has_the_size_of_the_trace_fields():
+    assert 8 * len(TRACE_FIELDS) == TRACE_ROW_BYTES
 
 
 def test_a_trace_beyond_the_memory_limit_is_refused_before_it_is_allocated():

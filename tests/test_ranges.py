@@ -87,7 +87,6 @@ def test_the_ranges_are_closed_finite_and_hold_the_defaults_and_the_slider_range
             s = field_spec(cls, f.name)
             assert math.isfinite(s.lo) and math.isfinite(s.hi) and not s.lo_open and not s.hi_open, f.name
             assert s.contains(s.ui_min) and s.contains(s.ui_max) and s.contains(f.default), f.name
-            assert s.lo < 0 or s.lo == 0 or s.lo > 0  # no nan
 
 
 @settings(max_examples=300, deadline=None, derandomize=True)

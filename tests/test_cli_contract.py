@@ -55,7 +55,7 @@ def check_contract(argv: list[str]) -> tuple[int, str, str]:
         assert err.startswith("error: ") and err.endswith("\n") and err.count("\n") == 1, ascii(err[:300])
         assert len(err) < 2100
     else:
-        assert err == "" or argv[:1] == ["scenarios"], ascii(err[:300])
+        assert err == "", ascii(err[:300])
     return rc, out, err
 
 
@@ -388,6 +388,19 @@ def test_out_paths_that_cannot_be_written_exit_2_before_computing(place, command
     assert rc == 2 and out == "", err
     assert {"dir.csv": "is a directory", "/nonexistent/r.csv": "does not exist", "/proc/r.csv": "cannot write",
             "out/r.txt": "must end in .csv or .json"}[rel] in err  # fmt: skip
+
+
+def test_a_scenario_directory_with_a_bad_file_lists_it_with_its_error(tmp_path, monkeypatch):
+    (tmp_path / "good.json").write_text('{"name": "good", "duration": 3}')
+    (tmp_path / "bad.json").write_text('{"name": "\\u001b[2J", "duration": 3}')
+    monkeypatch.setenv("SMR_VIZ_SCENARIOS", str(tmp_path))
+    rc, out, _ = check_contract(["scenarios"])  # used to end in a traceback at the bad file
+    assert rc == 1
+    assert out.splitlines() == [
+        "bad   cannot be loaded: bad.json: name must be a non-empty printable string of at most 80 characters, "
+        "got '\\x1b[2J'",
+        "good      3 s  ",
+    ]
 
 
 def test_help_returns_0_instead_of_raising_system_exit():

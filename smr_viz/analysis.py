@@ -9,17 +9,19 @@ finite-difference Jacobian of the kernels.
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from .control.linear import balance_linearization
+from .control.linear import balance_linearizations
 from .kernels.batch import run_batch
 from .kernels.control import closed_loop_rates
 from .kernels.integrate import record_row, run_steps
 from .kernels.record import N_COLS, STATUS_FALLEN, STATUS_OK
+from .limits import MAX_STEPS, check_batch, check_run, check_work
 from .model import State, kernel_params
-from .params import Gains, RobotParams, SimConfig
+from .params import Gains, RobotParams, SimConfig, field_spec, shown
 
 __all__ = [
     "stable_sigma_interval",
@@ -32,21 +34,24 @@ __all__ = [
 
 
 # ---- stability of the balance loop in sigma -------------------------------------------
-def _hurwitz_stable(robot: RobotParams, gains: Gains, sigma: float) -> bool:
-    """Routh-Hurwitz test of the cubic det(sI - A) = s^3 + c2 s^2 + c1 s + c0.
+def _hurwitz_stable(robot: RobotParams, gains: Gains, sigmas: np.ndarray) -> np.ndarray:
+    """Routh-Hurwitz test of the cubic det(sI - A) = s^3 + c2 s^2 + c1 s + c0, for every sigma at once.
 
     All roots have negative real part iff c2 > 0, c0 > 0 and c2 c1 > c0. The last
     and c0 > 0 tests are made with a relative margin of 1e-9 c2 c1 (dimensionally
-    consistent) so that a marginal loop (a zero or purely imaginary root), e.g. k_d = 0 or k_c = 1, counts as not asymptotically stable
-    despite rounding; this is better conditioned than eigenvalues when one root is stiff.
+    consistent) so that a marginal loop (a zero or purely imaginary root), e.g. k_d = 0 or k_c = 1, counts
+    as not asymptotically stable despite rounding; this is better conditioned than eigenvalues when one
+    root is stiff. The singular sigma of eq. 17's edge (NaN in A) is not asymptotically stable.
     """
-    A = balance_linearization(robot, gains.replace(sigma=sigma))
-    c2 = -float(np.trace(A))
-    c1 = float(A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0] + A[0, 0] * A[2, 2] - A[0, 2] * A[2, 0])
-    c1 += float(A[1, 1] * A[2, 2] - A[1, 2] * A[2, 1])
-    c0 = -float(np.linalg.det(A))
-    margin = 1e-9 * abs(c2 * c1)
-    return c2 > 0 and c0 > margin and c2 * c1 - c0 > margin
+    A = balance_linearizations(robot, gains, sigmas)
+    c2 = -np.trace(A, axis1=1, axis2=2)
+    c1 = A[:, 0, 0] * A[:, 1, 1] - A[:, 0, 1] * A[:, 1, 0] + A[:, 0, 0] * A[:, 2, 2] - A[:, 0, 2] * A[:, 2, 0]
+    c1 = c1 + A[:, 1, 1] * A[:, 2, 2] - A[:, 1, 2] * A[:, 2, 1]
+    with np.errstate(invalid="ignore"):
+        c0 = -np.linalg.det(np.nan_to_num(A, nan=0.0))
+        margin = 1e-9 * np.abs(c2 * c1)
+        ok = (c2 > 0) & (c0 > margin) & (c2 * c1 - c0 > margin)
+    return ok & np.all(np.isfinite(A), axis=(1, 2))
 
 
 def stable_sigma_interval(robot: RobotParams, gains: Gains) -> tuple[float, float] | None:
@@ -62,7 +67,7 @@ def stable_sigma_interval(robot: RobotParams, gains: Gains) -> tuple[float, floa
     the scan is reported as 0 or -inf.
     """
     grid = -np.logspace(3, -2, 501)  # from -1e3 up to -1e-2
-    stable = np.array([_hurwitz_stable(robot, gains, float(s)) for s in grid])
+    stable = _hurwitz_stable(robot, gains, grid)
     if not stable.any():
         return None
     runs: list[tuple[int, int]] = []
@@ -78,14 +83,15 @@ def stable_sigma_interval(robot: RobotParams, gains: Gains) -> tuple[float, floa
             i += 1
 
     def edge(inside: float, outside: float) -> float:
-        for _ in range(80):
-            mid = 0.5 * (inside + outside)
-            if _hurwitz_stable(robot, gains, mid):
-                inside = mid
-            else:
-                outside = mid
+        # refine by grids of 33 points between the last stable and the first unstable one (a bisection
+        # that tests 32 points at a time, in one vectorized call)
+        for _ in range(12):
             if abs(inside - outside) <= 1e-10 * abs(inside):
                 break
+            pts = np.linspace(inside, outside, 33)
+            ok = _hurwitz_stable(robot, gains, pts)
+            k = int(np.argmin(ok)) if not ok.all() else len(pts) - 1  # the first unstable point
+            inside, outside = float(pts[max(k - 1, 0)]), float(pts[k])
         return inside
 
     def bounds(run: tuple[int, int]) -> tuple[float, float]:
@@ -118,6 +124,27 @@ PAPER_TABLE2: dict[float, tuple[float, float, float]] = {
 FALL_MARGIN = 0.1  # rad
 FALL_HORIZON = 5.0  # s
 TABLE2_DT = 1e-4  # s, fine enough for the sharp peak at theta0 = 2
+
+
+# falls() is called once for max_input * 1.01, then halves [0, hi] until it is 1e-6 hi wide: 20 times
+TABLE2_BISECTIONS = 21
+TABLE2_MIN_THETA0 = 1e-6  # rad: below it the peak input underflows towards 0
+
+
+def _table2_theta0(value: object) -> float:
+    """theta0 as a float if 1e-6 <= |theta0| < pi, else ValueError."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ValueError(f"theta0 must be a number of rad, got {shown(value)}")
+    try:
+        theta0 = float(value)
+    except OverflowError:
+        theta0 = math.inf
+    if not (TABLE2_MIN_THETA0 <= abs(theta0) < math.pi):
+        raise ValueError(
+            f"theta0 = {shown(value)} rad is not allowed: |theta0| must be in [{TABLE2_MIN_THETA0:g}, pi) "
+            "(a deviation from the upright, not the upright itself)"
+        )
+    return theta0
 
 
 @dataclass(frozen=True)
@@ -194,11 +221,16 @@ def table2(
     which the body falls (see FALL_MARGIN), next to the closed-form holding torque u*.
     """
     robot = robot or RobotParams()
+    sigma = Gains(sigma=sigma).sigma  # refuses a sigma out of its range
+    theta0s = [_table2_theta0(v) for v in theta0s]
+    if not theta0s:
+        raise ValueError("theta0: give at least one initial deviation in rad")
+    per_row = check_run(duration, TABLE2_DT, 1) + TABLE2_BISECTIONS * check_run(FALL_HORIZON, 1e-3)
+    check_work(
+        len(theta0s) * per_row, f"a Table 2 of {len(theta0s)} rows", f"ask for at most {MAX_STEPS // per_row} rows"
+    )
     out: list[Table2Row] = []
     for theta0 in theta0s:
-        theta0 = float(theta0)
-        if not (0.0 < abs(theta0) < math.pi):
-            raise ValueError(f"theta0 = {theta0!r} rad is not allowed: it must be in (-pi, pi) and non-zero")
         limit = abs(theta0) + FALL_MARGIN
         status, rows, p = _free_oscillation(robot, sigma, theta0, duration, None, limit, TABLE2_DT, True)
         if status != STATUS_OK:
@@ -296,6 +328,21 @@ class RoaMap:
         return head + "\n" + "\n".join(rows)
 
 
+def _grid_values(name: str, field: str, values: object) -> np.ndarray:
+    """The grid ``values`` as a flat float64 array if each is an allowed initial ``field`` of a State."""
+    try:
+        arr = np.asarray(values, dtype=np.float64).ravel()
+    except (TypeError, ValueError, OverflowError):
+        raise ValueError(f"{name} must be numbers, got {shown(values)}") from None
+    bad = arr[~np.isfinite(arr)]
+    for v in bad[:1] if bad.size else (arr.min(), arr.max()) if arr.size else ():
+        try:
+            State(**{field: float(v)})  # the range of the initial state, e.g. theta within [-pi, pi]
+        except ValueError as e:
+            raise ValueError(f"{name}: {e}") from None
+    return arr
+
+
 def roa_map(
     theta0: np.ndarray,
     theta_dot0: np.ndarray,
@@ -313,12 +360,12 @@ def roa_map(
     robot = robot or RobotParams()
     gains = gains or Gains()
     config = config or SimConfig(controller="balance")
-    th = np.asarray(theta0, dtype=np.float64).ravel()
-    td = np.asarray(theta_dot0, dtype=np.float64).ravel()
+    th = _grid_values("theta0", "theta", theta0)
+    td = _grid_values("theta_dot0", "theta_dot", theta_dot0)
     if th.size == 0 or td.size == 0:
         raise ValueError("the region-of-attraction grid needs at least one theta0 and one theta_dot0")
-    if not (math.isfinite(duration) and duration > 0):
-        raise ValueError(f"duration = {duration!r} s is not allowed: it must be positive")
+    duration = field_spec(SimConfig, "duration").check(duration)
+    check_batch(th.size * td.size, duration, config.dt)
     TD, TH = np.meshgrid(td, th, indexing="ij")
     X = np.zeros((TH.size, 8))
     X[:, 4] = TH.ravel()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from dataclasses import dataclass
 
 import numpy as np
@@ -11,7 +12,7 @@ import numpy as np
 from .control.baseline import lqr_gain
 from .control.budget import motion_budget
 from .kernels.record import BALANCE_CODE, CONTROLLER_CODE, SATURATION_CODE, KernelParams
-from .params import FieldSpec, Gains, RobotParams, SimConfig
+from .params import FieldSpec, Gains, RobotParams, SimConfig, shown
 
 __all__ = ["State", "Posture", "STATE_FIELDS", "field_range", "kernel_params", "POSTURE_EPS"]
 
@@ -90,12 +91,12 @@ def _checked(owner: str, name: str, value: object) -> float:
     """value as a float if it is a number in the allowed range of field ``name``, else ValueError."""
     lo, hi, unit, what = _RANGES[name]
     allowed = f"[{lo:g}, {hi:g}] {unit}" if name != "theta" else "[-3.14159, 3.14159] rad"
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ValueError(f"{owner}.{name} must be a number in {allowed}, got {value!r}")
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ValueError(f"{owner}.{name} must be a number in {allowed}, got {shown(value)}")
     try:
         v = float(value)
     except OverflowError:  # an int too large for a float
-        raise ValueError(f"{owner}.{name} = {value!r:.40} is not allowed: {what}; allowed {allowed}") from None
+        raise ValueError(f"{owner}.{name} = {shown(value)} is not allowed: {what}; allowed {allowed}") from None
     if not (math.isfinite(v) and lo <= v <= hi):
         raise ValueError(f"{owner}.{name} = {v!r} is not allowed: {what}; allowed {allowed}")
     return v
@@ -148,6 +149,22 @@ class Posture:
 _ORIGIN = Posture()
 
 
+def _lqr_row(robot: RobotParams) -> tuple[float, float, float]:
+    """The LQR baseline's gain row, or ValueError saying why this robot has none."""
+    try:
+        k = lqr_gain(robot)
+    except np.linalg.LinAlgError as e:  # the Riccati equation has no stabilizing solution (scipy gives up)
+        raise ValueError(
+            f"balance = 'lqr' is not available for this robot: its linearized pitch has no stabilizing LQR gain "
+            f"for the baseline's weights ({e}); use balance = 'cl', the controlled-Lagrangian law"
+        ) from None
+    if not np.all(np.isfinite(k)):
+        raise ValueError(
+            "balance = 'lqr' is not available for this robot: its LQR gain is not finite; use balance = 'cl'"
+        )
+    return float(k[0]), float(k[1]), float(k[2])
+
+
 def kernel_params(robot: RobotParams, gains: Gains, config: SimConfig, goal: Posture = _ORIGIN) -> KernelParams:
     """The one record the compiled kernels read, built from the parameter dataclasses.
 
@@ -160,7 +177,7 @@ def kernel_params(robot: RobotParams, gains: Gains, config: SimConfig, goal: Pos
     if config.saturation == "aware" and config.controller == "full":
         budget = motion_budget(robot, gains, config.u_max, config.balance)
         caps = (budget.v_max, budget.omega_max, budget.e_max)
-    lqr = tuple(float(k) for k in lqr_gain(robot)) if config.balance == "lqr" else (0.0, 0.0, 0.0)
+    lqr = _lqr_row(robot) if config.balance == "lqr" else (0.0, 0.0, 0.0)
     return KernelParams(
         J=robot.J,
         h=robot.h,

@@ -26,6 +26,7 @@ import numpy as np
 from .kernels.control import input_parts
 from .kernels.integrate import MAX_PITCH_STEP, record_row, rk4_step, run_steps, run_steps_holding_gil
 from .kernels.record import N_COLS, STATUS_DIVERGED, STATUS_FALLEN, STATUS_OK, KernelParams
+from .limits import check_run
 from .model import Posture, State, kernel_params
 from .params import Gains, RobotParams, SimConfig
 from .se2 import wrap_angle
@@ -107,6 +108,7 @@ class Simulator:
         self.config = config or SimConfig()
         self.initial = initial or State()
         self.goal = goal or Posture()
+        check_run(self.config.duration, self.config.dt, record_every, capacity)  # steps and memory (smr_viz.limits)
         if record_every < 1:
             raise ValueError(f"record_every must be a positive number of steps, got {record_every}")
         self.record_every = int(record_every)

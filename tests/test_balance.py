@@ -265,9 +265,11 @@ def test_paper_gains_simulation_settles_upright() -> None:
 
 
 def test_analysis_module_agrees_with_the_kernel_jacobian() -> None:
-    """smr_viz.analysis (the lead's closed-form linearization) against the finite-difference Jacobian."""
+    """The closed-form linearization (smr_viz.control.linear) against the finite-difference Jacobian."""
+    from smr_viz.control.linear import balance_linearization
+
     for gains in (PAPER, CL_ONLY, PAPER.replace(sigma=-0.5), CL_ONLY.replace(sigma=-2.0, k_d=0.3)):
-        np.testing.assert_allclose(analysis.balance_linearization(ROBOT, gains), _jacobian(gains), rtol=1e-6, atol=1e-5)
+        np.testing.assert_allclose(balance_linearization(ROBOT, gains), _jacobian(gains), rtol=1e-6, atol=1e-5)
     interval = analysis.stable_sigma_interval(ROBOT, PAPER)
     assert interval is not None
     lo, hi = interval

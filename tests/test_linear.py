@@ -49,6 +49,24 @@ def test_lqr_linearization_equals_the_kernels(robot):
     assert np.allclose(-lqr_gain(robot), du_fd, rtol=1e-6)
 
 
+def test_the_stack_over_sigma_is_the_loop_at_each_sigma_bit_for_bit():
+    from smr_viz.control.linear import balance_linearizations
+
+    sigmas = -np.logspace(3, -3, 97)
+    for gains in (Gains(), Gains(k_c=1.0, k_d=0.0), Gains(k_d=5.0, k_c=30.0)):
+        stack = balance_linearizations(ROBOTS[0], gains, sigmas)
+        for s, A in zip(sigmas, stack, strict=True):
+            np.testing.assert_array_equal(A, balance_linearization(ROBOTS[0], gains.replace(sigma=float(s))))
+    # at eq. 17's lower edge (exactly singular for this robot) the scalar form refuses and the stack says NaN
+    from smr_viz.params import sigma_interval_eq17
+
+    robot = RobotParams(m_b=15.0, ell=0.5)
+    edge = sigma_interval_eq17(robot)[0]
+    assert np.isnan(balance_linearizations(robot, Gains(), np.array([edge]))).any()
+    with pytest.raises(ValueError, match="lower edge"):
+        balance_linearization(robot, Gains(sigma=edge))
+
+
 def test_the_open_loop_is_the_plant_alone():
     A0, _ = linear_model(RobotParams())
     assert np.array_equal(closed_loop(RobotParams(), np.zeros(3)), A0)

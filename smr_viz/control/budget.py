@@ -116,7 +116,10 @@ def _sensitivities(robot: RobotParams, gains: Gains, balance: str) -> tuple[floa
     -1), whose steady state is the constant lean theta_h and the acceleration alpha_h (rad/s^2)
     of the clamped regime.
     """
-    A, du = _loop(robot, gains, balance)
+    try:
+        A, du = _loop(robot, gains, balance)
+    except (ValueError, np.linalg.LinAlgError):  # no linear loop to size by (sigma at eq. 17's edge; no LQR gain)
+        return None
     if not np.all(np.isfinite(A)):
         return None
     ev = np.linalg.eigvals(A)

@@ -12,24 +12,47 @@ import numpy as np
 
 from .arrays import copy_ring, searchsorted
 
-__all__ = ["TRACE_FIELDS", "Trace", "History"]
+__all__ = ["TRACE_FIELDS", "UNITS", "DESCRIPTIONS", "Trace", "History"]
 
 TRACE_FIELDS: tuple[str, ...] = (
     "t", "x", "y", "psi", "varphi", "theta", "psi_dot", "varphi_dot", "theta_dot",
-    "u1", "u2", "tau1", "tau2", "E", "E_c",
+    "u1", "u2", "tau1", "tau2", "E", "E_c", "u_s", "F",
 )  # fmt: skip
 UNITS: dict[str, str] = {
     "t": "s", "x": "m", "y": "m", "psi": "rad", "varphi": "rad", "theta": "rad",
     "psi_dot": "rad/s", "varphi_dot": "rad/s", "theta_dot": "rad/s",
-    "u1": "N m", "u2": "N m", "tau1": "N m", "tau2": "N m", "E": "J", "E_c": "J",
+    "u1": "N m", "u2": "N m", "tau1": "N m", "tau2": "N m", "E": "J", "E_c": "J", "u_s": "N m", "F": "m^2",
 }  # fmt: skip
+DESCRIPTIONS: dict[str, str] = {
+    "t": "time",
+    "x": "axle midpoint, x",
+    "y": "axle midpoint, y",
+    "psi": "yaw (heading)",
+    "varphi": "mean wheel angle (phi1 + phi2) / 2",
+    "theta": "pitch of the body from the upright",
+    "psi_dot": "yaw rate",
+    "varphi_dot": "mean wheel speed",
+    "theta_dot": "pitch rate",
+    "u1": "input on varphi (eq. 31; the reaction -u1 acts on theta)",
+    "u2": "input on psi (eq. 31)",
+    "tau1": "motor torque on the right wheel (wheel_1, at -l/2 along the axle, angle phi1 = varphi + (l/2r) psi)",
+    "tau2": "motor torque on the left wheel (wheel_2, at +l/2, angle phi2 = varphi - (l/2r) psi)",
+    "E": "total mechanical energy T + V (eq. 29)",
+    "E_c": "shaped energy of the controlled Lagrangian (eq. 16)",
+    "u_s": "balance input of eq. 19 inside u1 (the LQR baseline's in its place; 0 with no controller)",
+    "F": "Lyapunov function of eq. 23 at the posture error (psi^2 / kappa + |s|^2 + (k_F + 1) psi~^2, "
+    "angles counted as lengths in m)",
+}
 
 
 @dataclass(frozen=True)
 class Trace:
-    """Rows of [t, x, y, psi, varphi, theta, psi_dot, varphi_dot, theta_dot, u1, u2, tau1, tau2, E, E_c].
+    """Rows of [t, x, y, psi, varphi, theta, psi_dot, varphi_dot, theta_dot, u1, u2, tau1, tau2, E, E_c, u_s, F].
 
-    ``trace["theta"]`` (or ``trace.theta``) gives one column as a read-only array.
+    ``trace["theta"]`` (or ``trace.theta``) gives one column as a read-only array. Units: :data:`UNITS`;
+    what each column is: :data:`DESCRIPTIONS`. The wheel torques are tau1 = u1/2 + (r/l) u2 on the right
+    wheel and tau2 = u1/2 - (r/l) u2 on the left one (u1 = tau1 + tau2, u2 = (l/2r)(tau1 - tau2): the
+    generalized forces of eq. 31 by virtual work; :func:`smr_viz.kernels.integrate.wheel_torques`).
     """
 
     data: np.ndarray
@@ -78,7 +101,7 @@ class Trace:
         return buf.getvalue()
 
     def to_json(self, meta: dict[str, object] | None = None) -> str:
-        doc: dict[str, object] = {"units": UNITS, "columns": self.as_dict()}
+        doc: dict[str, object] = {"units": UNITS, "descriptions": DESCRIPTIONS, "columns": self.as_dict()}
         if meta:
             doc = {**meta, **doc}
         return json.dumps(doc, allow_nan=False, indent=None)

@@ -141,9 +141,68 @@ def test_trace_rows_record_the_applied_inputs_and_wheel_torques():
     tr = sim.trace()
     u1, u2 = control(sim.state, sim.params)
     assert tr.u1[-1] == u1 and tr.u2[-1] == u2
-    # Lemma 1: u1 = (tau1 + tau2) / 2, u2 = (r / l)(tau1 - tau2)
-    assert np.allclose((tr.tau1 + tr.tau2) / 2, tr.u1)
-    assert np.allclose(0.2 / 0.2 * (tr.tau1 - tr.tau2), tr.u2)
+    # virtual work: u1 = tau1 + tau2, u2 = (l / 2r)(tau1 - tau2) (tau1 on the right wheel)
+    r, l = sim.robot.r, sim.robot.l
+    np.testing.assert_allclose(tr.tau1 + tr.tau2, tr.u1, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(0.5 * l / r * (tr.tau1 - tr.tau2), tr.u2, rtol=1e-12, atol=1e-12)
+
+
+def _energy_residuals(tr, robot):
+    """E(T) - E(0) minus the motors' work, from the tau columns per wheel, from u1 and u2, and from the tau
+    columns with the wheels swapped; Simpson's rule on the samples."""
+    from scipy.integrate import simpson
+
+    k = 0.5 * robot.l / robot.r * tr.psi_dot  # phi1,2_dot = varphi_dot +- (l / 2r) psi_dot
+    rel1 = tr.varphi_dot + k - tr.theta_dot  # the right wheel relative to the body
+    rel2 = tr.varphi_dot - k - tr.theta_dot
+    dE = tr.E[-1] - tr.E[0]
+    p_tau = tr.tau1 * rel1 + tr.tau2 * rel2
+    p_u = tr.u1 * (tr.varphi_dot - tr.theta_dot) + tr.u2 * tr.psi_dot
+    p_swapped = tr.tau2 * rel1 + tr.tau1 * rel2
+    return tuple(float(dE - simpson(pw, x=tr.t)) for pw in (p_tau, p_u, p_swapped))
+
+
+def test_the_energy_balance_closes_with_the_wheel_torque_columns():
+    """Trust issue, item 3: E(T) - E(0) = the integral of tau1 (phi1_dot - theta_dot) + tau2 (phi2_dot - theta_dot)
+    over parallel parking (40 s, 1 ms samples), with phi1 the right wheel's angle varphi + (l / 2r) psi.
+
+    Measured: 6.8e-6 J from the tau columns and the same from u1, u2 (Simpson's rule on 1 ms samples; the
+    trapezoidal rule leaves 0.011 J, its own O(dt^2) error), against 88 J of work done in and out
+    (the integral of the absolute power). The old columns tau1,2 = u1 +- (l / 2r) u2 left 0.77 J; the
+    wheels swapped leave 1.0 J. The bound 1e-4 J is 15x the measured residual."""
+    sc = load_scenario("parallel-parking")
+    sim = sc.simulator(record_every=1)
+    sim.run_until(sc.config.duration)
+    tr = sim.trace()
+    assert len(tr) == 40_001
+    res_tau, res_u, res_swapped = _energy_residuals(tr, sc.robot)
+    assert abs(res_u) < 1e-4
+    assert abs(res_tau) < 1e-4
+    assert res_tau == pytest.approx(res_u, abs=1e-9)
+    assert abs(res_swapped) > 0.1  # the balance tells the wheels apart
+
+
+def test_trace_has_the_balance_input_and_the_lyapunov_function():
+    """u_s (eq. 19 inside u1) and F (eq. 23) are trace columns: u_s as the app's budget readout computes it, F
+    in closed form at parallel parking's start: P0 = [0, 0, 2], so s = (0, 2), psi~ = -pi/2 blended by
+    w = |s|^2 / (|s|^2 + eps^2), F = |s|^2 + (k_F + 1) (w pi / 2)^2."""
+    from smr_viz.kernels.posture import posture_terms
+    from smr_viz.model import POSTURE_EPS
+    from smr_viz.simulator import inputs_at
+
+    sc = load_scenario("parallel-parking")
+    sim = sc.simulator(record_every=1)
+    w = 4.0 / (4.0 + POSTURE_EPS**2)
+    assert sim.trace().F[0] == pytest.approx(4.0 + (sc.gains.k_F + 1.0) * (w * np.pi / 2) ** 2, rel=1e-12)
+    sim.step(20)
+    tr = sim.trace()
+    assert tr.u_s[-1] == inputs_at(sim.state, sim.params)[2]
+    assert tr.F[-1] == posture_terms(sim.state, sim.params)[6]
+    assert tr.u_s[-1] != tr.u1[-1]  # the posture law adds to it
+    # no controller: no balance input; the Lyapunov function is still that of the posture error
+    none = Simulator(config=SimConfig(controller="none"), initial=State(y=1.0))
+    none.step(5)
+    assert np.all(none.trace().u_s == 0.0) and np.all(none.trace().F > 1.0)
 
 
 def test_importing_the_core_does_not_import_viser():
@@ -157,7 +216,7 @@ def test_a_trace_adopts_an_array_of_trace_rows_without_copying_it():
     rows = np.zeros((3, len(TRACE_FIELDS)))
     tr = Trace.adopt(rows)
     assert tr.data is rows and not rows.flags.writeable and len(tr) == 3
-    with pytest.raises(ValueError, match=r"float64 array of shape \(n, 15\), got float64 \(3, 4\)"):
+    with pytest.raises(ValueError, match=rf"float64 array of shape \(n, {len(TRACE_FIELDS)}\), got float64 \(3, 4\)"):
         Trace.adopt(np.zeros((3, 4)))
     with pytest.raises(ValueError, match="got float32"):
         Trace.adopt(np.zeros((3, len(TRACE_FIELDS)), dtype=np.float32))

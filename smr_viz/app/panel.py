@@ -204,7 +204,7 @@ class Panel:
             self.ghost_interval = gui.add_slider("marker interval [s]", min=0.25, max=5.0, step=0.25, initial_value=1.0)
             self.trail = gui.add_checkbox("trail", True)
             self.show_tau = gui.add_checkbox(
-                "plot tau1, tau2", False, hint="the wheel torques tau1,2 = u1 +- (l / 2r) u2 (Lemma 1)"
+                "plot tau1, tau2", False, hint="wheel torques, right (tau1), left (tau2): u1/2 +- (r/l) u2"
             )
         self.plot_panel = gui.add_panel()
         with self.plot_panel.add_tab("Plots (last 20 s)", "chart-line"):

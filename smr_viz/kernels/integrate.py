@@ -13,14 +13,17 @@ import math
 import numpy as np
 
 from ._jit import njit, njit_holding_gil, njit_inline, njit_stepper
+from .balance import balance_input
 from .control import closed_loop_rhs, control
 from .dynamics import energies
-from .record import STATUS_DIVERGED, STATUS_FALLEN, STATUS_OK
+from .posture import posture_terms
+from .record import MODE_NONE, STATUS_DIVERGED, STATUS_FALLEN, STATUS_OK
 
 __all__ = [
     "rk4_step",
     "MAX_PITCH_STEP",
     "check_status",
+    "wheel_torques",
     "record_row",
     "run_steps",
     "run_steps_holding_gil",
@@ -77,22 +80,43 @@ def check_status(xn, x, theta_limit):
     return STATUS_OK
 
 
+@njit_inline
+def wheel_torques(u1, u2, p):
+    """(tau1, tau2): the motor torques on the right wheel (wheel_1, at -l/2 along the axle) and the left one.
+
+    u1 and u2 are the generalized forces of eq. 31 on varphi (the mean wheel angle; the reaction -u1 acts on
+    theta) and on psi = (r/l)(phi1 - phi2). With phi1,2 = varphi +- (l/2r) psi, the motors' power
+    tau1 (phi1_dot - theta_dot) + tau2 (phi2_dot - theta_dot) equals u1 (varphi_dot - theta_dot) + u2 psi_dot
+    (virtual work) iff u1 = tau1 + tau2 and u2 = (l/2r)(tau1 - tau2), i.e.
+    tau1,2 = u1/2 +- (r/l) u2. (Lemma 1's u1 = (tau1 + tau2)/2, u2 = (r/l)(tau1 - tau2) belong to its own
+    normalisation c3 varphi_dd = u1, not to eq. 31; docs/paper-notes.md item 15.)
+    """
+    half = 0.5 * u1
+    d = p.r / p.l * u2
+    return half + d, half - d
+
+
 @njit
 def record_row(x, p, t, row):
-    """Fill one trace row [t, x(8), u1, u2, tau1, tau2, E, E_c] for state x."""
+    """Fill one trace row [t, x(8), u1, u2, tau1, tau2, E, E_c, u_s, F] for state x (smr_viz.trace.TRACE_FIELDS).
+
+    u_s is the balance input of eq. 19 inside u1 (0 with no controller), F the Lyapunov function of eq. 23
+    at the posture error.
+    """
     row[0] = t
     for i in range(8):
         row[1 + i] = x[i]
     u1, u2 = control(x, p)
     row[9] = u1
     row[10] = u2
-    # wheel torques from Lemma 1: u1 = (tau1 + tau2)/2, u2 = (r/l)(tau1 - tau2)
-    half_diff = 0.5 * p.l / p.r * u2
-    row[11] = u1 + half_diff
-    row[12] = u1 - half_diff
+    tau1, tau2 = wheel_torques(u1, u2, p)
+    row[11] = tau1
+    row[12] = tau2
     E, Ec = energies(x, p)
     row[13] = E
     row[14] = Ec
+    row[15] = 0.0 if p.controller == MODE_NONE else balance_input(x, p)
+    row[16] = posture_terms(x, p)[6]
 
 
 @njit

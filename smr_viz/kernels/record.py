@@ -46,7 +46,7 @@ BALANCE_CODE: dict[str, int] = {m: i for i, m in enumerate(BALANCE_LAWS)}
 STATUS_OK, STATUS_FALLEN, STATUS_DIVERGED = 0, 1, 2
 
 # Columns of a recorded row (the trace names of smr_viz.trace.TRACE_FIELDS).
-N_COLS = 15
+N_COLS = 17
 
 
 class KernelParams(NamedTuple):

@@ -8,6 +8,8 @@ finite-difference Jacobian of the kernels.
 
 from __future__ import annotations
 
+import csv
+import io
 import math
 from dataclasses import asdict, dataclass
 
@@ -246,6 +248,7 @@ def table2(
 ROA_FELL, ROA_UP, ROA_SETTLED = 0, 1, 2
 ROA_SETTLED_THETA = 0.02  # rad
 ROA_SETTLED_RATE = 0.05  # rad/s
+ROA_CSV_FIELDS: tuple[str, ...] = ("theta0", "theta_dot0", "code", "max_abs_theta")
 
 
 @dataclass(frozen=True)
@@ -281,11 +284,18 @@ class RoaMap:
         }
 
     def to_csv(self) -> str:
-        lines = ["theta0,theta_dot0,code,max_abs_theta"]
-        for j, td in enumerate(self.theta_dot0):
-            for i, th in enumerate(self.theta0):
-                lines.append(f"{th!r},{td!r},{int(self.code[j, i])},{self.max_abs_theta[j, i]!r}")
-        return "\n".join(lines) + "\n"
+        """One row per grid point: theta0, theta_dot0 (rad, rad/s), code (0, 1, 2), max_abs_theta (rad).
+
+        Plain numbers that the csv module and numpy read back: floats as the shortest repr that
+        round-trips (``0.1``, not numpy's ``np.float64(0.1)``), the code as an integer.
+        """
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        w.writerow(ROA_CSV_FIELDS)
+        for j, td in enumerate(self.theta_dot0.tolist()):
+            for i, th in enumerate(self.theta0.tolist()):
+                w.writerow([repr(th), repr(td), str(int(self.code[j, i])), repr(float(self.max_abs_theta[j, i]))])
+        return buf.getvalue()
 
     def render(self) -> str:
         """A text picture: rows theta_dot0 (top = largest), columns theta0; '#' settled, '+' up, '.' fell."""

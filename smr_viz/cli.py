@@ -145,7 +145,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if out is not None and out.suffix.lower() not in (".csv", ".json"):
         raise UsageError(f"--out {args.out}: the output file must end in .csv or .json")
     scenario = scenario.replace(config=cfg)
-    sim = scenario.simulator(record_every=record_every)
+    try:
+        sim = scenario.simulator(record_every=record_every)
+    except ValueError as e:  # e.g. a closed loop too stiff for dt (control.stiffness.StiffLoopError)
+        raise UsageError(str(e)) from None
     sim.run_until(cfg.duration)
     result = sim.result()
     tr = result.trace
@@ -161,6 +164,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     else:
         print(f"scenario        {scenario.name}")
         print(f"status          {status}: {result.message}")
+        if sim.substeps > 1:
+            print(f"integration     {sim.substep_note}")
         print(f"final error     {dist:.4g} m, {head:.4g} rad")
         print(f"max |theta|     {abs(tr.theta).max():.4g} rad")
         print(f"max |u1|, |u2|  {abs(tr.u1).max():.4g} N m, {abs(tr.u2).max():.4g} N m")

@@ -10,6 +10,7 @@ import numpy as np
 
 from .control.baseline import lqr_gain
 from .control.budget import motion_budget
+from .control.stiffness import with_substeps
 from .kernels.record import BALANCE_CODE, CONTROLLER_CODE, SATURATION_CODE, KernelParams
 from .params import Gains, RobotParams, SimConfig
 
@@ -107,15 +108,18 @@ def kernel_params(robot: RobotParams, gains: Gains, config: SimConfig, goal: Pos
 
     Every caller (the simulator, the batched analyses, the sweeps) builds its kernel parameters
     here, so none can forget a part: the saturation-aware layer's caps (computed when that layer
-    can run: ``saturation = "aware"`` with the full controller; zero otherwise) and the LQR row
-    (when ``balance = "lqr"``) come with the rest.
+    can run: ``saturation = "aware"`` with the full controller; zero otherwise), the LQR row
+    (when ``balance = "lqr"``) and the number of RK4 substeps per step of ``config.dt``
+    (:mod:`smr_viz.control.stiffness`) come with the rest. Raises
+    :class:`~smr_viz.control.stiffness.StiffLoopError` (a ValueError) when the closed loop is too stiff
+    for ``config.dt``.
     """
     caps = (0.0, 0.0, 0.0)
     if config.saturation == "aware" and config.controller == "full":
         budget = motion_budget(robot, gains, config.u_max, config.balance)
         caps = (budget.v_max, budget.omega_max, budget.e_max)
     lqr = tuple(float(k) for k in lqr_gain(robot)) if config.balance == "lqr" else (0.0, 0.0, 0.0)
-    return KernelParams(
+    p = KernelParams(
         J=robot.J,
         h=robot.h,
         a=robot.a,
@@ -148,4 +152,7 @@ def kernel_params(robot: RobotParams, gains: Gains, config: SimConfig, goal: Pos
         lqr_theta=lqr[0],
         lqr_varphi_dot=lqr[1],
         lqr_theta_dot=lqr[2],
+        substeps=1,
+        fastest_rate=0.0,
     )
+    return with_substeps(p, config.dt)

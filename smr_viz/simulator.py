@@ -23,8 +23,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .control.stiffness import substep_note
 from .kernels.control import input_parts
-from .kernels.integrate import MAX_PITCH_STEP, record_row, rk4_step, run_steps, run_steps_holding_gil
+from .kernels.integrate import MAX_PITCH_STEP, record_row, rk4_substeps, run_steps, run_steps_holding_gil
 from .kernels.record import N_COLS, STATUS_DIVERGED, STATUS_FALLEN, STATUS_OK, KernelParams
 from .model import Posture, State, kernel_params
 from .params import Gains, RobotParams, SimConfig
@@ -43,11 +44,11 @@ CONVERGED_HEADING = 0.02  # rad
 
 
 def step(x: np.ndarray, p: KernelParams, dt: float) -> np.ndarray:
-    """The pure step: x(t + dt) from x(t) for the kernel parameters p (one RK4 step)."""
+    """The pure step: x(t + dt) from x(t) for the kernel parameters p (p.substeps RK4 substeps of dt / p.substeps)."""
     x = np.asarray(x, dtype=np.float64)
     out = np.empty(8)
-    work = [np.empty(8) for _ in range(2)]
-    rk4_step(x, p, dt, out, *work)
+    work = [np.empty(8) for _ in range(3)]
+    rk4_substeps(x, p, dt, out, *work)
     return out
 
 
@@ -118,36 +119,63 @@ class Simulator:
         self.reset()
 
     # ---- parameters (take effect at the next step) ------------------------------------
-    def _kernel_params(self) -> KernelParams:
-        return self._make_params(self.robot, self.gains, self.config, self.goal)
+    # Each setter builds the new kernel parameters first: a refused value (a ValueError, e.g.
+    # control.stiffness.StiffLoopError) leaves the simulator as it was.
+    def _kernel_params(
+        self,
+        config: SimConfig | None = None,
+        *,
+        robot: RobotParams | None = None,
+        gains: Gains | None = None,
+        goal: Posture | None = None,
+    ) -> KernelParams:
+        config = config or self.config
+        if config.dt != self._dt:  # a new dt applies from the next reset; until then the substeps are the old dt's
+            config = config.replace(dt=self._dt)
+        return self._make_params(robot or self.robot, gains or self.gains, config, goal or self.goal)
 
     @property
     def params(self) -> KernelParams:
         """The kernel parameters in force (an immutable record)."""
         return self._p
 
+    @property
+    def substeps(self) -> int:
+        """RK4 substeps per step of dt (1 unless the closed loop is stiff for dt; smr_viz.control.stiffness)."""
+        return int(self._p.substeps)
+
+    @property
+    def substep_note(self) -> str:
+        """'' when a step is one RK4 step, else one line saying how many substeps it takes and why (for a status line)."""
+        return substep_note(self._p, self._dt)
+
     def set_gains(self, gains: Gains) -> None:
+        self._p = self._kernel_params(gains=gains)
         self.gains = gains
-        self._p = self._kernel_params()
 
     def set_goal(self, goal: Posture) -> None:
+        self._p = self._kernel_params(goal=goal)
         self.goal = goal
-        self._p = self._kernel_params()
 
     def set_robot(self, robot: RobotParams) -> None:
+        self._p = self._kernel_params(robot=robot)
         self.robot = robot
-        self._p = self._kernel_params()
 
     def set_config(self, config: SimConfig) -> None:
         """New options; a new dt applies from the next reset (the step count is kept)."""
+        p = self._kernel_params(config)
+        if config.dt != self._dt:  # refuse now a dt that the next reset could not take
+            self._make_params(self.robot, self.gains, config, self.goal)
         self.config = config
-        self._p = self._kernel_params()
+        self._p = p
 
     # ---- state ---------------------------------------------------------------------
     def reset(self, initial: State | None = None) -> None:
         if initial is not None:
             self.initial = initial
-        self._dt = self.config.dt
+        if self._dt != self.config.dt:
+            self._dt = self.config.dt
+            self._p = self._kernel_params()
         self._x = self.initial.to_array()
         self._steps = 0
         self._status = STATUS_OK

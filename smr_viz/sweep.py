@@ -210,9 +210,12 @@ def cmd_saturation_sweep(args: argparse.Namespace) -> int:
         sc = load_scenario(args.scenario)
     except ScenarioError as e:
         raise UsageError(str(e)) from None
-    rows = saturation_sweep(sc, args.umax)
     lo = 0.01
-    smallest = {m: smallest_bound(sc, m, lo=lo) for m in MODES} if args.smallest else None
+    try:
+        rows = saturation_sweep(sc, args.umax)
+        smallest = {m: smallest_bound(sc, m, lo=lo) for m in MODES} if args.smallest else None
+    except ValueError as e:  # e.g. a closed loop too stiff for the scenario's dt (control.stiffness)
+        raise UsageError(str(e)) from None
     if args.json:
         doc: dict[str, Any] = {"scenario": sc.name, "duration": sc.config.duration, "rows": rows}
         if smallest is not None:

@@ -140,3 +140,22 @@ def test_roa_prints_a_map_and_writes_csv(tmp_path, capsys):
 def test_roa_bad_grid_exits_2():
     r = cli("roa", "--theta0", "-1", "1", "2.5")
     assert r.returncode == 2 and "N must be a whole number" in r.stderr
+
+
+def test_simulate_says_when_it_substeps_and_refuses_a_loop_too_stiff(capsys, tmp_path):
+    """Trust issue, item 2: sigma = -0.05 used to diverge at t = 0.010 s; now each 1 ms step is 8 substeps,
+    and the summary says so. Too stiff for the cap: exit 2 with one line naming a dt and a sigma that work."""
+    assert main(["simulate", "parallel-parking", "--duration", "0.5", "--set", "sigma=-0.05"]) == 0
+    out = capsys.readouterr().out
+    assert "8 RK4 substeps of 0.000125 s" in out and "diverged" not in out
+    assert main(["simulate", "parallel-parking", "--duration", "0.5"]) == 0
+    assert "substeps" not in capsys.readouterr().out  # the paper's gains: one RK4 step per dt
+    r = cli("simulate", "parallel-parking", "--set", "sigma=-0.005")
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+    assert "too stiff for dt = 0.001 s" in r.stderr and "use dt <=" in r.stderr and "or sigma <=" in r.stderr
+    stiff = tmp_path / "stiff.json"
+    stiff.write_text(json.dumps({"name": "stiff", "duration": 1, "gains": {"sigma": -0.005}}))
+    r = cli("saturation-sweep", str(stiff), "--umax", "5")
+    assert r.returncode == 2 and "Traceback" not in r.stderr and "too stiff" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1

@@ -225,10 +225,15 @@ def test_a_trace_adopts_an_array_of_trace_rows_without_copying_it():
 def test_every_sigma_of_the_stable_interval_runs_in_every_mode() -> None:
     """Trust issue, item 1: sigma over the whole stable interval (step 0.01) x every controller, saturation,
     balance law, posture sign and bound builds a simulator and runs 1 s without an exception (a run may
-    fall or diverge: that is a status, not an error). sigma = -0.7 used to raise in the layer's budget."""
+    fall or diverge: that is a status, not an error). sigma = -0.7 used to raise in the layer's budget.
+
+    The one refusal allowed is the stated one of item 2: the grid's last sigma (-0.007) makes the CL law's
+    loop too stiff for dt = 1 ms (409 substeps per step, more than MAX_SUBSTEPS), refused with a
+    StiffLoopError naming a dt that works; with the LQR baseline or no controller it runs."""
     import itertools
 
     from smr_viz.analysis import stable_sigma_interval
+    from smr_viz.control.stiffness import MAX_SUBSTEPS, StiffLoopError
     from smr_viz.params import BALANCE_LAWS, CONTROLLER_MODES, POSTURE_SIGNS, SATURATIONS, RobotParams
 
     lo, hi = stable_sigma_interval(RobotParams(), Gains())
@@ -236,6 +241,7 @@ def test_every_sigma_of_the_stable_interval_runs_in_every_mode() -> None:
     assert len(sigmas) >= 76
     scn = load_scenario("parallel-parking")
     statuses = set()
+    refused: set[float] = set()
     for sigma in sigmas:
         gains = scn.gains.replace(sigma=float(sigma))
         for controller, saturation, balance, sign, u_max in itertools.product(
@@ -244,6 +250,13 @@ def test_every_sigma_of_the_stable_interval_runs_in_every_mode() -> None:
             cfg = scn.config.replace(
                 controller=controller, saturation=saturation, balance=balance, posture_sign=sign, u_max=u_max
             )
-            sim = Simulator(scn.robot, gains, cfg, scn.initial, scn.goal, record_every=100, capacity=16)
+            try:
+                sim = Simulator(scn.robot, gains, cfg, scn.initial, scn.goal, record_every=100, capacity=16)
+            except StiffLoopError as e:
+                assert controller != "none" and balance == "cl" and sigma > -0.01, (sigma, controller, balance)
+                assert f"more than the {MAX_SUBSTEPS} allowed; use dt <=" in str(e)
+                refused.add(float(sigma))
+                continue
             statuses.add(sim.step(1000))
     assert statuses <= {"ok", "fallen", "diverged"} and "ok" in statuses
+    assert len(refused) <= 1

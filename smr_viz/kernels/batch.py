@@ -70,8 +70,20 @@ def _lane_stage_balance(X, A, T, p, h, stage):
 
 
 @njit_stepper
-def _lane_commit(X, A, T, dt, theta_limit, status, max_abs_theta):
-    """End of an RK4 step for every robot of a block: x + dt/6 A, checked as in run_steps.
+def _lane_substep(X, A, T, h):
+    """End of an RK4 substep inside a step, for every robot of a block: X = T = X + h/6 A (checked at the step's end)."""
+    for i in range(LANES):
+        for j in range(8):
+            o = j * LANES + i
+            v = X[o] + h / 6.0 * A[o]
+            X[o] = v
+            T[o] = v
+
+
+@njit_stepper
+def _lane_commit(X, A, T, X0, h, theta_limit, status, max_abs_theta):
+    """End of a step for every robot of a block: its last substep x + h/6 A, checked against the step's start
+    X0 as in run_steps.
 
     A robot whose step falls or diverges gets its status and keeps its last good state (its
     lane is still computed, its result never taken). Returns the number of robots still running.
@@ -79,24 +91,25 @@ def _lane_commit(X, A, T, dt, theta_limit, status, max_abs_theta):
     running = 0
     for i in range(LANES):
         x = _lane_state(X, i)
+        x0 = _lane_state(X0, i)
         a = _lane_state(A, i)
         xn = (
-            x[0] + dt / 6.0 * a[0],
-            x[1] + dt / 6.0 * a[1],
-            x[2] + dt / 6.0 * a[2],
-            x[3] + dt / 6.0 * a[3],
-            x[4] + dt / 6.0 * a[4],
-            x[5] + dt / 6.0 * a[5],
-            x[6] + dt / 6.0 * a[6],
-            x[7] + dt / 6.0 * a[7],
+            x[0] + h / 6.0 * a[0],
+            x[1] + h / 6.0 * a[1],
+            x[2] + h / 6.0 * a[2],
+            x[3] + h / 6.0 * a[3],
+            x[4] + h / 6.0 * a[4],
+            x[5] + h / 6.0 * a[5],
+            x[6] + h / 6.0 * a[6],
+            x[7] + h / 6.0 * a[7],
         )
-        st = check_status(xn, x, theta_limit)
+        st = check_status(xn, x0, theta_limit)
         take = status[i] == STATUS_OK and st == STATUS_OK
         if status[i] == STATUS_OK:
             status[i] = st
         for j in range(8):
             o = j * LANES + i
-            v = xn[j] if take else x[j]
+            v = xn[j] if take else x0[j]
             X[o] = v
             T[o] = v
         m = abs(xn[4])
@@ -107,23 +120,31 @@ def _lane_commit(X, A, T, dt, theta_limit, status, max_abs_theta):
 
 
 @njit_stepper
-def _lane_advance(X, A, T, p, dt, n_steps, full, status, max_abs_theta):
-    """Advance the robots of a block (state in X, scratch A and T) like :func:`advance` each."""
+def _lane_advance(X, A, T, X0, p, dt, n_steps, full, status, max_abs_theta):
+    """Advance the robots of a block (state in X, scratch A, T and X0) like :func:`advance` each."""
     theta_limit = p.theta_limit
+    nsub = p.substeps
+    h = dt / nsub
     for _step in range(n_steps):
-        for stage in range(4):
-            h = dt if stage == 2 else 0.5 * dt
-            if full:
-                _lane_stage_full(X, A, T, p, h, stage)
-            else:
-                _lane_stage_balance(X, A, T, p, h, stage)
-        if _lane_commit(X, A, T, dt, theta_limit, status, max_abs_theta) == 0:
+        for o in range(8 * LANES):
+            X0[o] = X[o]
+        for s in range(nsub):
+            for stage in range(4):
+                hh = h if stage == 2 else 0.5 * h
+                if full:
+                    _lane_stage_full(X, A, T, p, hh, stage)
+                else:
+                    _lane_stage_balance(X, A, T, p, hh, stage)
+            if s < nsub - 1:
+                _lane_substep(X, A, T, h)
+        if _lane_commit(X, A, T, X0, h, theta_limit, status, max_abs_theta) == 0:
             break
 
 
 @njit_parallel
 def run_batch(X, p, dt, n_steps, status, max_abs_theta):
-    """Advance N robots (rows of X, in place) by n_steps with the same parameters.
+    """Advance N robots (rows of X, in place) by n_steps steps of dt (each p.substeps RK4 substeps) with the same
+    parameters.
 
     Each robot stops at its own fall or divergence; status[i] and max_abs_theta[i]
     are written (as :func:`advance` robot by robot, bit for bit). The paper's controller and
@@ -138,7 +159,7 @@ def run_batch(X, p, dt, n_steps, status, max_abs_theta):
         for b in prange((N + LANES - 1) // LANES):
             i0 = b * LANES
             m = min(LANES, N - i0)
-            S = np.zeros((3, 8 * LANES))
+            S = np.zeros((4, 8 * LANES))
             st = np.zeros(LANES, dtype=np.int64)
             mt = np.empty(LANES)
             for i in range(LANES):
@@ -147,7 +168,7 @@ def run_batch(X, p, dt, n_steps, status, max_abs_theta):
                     S[0, j * LANES + i] = X[src, j]
                     S[2, j * LANES + i] = X[src, j]
                 mt[i] = abs(X[src, 4])
-            _lane_advance(S[0], S[1], S[2], p, dt, n_steps, full, st, mt)
+            _lane_advance(S[0], S[1], S[2], S[3], p, dt, n_steps, full, st, mt)
             for i in range(m):
                 for j in range(8):
                     X[i0 + i, j] = S[0, j * LANES + i]
@@ -156,7 +177,7 @@ def run_batch(X, p, dt, n_steps, status, max_abs_theta):
         return
     for i in prange(N):
         x = X[i].copy()
-        work = np.empty((3, 8))
+        work = np.empty((4, 8))
         st, _done, mt = advance(x, p, dt, n_steps, work)
         for j in range(8):
             X[i, j] = x[j]

@@ -21,6 +21,7 @@ from .record import MODE_NONE, STATUS_DIVERGED, STATUS_FALLEN, STATUS_OK
 
 __all__ = [
     "rk4_step",
+    "rk4_substeps",
     "MAX_PITCH_STEP",
     "check_status",
     "wheel_torques",
@@ -61,9 +62,27 @@ def rk4_step(x, p, dt, xn, k, tmp):
         xn[i] = x[i] + dt / 6.0 * xn[i]
 
 
+@njit_inline
+def rk4_substeps(x, p, dt, xn, k, tmp, y):
+    """One step of dt as p.substeps RK4 substeps of dt / p.substeps (smr_viz.control.stiffness); writes x(t + dt)
+    to xn. With one substep it is :func:`rk4_step` itself, bit for bit. y is a scratch array; one call site of
+    the inlined right-hand side, as in rk4_step."""
+    nsub = p.substeps
+    h = dt / nsub
+    n = x.shape[0]
+    for i in range(n):
+        y[i] = x[i]
+    for s in range(nsub):
+        rk4_step(y, p, h, xn, k, tmp)
+        if s < nsub - 1:
+            for i in range(n):
+                y[i] = xn[i]
+
+
 # A pitch change larger than this in one step is not a fall but a numerical blow-up
 # (e.g. the denominator of eq. 15 crossing zero for sigma outside the stable range, or dt
-# far too large): 0.5 rad per 1 ms step is 500 rad/s.
+# far too large): 0.5 rad per 1 ms step is 500 rad/s. It is checked over the whole step of dt,
+# between the step's start and its end, whatever the number of substeps inside it.
 MAX_PITCH_STEP = 0.5
 
 
@@ -121,7 +140,7 @@ def record_row(x, p, t, row):
 
 @njit
 def run_steps(x, p, dt, step0, n_steps, record_every, rec):
-    """Advance x in place by up to n_steps RK4 steps; record every record_every-th step.
+    """Advance x in place by up to n_steps steps of dt (each p.substeps RK4 substeps); record every record_every-th step.
 
     Step k (counted from the start of the run, so step0 + i + 1) is at t = k dt,
     computed from the integer count so that time does not drift. Rows are written to
@@ -129,7 +148,7 @@ def run_steps(x, p, dt, step0, n_steps, record_every, rec):
     non-finite or |theta| would reach the fall angle: x is left at the last good state
     and steps_done counts only the steps taken. Returns (status, steps_done, rows_written).
     """
-    work = np.empty((3, x.shape[0]))  # one allocation per call for the RK4 stages
+    work = np.empty((4, x.shape[0]))  # one allocation per call for the RK4 stages
     return run_steps_into(x, p, dt, step0, n_steps, record_every, rec, work)
 
 
@@ -137,19 +156,19 @@ def run_steps(x, p, dt, step0, n_steps, record_every, rec):
 def run_steps_holding_gil(x, p, dt, step0, n_steps, record_every, rec):
     """:func:`run_steps` without releasing the GIL, for short calls (a frame's worth of steps) from a
     thread that shares the GIL with busy ones (see :func:`smr_viz.kernels._jit.njit_holding_gil`)."""
-    work = np.empty((3, x.shape[0]))
+    work = np.empty((4, x.shape[0]))
     return run_steps_into(x, p, dt, step0, n_steps, record_every, rec, work)
 
 
 @njit_stepper
 def run_steps_into(x, p, dt, step0, n_steps, record_every, rec, work):
-    """:func:`run_steps` with the caller's (3, n) scratch array ``work`` (no allocation)."""
+    """:func:`run_steps` with the caller's (4, n) scratch array ``work`` (no allocation)."""
     n = x.shape[0]
-    xn, k, tmp = work[0], work[1], work[2]
+    xn, k, tmp, y = work[0], work[1], work[2], work[3]
     theta_limit = p.theta_limit
     rows = 0
     for i in range(n_steps):
-        rk4_step(x, p, dt, xn, k, tmp)
+        rk4_substeps(x, p, dt, xn, k, tmp, y)
         status = check_status(xn, x, theta_limit)
         if status != STATUS_OK:
             # The step that falls or diverges is not taken: x keeps the last good state,
@@ -166,16 +185,16 @@ def run_steps_into(x, p, dt, step0, n_steps, record_every, rec, work):
 
 @njit_stepper
 def advance(x, p, dt, n_steps, work):
-    """Advance one robot's x in place by up to n_steps RK4 steps, without recording.
+    """Advance one robot's x in place by up to n_steps steps of dt, without recording.
 
-    work is a (3, 8) scratch array. Stops early like :func:`run_steps`. Returns
+    work is a (4, 8) scratch array. Stops early like :func:`run_steps`. Returns
     (status, steps_done, max |theta| over the start and every step).
     """
-    xn, k, tmp = work[0], work[1], work[2]
+    xn, k, tmp, y = work[0], work[1], work[2], work[3]
     theta_limit = p.theta_limit
     mt = abs(x[4])
     for i in range(n_steps):
-        rk4_step(x, p, dt, xn, k, tmp)
+        rk4_substeps(x, p, dt, xn, k, tmp, y)
         st = check_status(xn, x, theta_limit)
         if st != STATUS_OK:
             return st, i, mt  # as run_steps: the failing step is not taken

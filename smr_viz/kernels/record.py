@@ -90,3 +90,6 @@ class KernelParams(NamedTuple):
     lqr_theta: float
     lqr_varphi_dot: float
     lqr_theta_dot: float
+    # integration (smr_viz.control.stiffness): a step of dt is `substeps` RK4 substeps of dt / substeps
+    substeps: int  # from the closed loop's fastest mode at the goal; 1 for the paper's gains at dt = 1 ms
+    fastest_rate: float  # 1/s, the spectral radius the rule used (not read by the kernels; for messages)

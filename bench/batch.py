@@ -27,6 +27,7 @@ import numpy as np
 from _common import machine_header
 
 from smr_viz.kernels.interpreted import compiled_kernels
+from smr_viz.metrics import new_records
 from smr_viz.model import State
 from smr_viz.scenarios import load_scenario
 from smr_viz.simulator import Simulator
@@ -62,8 +63,8 @@ def main() -> None:
     n, steps = args.robots, args.steps
 
     # compile (or load the cache) outside the timings
-    K.run_batch(X0[:2].copy(), p, dt, 2, np.zeros(2, np.int64), np.zeros(2))
-    K.run_steps(X0[0].copy(), p, dt, 0, 2, 0, np.empty((1, K.N_COLS)))
+    K.run_batch(X0[:2].copy(), p, dt, 2, np.zeros(2, np.int64), new_records(2))
+    K.run_steps(X0[0].copy(), p, dt, 0, 2, 0, np.empty((1, K.N_COLS)), np.empty((2, K.N_METRICS)))
     layer = numba.threading_layer()
     threads = numba.get_num_threads()
     print(
@@ -73,9 +74,9 @@ def main() -> None:
     def batch() -> tuple[float, float, np.ndarray, np.ndarray]:
         X = X0.copy()
         status = np.zeros(n, np.int64)
-        mt = np.zeros(n)
+        records = new_records(n)
         w0, c0 = time.perf_counter(), time.process_time()
-        K.run_batch(X, p, dt, steps, status, mt)
+        K.run_batch(X, p, dt, steps, status, records)
         return time.perf_counter() - w0, time.process_time() - c0, X, status
 
     results = {}
@@ -88,12 +89,14 @@ def main() -> None:
 
     # robot-steps actually taken: rerun one by one, which also gives the per-robot step counts
     rec = np.empty((1, K.N_COLS))
+    acc = np.empty((2, K.N_METRICS))
     done_total = 0
     Xs = X0.copy()
     w0, c0 = time.perf_counter(), time.thread_time()
     for i in range(n):
         x = Xs[i]
-        _st, done, _rows = K.run_steps(x, p, dt, 0, steps, 0, rec)
+        acc[0] = new_records(1)[0]
+        _st, done, _rows = K.run_steps(x, p, dt, 0, steps, 0, rec, acc)
         done_total += int(done)
     one_wall, one_cpu = time.perf_counter() - w0, time.thread_time() - c0
     identical = bool(np.array_equal(Xs, Xb))

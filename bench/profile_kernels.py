@@ -28,7 +28,7 @@ import numba
 import numpy as np
 from _common import machine_header
 
-from smr_viz.kernels import balance, control, dynamics, integrate, posture, record, trig
+from smr_viz.kernels import balance, control, dynamics, integrate, metrics, posture, record, trig
 from smr_viz.scenarios import load_scenario
 
 
@@ -37,9 +37,10 @@ def _states(x0, p, n):
     """n states along the run from x0 (every 5 ms), to call the kernels at realistic points."""
     X = np.empty((n, 8))
     x = x0.copy()
-    work = np.empty((3, 8))
+    work = np.empty((4, 8))
+    acc = np.zeros((2, metrics.N_METRICS))
     for i in range(n):
-        integrate.advance(x, p, 1e-3, 5, work)
+        integrate.advance(x, p, 1e-3, 5, work, acc)
         X[i] = x
     return X
 
@@ -265,7 +266,7 @@ def main() -> None:
     time.sleep(0.05)
     x = sc.initial.to_array()
     t0 = time.perf_counter()
-    integrate.run_steps(x, p, 1e-3, 0, 200_000, 0, np.empty((1, record.N_COLS)))
+    integrate.run_steps(x, p, 1e-3, 0, 200_000, 0, np.empty((1, record.N_COLS)), np.zeros((2, metrics.N_METRICS)))
     t1 = time.perf_counter()
     stop.set()
     th.join()

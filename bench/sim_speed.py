@@ -53,10 +53,11 @@ def time_fast(name: str, repeats: int) -> dict[str, float]:
 
     p = sc.simulator().params
     rec = np.empty((1, K.N_COLS))
+    acc = np.zeros((2, K.N_METRICS))
 
     def raw() -> None:
         x = sc.initial.to_array()
-        K.run_steps(x, p, sc.config.dt, 0, steps, 0, rec)
+        K.run_steps(x, p, sc.config.dt, 0, steps, 0, rec, acc)
 
     kwall, kcpu = best_of(raw, repeats)
     return {"steps": steps, "sim_s": sc.duration, "wall": wall, "cpu": cpu, "kwall": kwall, "kcpu": kcpu}
@@ -123,7 +124,7 @@ def time_python(name: str, horizon: float, py: object) -> dict[str, float]:
     x = sc.initial.to_array()
     rec = np.empty((n // 10 + 2, K.N_COLS))
     w0, c0 = time.perf_counter(), time.thread_time()
-    py.run_steps(x, p, dt, 0, n, 10, rec)  # type: ignore[attr-defined]
+    py.run_steps(x, p, dt, 0, n, 10, rec, np.zeros((2, K.N_METRICS)))  # type: ignore[attr-defined]
     w1, c1 = time.perf_counter(), time.thread_time()
     return {"steps": n, "wall": w1 - w0, "cpu": c1 - c0}
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 import csv
 import io
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
@@ -19,7 +19,9 @@ from .control.linear import balance_linearization
 from .kernels.batch import run_batch
 from .kernels.control import closed_loop_rates
 from .kernels.integrate import record_row, run_steps
+from .kernels.metrics import M_THETA, N_METRICS, init_metrics
 from .kernels.record import N_COLS, STATUS_FALLEN, STATUS_OK
+from .metrics import SETTLE_BAND, new_records
 from .model import State, kernel_params
 from .params import Gains, RobotParams, SimConfig
 
@@ -177,7 +179,9 @@ def _free_oscillation(
     rec = np.empty((n + 1 if record else 0, N_COLS))
     if record:
         record_row(x, p, 0.0, rec[0])
-    status, _done, rows = run_steps(x, p, dt, 0, n, 1 if record else 0, rec[1:] if record else rec)
+    acc = np.empty((2, N_METRICS))
+    init_metrics(acc[0], *SETTLE_BAND)
+    status, _done, rows = run_steps(x, p, dt, 0, n, 1 if record else 0, rec[1:] if record else rec, acc)
     return int(status), rec[: rows + 1] if record else rec, p
 
 
@@ -267,6 +271,11 @@ class RoaMap:
     duration: float
     controller: str
     balance: str = "cl"
+    # per grid point [j, i]: the final state, the status code (kernels.record) and the metrics record
+    # (kernels.metrics, the same as Simulator.metrics() of that robot reads)
+    final_state: np.ndarray = field(default_factory=lambda: np.empty((0, 0, 8)))
+    status: np.ndarray = field(default_factory=lambda: np.empty((0, 0), dtype=np.int64))
+    metrics: np.ndarray = field(default_factory=lambda: np.empty((0, 0, N_METRICS)))
 
     def fraction(self, at_least: int = ROA_SETTLED) -> float:
         return float(np.mean(self.code >= at_least))
@@ -335,12 +344,21 @@ def roa_map(
     X[:, 7] = TD.ravel()
     p = kernel_params(robot, gains, config)
     status = np.zeros(TH.size, dtype=np.int64)
-    max_abs = np.zeros(TH.size)
-    run_batch(X, p, config.dt, round(duration / config.dt), status, max_abs)
+    records = new_records(TH.size)
+    run_batch(X, p, config.dt, round(duration / config.dt), status, records)
     settled = (np.abs(X[:, 4]) < ROA_SETTLED_THETA) & (np.abs(X[:, 7]) < ROA_SETTLED_RATE)
     code = np.where(status != STATUS_OK, ROA_FELL, np.where(settled, ROA_SETTLED, ROA_UP))
     return RoaMap(
-        th, td, code.reshape(TH.shape), max_abs.reshape(TH.shape), duration, config.controller, config.balance
+        th,
+        td,
+        code.reshape(TH.shape),
+        records[:, M_THETA].reshape(TH.shape),
+        duration,
+        config.controller,
+        config.balance,
+        final_state=X.reshape(*TH.shape, 8),
+        status=status.reshape(TH.shape),
+        metrics=records.reshape(*TH.shape, N_METRICS),
     )
 
 

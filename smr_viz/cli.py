@@ -19,7 +19,6 @@ from .control.linear import balance_eigenvalues
 from .model import Posture, State
 from .params import Gains, RobotParams, SimConfig, sigma_interval_eq17
 from .scenarios import Scenario, ScenarioError, bundled_scenarios, load_scenario
-from .simulator import posture_error
 
 __all__ = ["main", "apply_overrides", "UsageError"]
 
@@ -152,23 +151,34 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     sim.run_until(cfg.duration)
     result = sim.result()
     tr = result.trace
-    dist, head = posture_error(result.final_state, scenario.goal)
+    m = result.metrics  # from every integration step, whatever --sample-dt is
     status = "converged" if sim.converged() else result.status
     if out is not None:
-        meta = {"scenario": scenario.to_dict(), "status": status, "message": result.message}
+        meta = {"scenario": scenario.to_dict(), "status": status, "message": result.message, "metrics": m.as_dict()}
         try:
             tr.write(out, meta)
         except OSError as e:
             raise UsageError(f"--out {args.out}: cannot write: {e.strerror}") from None
         print(f"wrote {len(tr)} samples to {out} ({status})")
     else:
+        band = f"{m.settle_band[0]:g} m / {m.settle_band[1]:g} rad"
+        settling = "not settled" if m.settling_time is None else f"{m.settling_time:.4g} s"
         print(f"scenario        {scenario.name}")
         print(f"status          {status}: {result.message}")
         if sim.substeps > 1:
             print(f"integration     {sim.substep_note}")
-        print(f"final error     {dist:.4g} m, {head:.4g} rad")
-        print(f"max |theta|     {abs(tr.theta).max():.4g} rad")
-        print(f"max |u1|, |u2|  {abs(tr.u1).max():.4g} N m, {abs(tr.u2).max():.4g} N m")
+        print(f"final error     {m.final_position_error:.4g} m, {m.final_heading_error:.4g} rad")
+        print(f"settling        {settling} (the last time outside {band})")
+        print(f"max |theta|     {m.peak_theta:.4g} rad at {m.t_peak_theta:.4g} s")
+        print(f"max |u1|, |u2|  {m.peak_u1:.4g} N m at {m.t_peak_u1:.4g} s, {m.peak_u2:.4g} N m at {m.t_peak_u2:.4g} s")
+        print(
+            f"max |tau1|, |tau2|  {m.peak_tau1:.4g} N m at {m.t_peak_tau1:.4g} s, {m.peak_tau2:.4g} N m at "
+            f"{m.t_peak_tau2:.4g} s (right, left wheel)"
+        )
+        print(f"effort          {m.effort:.4g} N^2 m^2 s (integral of u1^2 + u2^2)")
+        if cfg.u_max is not None:
+            print(f"at the bound    {m.time_at_bound:.4g} s with |u1| or |u2| = u_max = {cfg.u_max:g} N m")
+        print(f"(summaries from all {m.steps} integration steps, not from the {args.sample_dt:g} s samples)")
     return 0 if result.status == "ok" else 1
 
 

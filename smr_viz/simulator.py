@@ -1,7 +1,9 @@
 """A deterministic fixed-step simulator: a pure step function and a thin stateful wrapper.
 
-Integration is classical RK4 with a fixed step (default dt = 1 ms); the controller is
-evaluated inside the right-hand side, so the closed loop is integrated as one ODE.
+Integration is classical RK4 with a fixed step (default dt = 1 ms), taken as several equal
+substeps when the closed loop is stiff for dt (smr_viz.control.stiffness); the controller is
+evaluated inside the right-hand side, so the closed loop is integrated as one ODE. Every
+integration step is folded into the run's summary (:meth:`Simulator.metrics`).
 The same inputs give bit-identical traces. Parameter changes (gains, goal, input
 bound, controller options) take effect at the next step; nothing is reset.
 
@@ -12,7 +14,7 @@ A run stops with a status instead of raising:
 in both cases within the step after the last state kept (the failing step is not taken,
 so the state and the trace stay physical and finite),
   ``converged`` (reported by :meth:`Simulator.converged` only) the posture error is
-               below 0.02 m and 0.02 rad with the robot at rest and upright.
+               within SETTLE_BAND (0.02 m, 0.02 rad; smr_viz.metrics) with the robot at rest and upright.
 """
 
 from __future__ import annotations
@@ -26,7 +28,9 @@ import numpy as np
 from .control.stiffness import substep_note
 from .kernels.control import input_parts
 from .kernels.integrate import MAX_PITCH_STEP, record_row, rk4_substeps, run_steps, run_steps_holding_gil
+from .kernels.metrics import N_METRICS, fold_state, init_metrics
 from .kernels.record import N_COLS, STATUS_DIVERGED, STATUS_FALLEN, STATUS_OK, KernelParams
+from .metrics import SETTLE_BAND, SETTLE_HEADING, SETTLE_POSITION, RunMetrics, check_band
 from .model import Posture, State, kernel_params
 from .params import Gains, RobotParams, SimConfig
 from .se2 import wrap_angle
@@ -39,16 +43,16 @@ __all__ = ["step", "stepper", "Simulator", "RunResult", "posture_error", "inputs
 GIL_RELEASE_STEPS = 2000
 STATUS_NAMES = {STATUS_OK: "ok", STATUS_FALLEN: "fallen", STATUS_DIVERGED: "diverged"}
 
-CONVERGED_POSITION = 0.02  # m
-CONVERGED_HEADING = 0.02  # rad
+CONVERGED_POSITION = SETTLE_POSITION  # m
+CONVERGED_HEADING = SETTLE_HEADING  # rad
 
 
 def step(x: np.ndarray, p: KernelParams, dt: float) -> np.ndarray:
     """The pure step: x(t + dt) from x(t) for the kernel parameters p (p.substeps RK4 substeps of dt / p.substeps)."""
     x = np.asarray(x, dtype=np.float64)
     out = np.empty(8)
-    work = [np.empty(8) for _ in range(3)]
-    rk4_substeps(x, p, dt, out, *work)
+    k, tmp, y = (np.empty(8) for _ in range(3))
+    rk4_substeps(x, p, dt, out, k, tmp, y, np.zeros(N_METRICS), 0.0)  # (with a summary no one reads)
     return out
 
 
@@ -73,12 +77,13 @@ def posture_error(x: np.ndarray, goal: Posture) -> tuple[float, float]:
 
 @dataclass(frozen=True)
 class RunResult:
-    """What a finished run returns: its trace and how it ended."""
+    """What a finished run returns: its trace, how it ended, and its summary from every integration step."""
 
     trace: Trace
     status: str
     message: str
     final_state: np.ndarray
+    metrics: RunMetrics
 
 
 class Simulator:
@@ -88,6 +93,7 @@ class Simulator:
     oldest are dropped), ``None`` keeps enough for ``config.duration``. ``make_params``
     builds the kernels' record from the parameter dataclasses (default
     :func:`smr_viz.model.kernel_params`; a test can give one that alters the result).
+    ``settle_band`` (m, rad) is the band of the summary's settling time (:meth:`metrics`).
     """
 
     def __init__(
@@ -101,8 +107,11 @@ class Simulator:
         record_every: int = 10,
         capacity: int | None = None,
         make_params: Callable[[RobotParams, Gains, SimConfig, Posture], KernelParams] = kernel_params,
+        settle_band: tuple[float, float] = SETTLE_BAND,
     ) -> None:
         self._make_params = make_params
+        self.settle_band = check_band(settle_band)
+        self._acc = np.empty((2, N_METRICS))  # the run's metrics record and a scratch row (kernels.metrics)
         self.robot = robot or RobotParams()
         self.gains = gains or Gains()
         self.config = config or SimConfig()
@@ -149,16 +158,21 @@ class Simulator:
         """'' when a step is one RK4 step, else one line saying how many substeps it takes and why (for a status line)."""
         return substep_note(self._p, self._dt)
 
+    def _switch(self, p: KernelParams) -> None:
+        """Make p the parameters in force; the state now ends the old law's steps in the summary."""
+        fold_state(self._acc[0], self._x, self._p)
+        self._p = p
+
     def set_gains(self, gains: Gains) -> None:
-        self._p = self._kernel_params(gains=gains)
+        self._switch(self._kernel_params(gains=gains))
         self.gains = gains
 
     def set_goal(self, goal: Posture) -> None:
-        self._p = self._kernel_params(goal=goal)
+        self._switch(self._kernel_params(goal=goal))
         self.goal = goal
 
     def set_robot(self, robot: RobotParams) -> None:
-        self._p = self._kernel_params(robot=robot)
+        self._switch(self._kernel_params(robot=robot))
         self.robot = robot
 
     def set_config(self, config: SimConfig) -> None:
@@ -166,8 +180,8 @@ class Simulator:
         p = self._kernel_params(config)
         if config.dt != self._dt:  # refuse now a dt that the next reset could not take
             self._make_params(self.robot, self.gains, config, self.goal)
+        self._switch(p)
         self.config = config
-        self._p = p
 
     # ---- state ---------------------------------------------------------------------
     def reset(self, initial: State | None = None) -> None:
@@ -177,6 +191,7 @@ class Simulator:
             self._dt = self.config.dt
             self._p = self._kernel_params()
         self._x = self.initial.to_array()
+        init_metrics(self._acc[0], *self.settle_band)
         self._steps = 0
         self._status = STATUS_OK
         self._status_t = 0.0
@@ -232,6 +247,7 @@ class Simulator:
         same instant, so the history shows the jump."""
         if not math.isfinite(theta_dot_delta):
             raise ValueError(f"the kick must be a finite pitch-rate change in rad/s, got {theta_dot_delta!r}")
+        fold_state(self._acc[0], self._x, self._p)  # the state before the push ends the steps so far
         self._x[7] += theta_dot_delta
         self._append_row()
 
@@ -239,6 +255,7 @@ class Simulator:
         x = np.asarray(x, dtype=np.float64)
         if x.shape != (8,):
             raise ValueError(f"a state has 8 entries, got shape {x.shape}")
+        fold_state(self._acc[0], self._x, self._p)
         self._x = x.copy()
 
     # ---- stepping ------------------------------------------------------------------
@@ -254,7 +271,7 @@ class Simulator:
         if self._status != STATUS_OK or n == 0:
             return self.status
         rec = np.empty((n // self.record_every + 2, N_COLS))
-        status, done, rows = stepper(n)(self._x, self._p, self._dt, self._steps, n, self.record_every, rec)
+        status, done, rows = stepper(n)(self._x, self._p, self._dt, self._steps, n, self.record_every, rec, self._acc)
         self._steps += int(done)
         self.history.extend(rec[:rows])
         if status != STATUS_OK:
@@ -279,8 +296,15 @@ class Simulator:
         self._end_history()  # always end the history at the final time
         return self.status
 
+    def metrics(self) -> RunMetrics:
+        """The run's summary since the last reset, from every integration step and the current state
+        (smr_viz.metrics.RunMetrics): peaks with their times, effort, time at the bound, settling, final error."""
+        record = self._acc[0].copy()
+        fold_state(record, self._x, self._p)
+        return RunMetrics.from_record(record, posture_error(self._x, self.goal), self.status)
+
     def result(self) -> RunResult:
-        return RunResult(self.history.trace(), self.status, self.message(), self.state)
+        return RunResult(self.history.trace(), self.status, self.message(), self.state, self.metrics())
 
     def trace(self, since_t: float | None = None) -> Trace:
         return self.history.trace(since_t)

@@ -6,13 +6,17 @@ its total inputs clipped; "aware": the saturation-aware motion layer of
 
 ``reached``        the run ends upright (status ``ok``) within ``REACH_POSITION`` = 0.05 m
                    and ``REACH_HEADING`` = 0.05 rad of the goal posture (the issue's criterion);
-``settling_time``  the last recorded time at which the posture error was outside that
-                   band (position > 0.05 m or heading > 0.05 rad), in s; ``None`` when the
+``settling_time``  the last integration step's time at which the posture error was outside
+                   that band (position > 0.05 m or heading > 0.05 rad), in s; ``None`` when the
                    goal is not reached;
 ``peak_theta``     max |theta| (rad); ``peak_u1``, ``peak_u2``: max |u1|, |u2| (N m);
 ``effort``         the integral of u1^2 + u2^2 over the run (N^2 m^2 s, trapezoidal rule
-                   on the samples);
+                   over the integration steps);
+``time_at_bound``  the time with |u1| or |u2| at u_max (s);
 ``status``         ``ok``, ``fallen`` or ``diverged``, and ``t_end`` when the run stopped.
+
+Every figure is the run's summary from every integration step
+(:meth:`smr_viz.simulator.Simulator.metrics`), not from the trace's samples.
 
 :func:`smallest_bound` finds, by bisection, the smallest u_max at which a mode reaches
 the goal. Reaching is not guaranteed to be monotonic in u_max; the bisection returns a
@@ -27,14 +31,12 @@ import math
 from collections.abc import Iterable, Sequence
 from typing import Any
 
-import numpy as np
-
 from .scenarios import Scenario, ScenarioError, load_scenario
-from .se2 import wrap_angle
 
 __all__ = [
     "REACH_POSITION",
     "REACH_HEADING",
+    "REACH_BAND",
     "MODES",
     "run_bounded",
     "saturation_sweep",
@@ -46,6 +48,7 @@ __all__ = [
 
 REACH_POSITION = 0.05  # m
 REACH_HEADING = 0.05  # rad
+REACH_BAND: tuple[float, float] = (REACH_POSITION, REACH_HEADING)  # the settling band of the sweep's summaries
 MODES: tuple[str, ...] = ("clip", "aware")
 
 
@@ -71,31 +74,24 @@ def run_bounded(scenario: Scenario | str, u_max: float, mode: str, record_every:
     u_max = _check_bound(u_max)
     mode = _check_mode(mode)
     cfg = sc.config.replace(u_max=u_max, saturation=mode)
-    sim = sc.replace(config=cfg).simulator(record_every=record_every)
+    sim = sc.replace(config=cfg).simulator(record_every=record_every, settle_band=REACH_BAND)
     sim.run_until(cfg.duration)
-    tr = sim.trace()
-    t = tr["t"]
-    dist = np.hypot(tr["x"] - sc.goal.x, tr["y"] - sc.goal.y)
-    head = np.abs(wrap_angle(tr["psi"] - sc.goal.psi))
-    outside = (dist > REACH_POSITION) | (head > REACH_HEADING)
-    reached = sim.status == "ok" and not bool(outside[-1])
-    settling = (float(t[outside].max()) if outside.any() else 0.0) if reached else None
-    power = tr["u1"] ** 2 + tr["u2"] ** 2
-    effort = float(np.sum(0.5 * (power[1:] + power[:-1]) * np.diff(t))) if len(t) > 1 else 0.0
+    m = sim.metrics()
     return {
         "scenario": sc.name,
         "u_max": u_max,
         "mode": mode,
-        "reached": reached,
-        "settling_time": settling,
-        "peak_theta": float(np.max(np.abs(tr["theta"]))),
-        "peak_u1": float(np.max(np.abs(tr["u1"]))),
-        "peak_u2": float(np.max(np.abs(tr["u2"]))),
-        "effort": effort,
-        "status": sim.status,
-        "t_end": sim.t,
-        "final_position_error": float(dist[-1]),
-        "final_heading_error": float(head[-1]),
+        "reached": m.settling_time is not None,  # ok, and within the band at the end
+        "settling_time": m.settling_time,
+        "peak_theta": m.peak_theta,
+        "peak_u1": m.peak_u1,
+        "peak_u2": m.peak_u2,
+        "effort": m.effort,
+        "time_at_bound": m.time_at_bound,
+        "status": m.status,
+        "t_end": m.t_end,
+        "final_position_error": m.final_position_error,
+        "final_heading_error": m.final_heading_error,
     }
 
 
@@ -159,12 +155,8 @@ def sizing_table(scenarios: Sequence[Scenario | str], rel_tol: float = 0.02) -> 
         sc = _scenario(s)
         sim = sc.replace(config=sc.config.replace(u_max=None, saturation="clip")).simulator()
         sim.run_until(sc.config.duration)
-        tr = sim.trace()
-        row: dict[str, Any] = {
-            "scenario": sc.name,
-            "unbounded_peak_u1": float(np.max(np.abs(tr["u1"]))),
-            "unbounded_peak_u2": float(np.max(np.abs(tr["u2"]))),
-        }
+        m = sim.metrics()
+        row: dict[str, Any] = {"scenario": sc.name, "unbounded_peak_u1": m.peak_u1, "unbounded_peak_u2": m.peak_u2}
         for m in MODES:
             row[f"smallest_{m}"] = smallest_bound(sc, m, rel_tol=rel_tol)
         rows.append(row)

@@ -52,7 +52,7 @@ class Trace:
     ``trace["theta"]`` (or ``trace.theta``) gives one column as a read-only array. Units: :data:`UNITS`;
     what each column is: :data:`DESCRIPTIONS`. The wheel torques are tau1 = u1/2 + (r/l) u2 on the right
     wheel and tau2 = u1/2 - (r/l) u2 on the left one (u1 = tau1 + tau2, u2 = (l/2r)(tau1 - tau2): the
-    generalized forces of eq. 31 by virtual work; :func:`smr_viz.kernels.integrate.wheel_torques`).
+    generalized forces of eq. 31 by virtual work; :func:`smr_viz.kernels.control.wheel_torques`).
     """
 
     data: np.ndarray

@@ -22,7 +22,9 @@ from smr_viz.kernels.batch import run_batch
 from smr_viz.kernels.control import closed_loop_rhs, control
 from smr_viz.kernels.integrate import run_steps, run_steps_holding_gil
 from smr_viz.kernels.interpreted import interpreted_kernels
+from smr_viz.kernels.metrics import M_T, M_THETA, fold_state
 from smr_viz.kernels.record import N_COLS, SAT_AWARE, STATUS_DIVERGED, STATUS_FALLEN, STATUS_OK
+from smr_viz.metrics import new_records
 from smr_viz.scenarios import load_scenario
 
 SCENARIOS = ("parallel-parking", "switching")
@@ -137,7 +139,7 @@ def test_rk4_error_is_fourth_order() -> None:
     errors = []
     for dt in (2e-3, 1e-3):
         x = sc.initial.to_array()
-        st, _done, _rows = run_steps(x, p, dt, 0, round(horizon / dt), 0, np.empty((1, N_COLS)))
+        st, _done, _rows = run_steps(x, p, dt, 0, round(horizon / dt), 0, np.empty((1, N_COLS)), new_records(2))
         assert st == STATUS_OK
         errors.append(np.max(np.abs(x - sol.y[:, -1])))
     assert 10.0 < errors[0] / errors[1] < 24.0, errors
@@ -205,18 +207,22 @@ def test_run_batch_equals_run_steps_robot_by_robot(name: str, aware: bool, n_rob
     X0[:, 7] = rng.uniform(-2.0, 2.0, n_robots)
     X = X0.copy()
     status = np.full(n_robots, -1, dtype=np.int64)
-    max_theta = np.full(n_robots, np.nan)
-    run_batch(X, p, DT, n_steps, status, max_theta)
+    records = new_records(n_robots)
+    run_batch(X, p, DT, n_steps, status, records)
     assert {int(s) for s in status} <= {STATUS_OK, STATUS_FALLEN, STATUS_DIVERGED}
     if name == "switching":
         assert len(set(status.tolist())) > 1, "the sample should contain robots that fall and robots that do not"
     for i in range(n_robots):
         x = X0[i].copy()
         rec = np.empty((n_steps + 1, N_COLS))
-        st, done, rows = run_steps(x, p, DT, 0, n_steps, 1, rec)
+        acc = new_records(2)
+        st, done, rows = run_steps(x, p, DT, 0, n_steps, 1, rec, acc)
         assert st == status[i]
         assert np.array_equal(x, X[i])
-        assert max_theta[i] == max(abs(X0[i, 4]), float(np.max(np.abs(rec[:rows, 5]))))
+        fold_state(acc[0], x, p)
+        assert np.array_equal(acc[0], records[i])  # the summaries too, bit for bit
+        assert records[i, M_THETA] == max(abs(X0[i, 4]), float(np.max(np.abs(rec[:rows, 5]))))
+        assert records[i, M_T] == done * DT
         if st == STATUS_OK:
             assert done == n_steps
 

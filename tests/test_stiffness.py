@@ -12,7 +12,7 @@ import re
 
 import numpy as np
 import pytest
-from hypothesis import assume, given, settings
+from hypothesis import assume, event, given, settings
 from hypothesis import strategies as st
 
 from smr_viz.analysis import stable_sigma_interval
@@ -27,7 +27,9 @@ from smr_viz.control.stiffness import (
 )
 from smr_viz.kernels.batch import run_batch
 from smr_viz.kernels.integrate import run_steps
+from smr_viz.kernels.metrics import M_STEPS, fold_state
 from smr_viz.kernels.record import N_COLS, STATUS_FALLEN, STATUS_OK
+from smr_viz.metrics import new_records
 from smr_viz.model import Posture, State, kernel_params
 from smr_viz.params import Gains, RobotParams, SimConfig, field_spec
 from smr_viz.scenarios import bundled_scenarios, load_scenario
@@ -193,12 +195,17 @@ def test_batch_with_substeps_is_bit_identical_to_one_robot_at_a_time() -> None:
         X0[:, 7] = rng.uniform(-8.0, 8.0, 70)
         X = X0.copy()
         status = np.full(70, -1, dtype=np.int64)
-        run_batch(X, p, 1e-3, 300, status, np.zeros(70))
+        records = new_records(70)
+        run_batch(X, p, 1e-3, 300, status, records)
         assert {STATUS_OK, STATUS_FALLEN} <= set(status.tolist())  # lanes that stop mid-block, and go on
         for i in range(70):
             x = X0[i].copy()
-            st_i, _done, _rows = run_steps(x, p, 1e-3, 0, 300, 0, np.empty((1, N_COLS)))
+            acc = new_records(2)
+            st_i, _done, _rows = run_steps(x, p, 1e-3, 0, 300, 0, np.empty((1, N_COLS)), acc)
             assert st_i == status[i] and np.array_equal(x, X[i])
+            fold_state(acc[0], x, p)
+            assert np.array_equal(acc[0], records[i])
+            assert acc[0, M_STEPS] == 8 * _done  # every substep is in the summary
 
 
 # ---- the gains over their slider ranges: halving the step changes a stable run by < STEP_TOL -------------
@@ -237,8 +244,8 @@ def test_halving_the_step_changes_a_stable_run_by_less_than_the_rule_allows(
     """Gains anywhere in their GUI slider ranges (sigma in the slider range and inside the interval where the
     upright is stable for the other gains; the whole loop stable at the goal): the trace at dt = 1 ms and the
     same run with every integration step halved (2n substeps of dt / 2n) agree to STEP_TOL x (1 + |x|) at
-    every 1 ms sample over 0.5 s, while both are upright within 0.5 rad. Unstable loops are left out: they
-    amplify any integrator's error exponentially, whatever the step."""
+    every 1 ms sample over 0.5 s. Unstable loops, and runs that fall or lean beyond 0.5 rad, are left out:
+    they amplify any integrator's error exponentially, whatever the step."""
     gains = Gains(kappa=kappa, k_d=k_d, k_c=k_c, k_b=k_b, k_F=k_F)
     interval = stable_sigma_interval(RobotParams(), gains)
     assume(interval is not None)
@@ -259,7 +266,9 @@ def test_halving_the_step_changes_a_stable_run_by_less_than_the_rule_allows(
     a.run_until(HORIZON)
     b.run_until(HORIZON)
     A, B = a.trace().data, b.trace().data
-    n = min(len(A), len(B))
-    upright = np.flatnonzero(np.abs(B[:n, 5]) >= 0.5)
-    n = int(upright[0]) if upright.size else n
-    np.testing.assert_array_less(np.abs(A[:n, 1:9] - B[:n, 1:9]), STEP_TOL * (1.0 + np.abs(B[:n, 1:9])))
+    # a run that falls (some gains at the sliders' ends tip the body over within 0.1 s although the loop is
+    # stable at the goal) amplifies any integrator's error like an unstable loop: left out too
+    assume(a.status == "ok" and float(np.max(np.abs(A[:, 5]))) < 0.5)
+    assert b.status == "ok" and A.shape == B.shape
+    event("substeps" if a.substeps > 1 else "one step per dt")
+    np.testing.assert_array_less(np.abs(A[:, 1:9] - B[:, 1:9]), STEP_TOL * (1.0 + np.abs(B[:, 1:9])))

@@ -6,7 +6,8 @@ robots of a block then has no dependences between its iterations and calls nothi
 trigonometry is kernels.trig, not libm), so LLVM vectorizes it: several robots per SIMD
 instruction. The arithmetic is the scalar path's, operation for operation (no fastmath, so no
 reassociation and no fused multiply-adds), hence the results are bit-identical with run_steps /
-advance robot by robot (tests/test_fast_path.py).
+advance robot by robot (tests/test_fast_path.py), and so are the metrics records (kernels.metrics), which
+the blocks accumulate from the same function with entry k of robot i at k * LANES + i.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from .balance import balance_input
 from .control import clip, paper_inputs
 from .dynamics import state_derivative
 from .integrate import advance, check_status
+from .metrics import M_T, N_METRICS, accumulate, fold_state
 from .record import MODE_BALANCE, MODE_FULL, SAT_AWARE, STATUS_OK
 
 __all__ = ["LANES", "run_batch"]
@@ -51,22 +53,38 @@ def _lane_accumulate(X, A, T, i, k, h, stage):
 
 
 @njit_stepper
-def _lane_stage_full(X, A, T, p, h, stage):
-    """One RK4 stage of every robot of a block, the full controller of sec. 5.2 (clipped at u_max)."""
+def _lane_stage_full(X, A, T, U, p, h, stage):
+    """One RK4 stage of every robot of a block, the full controller of sec. 5.2 (clipped at u_max); the inputs
+    applied go to U (u1 of robot i at i, u2 at LANES + i)."""
     for i in range(LANES):
         x = _lane_state(T, i)
         u1, u2 = paper_inputs(x, p)
-        k = state_derivative(x, clip(u1, p.u_max), clip(u2, p.u_max), p)
+        u1 = clip(u1, p.u_max)
+        u2 = clip(u2, p.u_max)
+        k = state_derivative(x, u1, u2, p)
+        U[i] = u1
+        U[LANES + i] = u2
         _lane_accumulate(X, A, T, i, k, h, stage)
 
 
 @njit_stepper
-def _lane_stage_balance(X, A, T, p, h, stage):
-    """One RK4 stage of every robot of a block, the balance law alone (clipped at u_max)."""
+def _lane_stage_balance(X, A, T, U, p, h, stage):
+    """One RK4 stage of every robot of a block, the balance law alone (clipped at u_max); inputs to U."""
     for i in range(LANES):
         x = _lane_state(T, i)
-        k = state_derivative(x, clip(balance_input(x, p), p.u_max), 0.0, p)
+        u1 = clip(balance_input(x, p), p.u_max)
+        k = state_derivative(x, u1, 0.0, p)
+        U[i] = u1
+        U[LANES + i] = 0.0
         _lane_accumulate(X, A, T, i, k, h, stage)
+
+
+@njit_stepper
+def _lane_metrics(X, U, M, p, t, h):
+    """Fold every robot's substep start (in X during the stages, at time t) with its first-stage inputs U into
+    its record in M."""
+    for i in range(LANES):
+        accumulate(M, i, LANES, _lane_state(X, i), U[i], U[LANES + i], t, h, p)
 
 
 @njit_stepper
@@ -81,12 +99,13 @@ def _lane_substep(X, A, T, h):
 
 
 @njit_stepper
-def _lane_commit(X, A, T, X0, h, theta_limit, status, max_abs_theta):
+def _lane_commit(X, A, T, X0, M, MB, h, t_end, theta_limit, status):
     """End of a step for every robot of a block: its last substep x + h/6 A, checked against the step's start
     X0 as in run_steps.
 
-    A robot whose step falls or diverges gets its status and keeps its last good state (its
-    lane is still computed, its result never taken). Returns the number of robots still running.
+    A robot whose step falls or diverges gets its status and keeps its last good state and its record as it
+    was before the step (from MB); its lane is still computed, its result never taken. Returns the number of
+    robots still running.
     """
     running = 0
     for i in range(LANES):
@@ -112,44 +131,54 @@ def _lane_commit(X, A, T, X0, h, theta_limit, status, max_abs_theta):
             v = xn[j] if take else x0[j]
             X[o] = v
             T[o] = v
-        m = abs(xn[4])
-        if take and m > max_abs_theta[i]:
-            max_abs_theta[i] = m
+        for k in range(N_METRICS):
+            o = k * LANES + i
+            M[o] = M[o] if take else MB[o]
+        o = M_T * LANES + i
+        M[o] = t_end if take else M[o]
         running += 1 if take else 0
     return running
 
 
 @njit_stepper
-def _lane_advance(X, A, T, X0, p, dt, n_steps, full, status, max_abs_theta):
-    """Advance the robots of a block (state in X, scratch A, T and X0) like :func:`advance` each."""
+def _lane_advance(X, A, T, X0, U, M, MB, p, dt, n_steps, full, status):
+    """Advance the robots of a block (state in X, their records in M; scratch A, T, X0, U, MB) like
+    :func:`advance` each."""
     theta_limit = p.theta_limit
     nsub = p.substeps
     h = dt / nsub
-    for _step in range(n_steps):
+    for step in range(n_steps):
         for o in range(8 * LANES):
             X0[o] = X[o]
+        for o in range(N_METRICS * LANES):
+            MB[o] = M[o]
+        t0 = step * dt
         for s in range(nsub):
             for stage in range(4):
                 hh = h if stage == 2 else 0.5 * h
                 if full:
-                    _lane_stage_full(X, A, T, p, hh, stage)
+                    _lane_stage_full(X, A, T, U, p, hh, stage)
                 else:
-                    _lane_stage_balance(X, A, T, p, hh, stage)
+                    _lane_stage_balance(X, A, T, U, p, hh, stage)
+                if stage == 0:
+                    _lane_metrics(X, U, M, p, t0 + s * h, h)
             if s < nsub - 1:
                 _lane_substep(X, A, T, h)
-        if _lane_commit(X, A, T, X0, h, theta_limit, status, max_abs_theta) == 0:
+        if _lane_commit(X, A, T, X0, M, MB, h, (step + 1) * dt, theta_limit, status) == 0:
             break
 
 
 @njit_parallel
-def run_batch(X, p, dt, n_steps, status, max_abs_theta):
+def run_batch(X, p, dt, n_steps, status, metrics):
     """Advance N robots (rows of X, in place) by n_steps steps of dt (each p.substeps RK4 substeps) with the same
-    parameters.
+    parameters, and accumulate each one's metrics record (kernels.metrics) in its row of metrics.
 
-    Each robot stops at its own fall or divergence; status[i] and max_abs_theta[i]
-    are written (as :func:`advance` robot by robot, bit for bit). The paper's controller and
-    the balance law alone run in blocks of LANES robots, vectorized; the saturation-aware
-    layer and the uncontrolled robot run one robot per call of :func:`advance`. Blocks (or
+    metrics is (N, N_METRICS), each row a record made by kernels.metrics.init_metrics (which carries its
+    settling band); on return it holds the run's summary including the last state (fold_state), bit for
+    bit what a Simulator reports for that robot (smr_viz.simulator.Simulator.metrics). Each robot stops at
+    its own fall or divergence; status[i] is written (as :func:`advance` robot by robot, bit for bit). The
+    paper's controller and the balance law alone run in blocks of LANES robots, vectorized; the
+    saturation-aware layer and the uncontrolled robot run one robot per call of :func:`advance`. Blocks (or
     robots) run in parallel threads (numba prange).
     """
     N = X.shape[0]
@@ -160,26 +189,35 @@ def run_batch(X, p, dt, n_steps, status, max_abs_theta):
             i0 = b * LANES
             m = min(LANES, N - i0)
             S = np.zeros((4, 8 * LANES))
+            MM = np.zeros((2, N_METRICS * LANES))
+            U = np.zeros(2 * LANES)
             st = np.zeros(LANES, dtype=np.int64)
-            mt = np.empty(LANES)
             for i in range(LANES):
                 src = i0 + (i if i < m else 0)  # pad the last block with copies of its first robot
                 for j in range(8):
                     S[0, j * LANES + i] = X[src, j]
                     S[2, j * LANES + i] = X[src, j]
-                mt[i] = abs(X[src, 4])
-            _lane_advance(S[0], S[1], S[2], S[3], p, dt, n_steps, full, st, mt)
+                for k in range(N_METRICS):
+                    MM[0, k * LANES + i] = metrics[src, k]
+            _lane_advance(S[0], S[1], S[2], S[3], U, MM[0], MM[1], p, dt, n_steps, full, st)
             for i in range(m):
                 for j in range(8):
                     X[i0 + i, j] = S[0, j * LANES + i]
+                for k in range(N_METRICS):
+                    metrics[i0 + i, k] = MM[0, k * LANES + i]
                 status[i0 + i] = st[i]
-                max_abs_theta[i0 + i] = mt[i]
+                fold_state(metrics[i0 + i], X[i0 + i], p)
         return
     for i in prange(N):
         x = X[i].copy()
         work = np.empty((4, 8))
-        st, _done, mt = advance(x, p, dt, n_steps, work)
+        acc = np.empty((2, N_METRICS))
+        for k in range(N_METRICS):
+            acc[0, k] = metrics[i, k]
+        st_i, _done = advance(x, p, dt, n_steps, work, acc)
         for j in range(8):
             X[i, j] = x[j]
-        status[i] = st
-        max_abs_theta[i] = mt
+        for k in range(N_METRICS):
+            metrics[i, k] = acc[0, k]
+        status[i] = st_i
+        fold_state(metrics[i], X[i], p)

@@ -13,7 +13,7 @@ from .dynamics import forward_dynamics
 from .posture import backstepping_input
 from .record import MODE_BALANCE, MODE_NONE, SAT_AWARE
 
-__all__ = ["clip", "control", "paper_inputs", "closed_loop_rhs", "closed_loop_rates", "input_parts"]
+__all__ = ["clip", "control", "paper_inputs", "closed_loop_rhs", "closed_loop_rates", "input_parts", "wheel_torques"]
 
 
 @njit
@@ -89,3 +89,19 @@ def input_parts(x, p):
     u1, u2 = control(x, p)
     us = 0.0 if p.controller == MODE_NONE else balance_input(x, p)
     return u1, u2, us
+
+
+@njit_inline
+def wheel_torques(u1, u2, p):
+    """(tau1, tau2): the motor torques on the right wheel (wheel_1, at -l/2 along the axle) and the left one.
+
+    u1 and u2 are the generalized forces of eq. 31 on varphi (the mean wheel angle; the reaction -u1 acts on
+    theta) and on psi = (r/l)(phi1 - phi2). With phi1,2 = varphi +- (l/2r) psi, the motors' power
+    tau1 (phi1_dot - theta_dot) + tau2 (phi2_dot - theta_dot) equals u1 (varphi_dot - theta_dot) + u2 psi_dot
+    (virtual work) iff u1 = tau1 + tau2 and u2 = (l/2r)(tau1 - tau2), i.e.
+    tau1,2 = u1/2 +- (r/l) u2. (Lemma 1's u1 = (tau1 + tau2)/2, u2 = (r/l)(tau1 - tau2) belong to its own
+    normalisation c3 varphi_dd = u1, not to eq. 31; docs/paper-notes.md item 15.)
+    """
+    half = 0.5 * u1
+    d = p.r / p.l * u2
+    return half + d, half - d

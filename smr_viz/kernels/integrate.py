@@ -14,8 +14,9 @@ import numpy as np
 
 from ._jit import njit, njit_holding_gil, njit_inline, njit_stepper
 from .balance import balance_input
-from .control import closed_loop_rhs, control
+from .control import closed_loop_rhs, control, wheel_torques
 from .dynamics import energies
+from .metrics import M_T, accumulate
 from .posture import posture_terms
 from .record import MODE_NONE, STATUS_DIVERGED, STATUS_FALLEN, STATUS_OK
 
@@ -24,7 +25,6 @@ __all__ = [
     "rk4_substeps",
     "MAX_PITCH_STEP",
     "check_status",
-    "wheel_torques",
     "record_row",
     "run_steps",
     "run_steps_holding_gil",
@@ -35,7 +35,8 @@ __all__ = [
 
 @njit_inline
 def rk4_step(x, p, dt, xn, k, tmp):
-    """One classical Runge-Kutta step of the closed loop; writes x(t + dt) to xn.
+    """One classical Runge-Kutta step of the closed loop; writes x(t + dt) to xn and returns the inputs (u1, u2)
+    at x (the first stage's).
 
     k1 = f(x), k2 = f(x + dt/2 k1), k3 = f(x + dt/2 k2), k4 = f(x + dt k3),
     x(t + dt) = x + dt/6 (k1 + 2 k2 + 2 k3 + k4), the sum accumulated in xn stage by stage
@@ -46,8 +47,13 @@ def rk4_step(x, p, dt, xn, k, tmp):
     n = x.shape[0]
     for i in range(n):
         tmp[i] = x[i]
+    u10 = 0.0
+    u20 = 0.0
     for stage in range(4):
-        closed_loop_rhs(tmp, p, k)
+        u1, u2 = closed_loop_rhs(tmp, p, k)
+        if stage == 0:
+            u10 = u1
+            u20 = u2
         h = dt if stage == 2 else 0.5 * dt
         for i in range(n):
             if stage == 0:
@@ -60,20 +66,25 @@ def rk4_step(x, p, dt, xn, k, tmp):
                 tmp[i] = x[i] + h * k[i]
     for i in range(n):
         xn[i] = x[i] + dt / 6.0 * xn[i]
+    return u10, u20
 
 
 @njit_inline
-def rk4_substeps(x, p, dt, xn, k, tmp, y):
-    """One step of dt as p.substeps RK4 substeps of dt / p.substeps (smr_viz.control.stiffness); writes x(t + dt)
-    to xn. With one substep it is :func:`rk4_step` itself, bit for bit. y is a scratch array; one call site of
-    the inlined right-hand side, as in rk4_step."""
+def rk4_substeps(x, p, dt, xn, k, tmp, y, m, t):
+    """One step of dt from time t as p.substeps RK4 substeps of dt / p.substeps (smr_viz.control.stiffness);
+    writes x(t + dt) to xn and folds every substep's start into the metrics record m (kernels.metrics).
+
+    With one substep it is :func:`rk4_step` itself, bit for bit. y is a scratch array; one call site of the
+    inlined right-hand side, as in rk4_step. The caller keeps m if the step is not taken.
+    """
     nsub = p.substeps
     h = dt / nsub
     n = x.shape[0]
     for i in range(n):
         y[i] = x[i]
     for s in range(nsub):
-        rk4_step(y, p, h, xn, k, tmp)
+        u1, u2 = rk4_step(y, p, h, xn, k, tmp)
+        accumulate(m, 0, 1, y, u1, u2, t + s * h, h, p)
         if s < nsub - 1:
             for i in range(n):
                 y[i] = xn[i]
@@ -97,22 +108,6 @@ def check_status(xn, x, theta_limit):
     if abs(xn[4]) >= theta_limit:
         return STATUS_FALLEN
     return STATUS_OK
-
-
-@njit_inline
-def wheel_torques(u1, u2, p):
-    """(tau1, tau2): the motor torques on the right wheel (wheel_1, at -l/2 along the axle) and the left one.
-
-    u1 and u2 are the generalized forces of eq. 31 on varphi (the mean wheel angle; the reaction -u1 acts on
-    theta) and on psi = (r/l)(phi1 - phi2). With phi1,2 = varphi +- (l/2r) psi, the motors' power
-    tau1 (phi1_dot - theta_dot) + tau2 (phi2_dot - theta_dot) equals u1 (varphi_dot - theta_dot) + u2 psi_dot
-    (virtual work) iff u1 = tau1 + tau2 and u2 = (l/2r)(tau1 - tau2), i.e.
-    tau1,2 = u1/2 +- (r/l) u2. (Lemma 1's u1 = (tau1 + tau2)/2, u2 = (r/l)(tau1 - tau2) belong to its own
-    normalisation c3 varphi_dd = u1, not to eq. 31; docs/paper-notes.md item 15.)
-    """
-    half = 0.5 * u1
-    d = p.r / p.l * u2
-    return half + d, half - d
 
 
 @njit
@@ -139,43 +134,59 @@ def record_row(x, p, t, row):
 
 
 @njit
-def run_steps(x, p, dt, step0, n_steps, record_every, rec):
-    """Advance x in place by up to n_steps steps of dt (each p.substeps RK4 substeps); record every record_every-th step.
+def run_steps(x, p, dt, step0, n_steps, record_every, rec, acc):
+    """Advance x in place by up to n_steps steps of dt (each p.substeps RK4 substeps); record every record_every-th
+    step; fold every integration step into the metrics record acc[0] (acc is (2, N_METRICS): the record and a
+    scratch row, kernels.metrics).
 
     Step k (counted from the start of the run, so step0 + i + 1) is at t = k dt,
     computed from the integer count so that time does not drift. Rows are written to
     rec[0], rec[1], ... Stops before the step after which the state would be
-    non-finite or |theta| would reach the fall angle: x is left at the last good state
-    and steps_done counts only the steps taken. Returns (status, steps_done, rows_written).
+    non-finite or |theta| would reach the fall angle: x is left at the last good state,
+    acc[0] as it was after it, and steps_done counts only the steps taken. Returns
+    (status, steps_done, rows_written).
     """
     work = np.empty((4, x.shape[0]))  # one allocation per call for the RK4 stages
-    return run_steps_into(x, p, dt, step0, n_steps, record_every, rec, work)
+    return run_steps_into(x, p, dt, step0, n_steps, record_every, rec, work, acc)
 
 
 @njit_holding_gil
-def run_steps_holding_gil(x, p, dt, step0, n_steps, record_every, rec):
+def run_steps_holding_gil(x, p, dt, step0, n_steps, record_every, rec, acc):
     """:func:`run_steps` without releasing the GIL, for short calls (a frame's worth of steps) from a
     thread that shares the GIL with busy ones (see :func:`smr_viz.kernels._jit.njit_holding_gil`)."""
     work = np.empty((4, x.shape[0]))
-    return run_steps_into(x, p, dt, step0, n_steps, record_every, rec, work)
+    return run_steps_into(x, p, dt, step0, n_steps, record_every, rec, work, acc)
+
+
+@njit_inline
+def _take_step(x, p, dt, k0, work, acc):
+    """Step k0 -> k0 + 1 of x into work[0] with the metrics in acc[0]; undone in acc if it fails. Returns its status."""
+    m = acc[0]
+    bak = acc[1]
+    for j in range(m.shape[0]):
+        bak[j] = m[j]
+    rk4_substeps(x, p, dt, work[0], work[1], work[2], work[3], m, k0 * dt)
+    status = check_status(work[0], x, p.theta_limit)
+    if status != STATUS_OK:
+        # The step that falls or diverges is not taken: x keeps the last good state and the record
+        # what it had, so neither a trace nor a summary ever ends on a blown-up (inf/NaN or absurd) state.
+        for j in range(m.shape[0]):
+            m[j] = bak[j]
+        return status
+    for j in range(x.shape[0]):
+        x[j] = work[0, j]
+    m[M_T] = (k0 + 1) * dt
+    return STATUS_OK
 
 
 @njit_stepper
-def run_steps_into(x, p, dt, step0, n_steps, record_every, rec, work):
+def run_steps_into(x, p, dt, step0, n_steps, record_every, rec, work, acc):
     """:func:`run_steps` with the caller's (4, n) scratch array ``work`` (no allocation)."""
-    n = x.shape[0]
-    xn, k, tmp, y = work[0], work[1], work[2], work[3]
-    theta_limit = p.theta_limit
     rows = 0
     for i in range(n_steps):
-        rk4_substeps(x, p, dt, xn, k, tmp, y)
-        status = check_status(xn, x, theta_limit)
+        status = _take_step(x, p, dt, step0 + i, work, acc)
         if status != STATUS_OK:
-            # The step that falls or diverges is not taken: x keeps the last good state,
-            # so a trace never ends on a blown-up (inf/NaN or absurd) row.
             return status, i, rows
-        for j in range(n):
-            x[j] = xn[j]
         step = step0 + i + 1
         if record_every > 0 and step % record_every == 0 and rows < rec.shape[0]:
             record_row(x, p, step * dt, rec[rows])
@@ -184,23 +195,14 @@ def run_steps_into(x, p, dt, step0, n_steps, record_every, rec, work):
 
 
 @njit_stepper
-def advance(x, p, dt, n_steps, work):
-    """Advance one robot's x in place by up to n_steps steps of dt, without recording.
+def advance(x, p, dt, n_steps, work, acc):
+    """Advance one robot's x in place by up to n_steps steps of dt, without recording; the metrics in acc[0].
 
-    work is a (4, 8) scratch array. Stops early like :func:`run_steps`. Returns
-    (status, steps_done, max |theta| over the start and every step).
+    work is a (4, 8) scratch array, acc (2, N_METRICS) as in :func:`run_steps`. Stops early like
+    :func:`run_steps`. Returns (status, steps_done).
     """
-    xn, k, tmp, y = work[0], work[1], work[2], work[3]
-    theta_limit = p.theta_limit
-    mt = abs(x[4])
     for i in range(n_steps):
-        rk4_substeps(x, p, dt, xn, k, tmp, y)
-        st = check_status(xn, x, theta_limit)
+        st = _take_step(x, p, dt, i, work, acc)
         if st != STATUS_OK:
-            return st, i, mt  # as run_steps: the failing step is not taken
-        for j in range(8):
-            x[j] = xn[j]
-        a = abs(x[4])
-        if a > mt:
-            mt = a
-    return STATUS_OK, n_steps, mt
+            return st, i
+    return STATUS_OK, n_steps

@@ -10,12 +10,14 @@ from __future__ import annotations
 
 import types
 
-from . import balance, batch, bounded, control, dynamics, integrate, posture, record, trig
+from . import balance, batch, bounded, control, dynamics, integrate, metrics, posture, record, trig
 
 __all__ = ["MODULES", "compiled_kernels", "interpreted_kernels"]
 
 # The kernel modules, in the order they stand on each other.
-MODULES: tuple[types.ModuleType, ...] = (record, trig, dynamics, balance, posture, bounded, control, integrate, batch)
+MODULES: tuple[types.ModuleType, ...] = (
+    record, trig, dynamics, balance, posture, bounded, control, metrics, integrate, batch
+)  # fmt: skip
 
 
 def _merged(globals_of: dict[str, dict[str, object]]) -> types.SimpleNamespace:

@@ -93,7 +93,7 @@ def test_run_batch_is_the_simulator(controller: str, saturation: str, balance: s
 
 
 @pytest.mark.parametrize(
-    ("controller", "balance", "sign"), itertools.product(CONTROLLER_MODES, BALANCE_LAWS, POSTURE_SIGNS)
+    ("controller", "balance", "sign"), list(itertools.product(CONTROLLER_MODES, BALANCE_LAWS, POSTURE_SIGNS))
 )
 @pytest.mark.parametrize("mode", SATURATIONS)
 def test_the_saturation_sweeps_runs_are_the_simulator(controller: str, balance: str, sign: str, mode: str) -> None:

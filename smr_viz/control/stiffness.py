@@ -11,7 +11,7 @@ blew up at t = 0.010 s with dt = 1 ms).
 The rule. rho is the spectral radius of the Jacobian of the closed loop, state for state as the kernels
 compute it (every controller, balance law, saturation mode and posture sign), at the goal equilibrium
 (upright, at rest, at the goal posture; the input bound is inactive there), by central differences of
-:func:`smr_viz.kernels.control.closed_loop_rates`. A step of dt is taken as n equal RK4 substeps with
+the compiled closed loop (:func:`smr_viz.kernels.control.input_parts` and the dynamics). A step of dt is taken as n equal RK4 substeps with
 
     n = ceil(dt rho / SUBSTEP_REACH),   SUBSTEP_REACH = 0.5,
 
@@ -36,7 +36,8 @@ import math
 
 import numpy as np
 
-from ..kernels.control import closed_loop_rates
+from ..kernels.control import input_parts
+from ..kernels.dynamics import forward_dynamics
 from ..kernels.record import BAL_CL, MODE_NONE, KernelParams
 
 __all__ = [
@@ -91,7 +92,10 @@ def closed_loop_jacobian(p: KernelParams, x: np.ndarray | None = None) -> np.nda
         rows[2 * j + 1, 1 + j] -= steps[j]
     taken = rows[0::2, 1:].diagonal() - rows[1::2, 1:].diagonal()
     f = np.empty((16, 8))
-    closed_loop_rates(rows, p, f)
+    for i in range(16):  # closed_loop_rhs as two calls that other callers compile anyway (no third copy)
+        xi = rows[i, 1:]
+        u1, u2, _us = input_parts(xi, p)
+        forward_dynamics(xi, u1, u2, p, f[i])
     return ((f[0::2] - f[1::2]) / taken[:, None]).T
 
 

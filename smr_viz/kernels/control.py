@@ -10,10 +10,19 @@ from ._jit import njit, njit_holding_gil, njit_inline
 from .balance import balance_input
 from .bounded import aware_inputs
 from .dynamics import forward_dynamics
-from .posture import backstepping_input
+from .posture import backstepping_input, posture_terms
 from .record import MODE_BALANCE, MODE_NONE, SAT_AWARE
 
-__all__ = ["clip", "control", "paper_inputs", "closed_loop_rhs", "closed_loop_rates", "input_parts", "wheel_torques"]
+__all__ = [
+    "clip",
+    "control",
+    "paper_inputs",
+    "closed_loop_rhs",
+    "closed_loop_rates",
+    "input_parts",
+    "lyapunov",
+    "wheel_torques",
+]
 
 
 @njit
@@ -89,6 +98,12 @@ def input_parts(x, p):
     u1, u2 = control(x, p)
     us = 0.0 if p.controller == MODE_NONE else balance_input(x, p)
     return u1, u2, us
+
+
+@njit
+def lyapunov(x, p):
+    """F of eq. 23 at the posture error of state x (kernels.posture.posture_terms)."""
+    return posture_terms(x, p)[6]
 
 
 @njit_inline

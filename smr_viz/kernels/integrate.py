@@ -13,12 +13,10 @@ import math
 import numpy as np
 
 from ._jit import njit, njit_holding_gil, njit_inline, njit_stepper
-from .balance import balance_input
-from .control import closed_loop_rhs, control, wheel_torques
+from .control import closed_loop_rhs, input_parts, lyapunov, wheel_torques
 from .dynamics import energies
 from .metrics import M_T, accumulate
-from .posture import posture_terms
-from .record import MODE_NONE, STATUS_DIVERGED, STATUS_FALLEN, STATUS_OK
+from .record import STATUS_DIVERGED, STATUS_FALLEN, STATUS_OK
 
 __all__ = [
     "rk4_step",
@@ -81,13 +79,12 @@ def rk4_substeps(x, p, dt, xn, k, tmp, y, m, t):
     h = dt / nsub
     n = x.shape[0]
     for i in range(n):
-        y[i] = x[i]
-    for s in range(nsub):
+        xn[i] = x[i]
+    for s in range(nsub):  # no branch inside: LLVM would duplicate the inlined closed loop around one
+        for i in range(n):
+            y[i] = xn[i]
         u1, u2 = rk4_step(y, p, h, xn, k, tmp)
         accumulate(m, 0, 1, y, u1, u2, t + s * h, h, p)
-        if s < nsub - 1:
-            for i in range(n):
-                y[i] = xn[i]
 
 
 # A pitch change larger than this in one step is not a fall but a numerical blow-up
@@ -120,7 +117,7 @@ def record_row(x, p, t, row):
     row[0] = t
     for i in range(8):
         row[1 + i] = x[i]
-    u1, u2 = control(x, p)
+    u1, u2, us = input_parts(x, p)  # a call, not inlined: one compiled copy of the controller serves the host too
     row[9] = u1
     row[10] = u2
     tau1, tau2 = wheel_torques(u1, u2, p)
@@ -129,8 +126,8 @@ def record_row(x, p, t, row):
     E, Ec = energies(x, p)
     row[13] = E
     row[14] = Ec
-    row[15] = 0.0 if p.controller == MODE_NONE else balance_input(x, p)
-    row[16] = posture_terms(x, p)[6]
+    row[15] = us
+    row[16] = lyapunov(x, p)
 
 
 @njit

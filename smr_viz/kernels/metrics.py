@@ -28,7 +28,7 @@ from __future__ import annotations
 import math
 
 from ._jit import njit, njit_inline
-from .control import control, wheel_torques
+from .control import input_parts, wheel_torques
 from .posture import wrap_angle
 
 __all__ = [
@@ -111,7 +111,7 @@ def _state_terms(m, o, s, x, u1, u2, t, p):
     return u1 * u1 + u2 * u2
 
 
-@njit_inline
+@njit
 def accumulate(m, o, s, x, u1, u2, t, h, p):
     """Fold into the record (entry k at m[o + k s]) the start x, at time t, of an integration step of length h
     whose inputs at x are (u1, u2) (RK4's first stage)."""
@@ -131,7 +131,7 @@ def accumulate(m, o, s, x, u1, u2, t, h, p):
 def fold_state(m, x, p):
     """Fold the state x that ends the steps so far (at m[M_T]) into the record m, in place: its peaks, its
     place in the settling band, and the trapezoid's last half step of effort (which it then closes)."""
-    u1, u2 = control(x, p)
+    u1, u2, _us = input_parts(x, p)  # a call: the controller compiled once for every caller
     power = _state_terms(m, 0, 1, x, u1, u2, m[M_T], p)
     if math.isfinite(power):  # a state set from outside may be non-finite (the run then stops as diverged)
         m[M_EFFORT] = m[M_EFFORT] + m[M_PENDING] * power

@@ -21,7 +21,12 @@ off by 2 %, at -2.5 it is 0.65 against 0.08, and beyond -2.785 it grows), so hal
 stable run by about that relative amount, which tests/test_stiffness.py checks over the gains' slider
 ranges. The margin to the stability limit (5.6x) covers the state dependence of the Jacobian away from
 the goal: measured along parallel parking and switching at the ends of the gain sliders, the spectral
-radius stays within 1.5x of its value at the goal on every run that does not fall. For the paper's gains
+radius stays within 1.5x of its value at the goal on every run that does not fall. What the rule does not
+see: within eps = 1 cm of the goal with a large heading error, the blended heading term of eq. 22 is stiff
+for a few milliseconds (attitude-tilted, which starts there: 2,300 /s at t = 16 ms against 154 /s at the
+goal, so h rho = 2.3 at 1 ms, inside the stability region but not resolved), and the law switches there
+(s_x = 0, and the log's cut at psi = +-pi), where no fixed step is better than first order (README,
+"Results against the paper"). For the paper's gains
 at dt = 1 ms, dt rho = 0.15 and n = 1: those runs are integrated exactly as before. The first sigma that
 substeps at dt = 1 ms with the paper's other gains is about -0.125; sigma = -0.05 takes 8 substeps,
 -0.01 (the end of the GUI's slider) 195.

@@ -7,10 +7,11 @@ robot-steps) and keep the longest allowed request well under a minute of computi
 steps/s for one robot (docs/performance.md measures 1.5-2e6 steps/s for one robot, and for a batch
 1.6e7 robot-steps/s on two cores, 4.5e6 on an older AVX2-only machine):
 
-``MAX_STEPS``        integration steps of one run, duration / dt: 2e7, e.g. 20,000 s at dt = 1 ms
-                     (about 10-20 s of computing). Also the budget of a whole Table 2 and of a
-                     whole saturation sweep, which are made of many runs.
-``MAX_TRACE_ROWS``   rows of a recorded trace: 2e6 (15 float64 columns: 240 MB in memory, about
+``MAX_STEPS``        integration steps of one run, duration / dt times the RK4 substeps of a stiff
+                     loop (smr_viz.control.stiffness): 2e7, e.g. 20,000 s at dt = 1 ms (about 10-20 s
+                     of computing). Also the budget of a whole Table 2 and of a whole saturation
+                     sweep, which are made of many runs.
+``MAX_TRACE_ROWS``   rows of a recorded trace: 2e6 (17 float64 columns: 272 MB in memory, about
                      0.6 GB as CSV), e.g. 20,000 s sampled every 10 ms.
 ``MAX_BATCH_STEPS``  robots x steps of one batch (the region-of-attraction map): 1e8, e.g. a
                      141 x 141 grid for 5 s at dt = 1 ms (about 6 s of computing; 22 s on the
@@ -36,7 +37,7 @@ __all__ = [
 MAX_STEPS = 20_000_000
 MAX_TRACE_ROWS = 2_000_000
 MAX_BATCH_STEPS = 100_000_000
-TRACE_ROW_BYTES = 15 * 8  # a trace row: 15 float64 columns (smr_viz.trace.TRACE_FIELDS; not imported: no numba here)
+TRACE_ROW_BYTES = 17 * 8  # a trace row: 17 float64 columns (smr_viz.trace.TRACE_FIELDS; not imported: no numba here)
 
 _RUN = f"a run is limited to {MAX_STEPS:.0e} steps (about 20 s of computing)"
 _TRACE = f"a trace is limited to {MAX_TRACE_ROWS:.0e} samples ({MAX_TRACE_ROWS * TRACE_ROW_BYTES / 1e6:.0f} MB)"
@@ -65,12 +66,14 @@ def check_run(
     duration_name: str = "duration",
     dt_name: str = "dt",
     sample_name: str = "record_every",
+    substeps: int = 1,
 ) -> int:
     """The number of steps of a run of ``duration`` s at step ``dt``, if it is within the limits.
 
     ``record_every``: steps per recorded row (a whole number >= 1), and ``capacity``: the rows kept
     (None: enough for the whole run, as :class:`smr_viz.simulator.Simulator` sizes its history).
     The ``*_name`` arguments say how the message names the quantities (e.g. the CLI's flags).
+    ``substeps``: the RK4 substeps each step takes (a stiff loop, smr_viz.control.stiffness); they count.
     Raises ValueError naming the limit, the amount asked for and what to change.
     """
     if not (math.isfinite(duration) and duration > 0 and math.isfinite(dt) and dt > 0):
@@ -82,6 +85,11 @@ def check_run(
             f"{_RUN}: shorten the duration or enlarge {dt_name}"
         )
     n = int(steps)
+    if n * substeps > MAX_STEPS:
+        raise ValueError(
+            f"{duration_name} {duration:g} s at {dt_name} {dt:g} s is {n:.3g} steps of {substeps} RK4 substeps each "
+            f"(the closed loop is stiff for this dt), {n * substeps:.3g} in all; {_RUN}: shorten the duration"
+        )
     if record_every is not None:
         if isinstance(record_every, bool) or not isinstance(record_every, numbers.Integral) or record_every < 1:
             raise ValueError(f"{sample_name} must be a whole number of steps >= 1, got {record_every!r}")

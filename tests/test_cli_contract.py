@@ -315,7 +315,7 @@ ISSUE_CASES = [
     ),
     (
         ["simulate", "attitude", "--duration", "2e4", "--sample-dt", "0.001"],
-        "2e+07 samples (2.4 GB); a trace is limited",
+        "2e+07 samples (2.72 GB); a trace is limited",
     ),
     (["simulate", "attitude", "--duration", "1e6"], "a run is limited to 2e+07 steps"),
     (["simulate", "attitude", "--dt", "1e-9"], "dt = 1e-09 is not allowed"),

@@ -55,10 +55,10 @@ def test_a_trace_beyond_the_memory_limit_is_refused_before_it_is_allocated():
     with pytest.raises(ValueError) as e:
         check_run(2e4, 1e-3, 1, sample_name="--sample-dt")
     msg = str(e.value)
-    assert "2e+07 samples (2.4 GB)" in msg and f"limited to {MAX_TRACE_ROWS:.0e} samples (240 MB)" in msg
+    assert "2e+07 samples (2.72 GB)" in msg and f"limited to {MAX_TRACE_ROWS:.0e} samples (272 MB)" in msg
     assert "enlarge --sample-dt" in msg
     assert check_run(2e4, 1e-3, 10) == 2e7  # every 10 ms it fits
-    with pytest.raises(ValueError, match="capacity = 1e\\+08 rows would take 12 GB"):
+    with pytest.raises(ValueError, match="capacity = 1e\\+08 rows would take 13.6 GB"):
         check_run(1.0, 1e-3, 1, capacity=100_000_000)
 
 

@@ -20,13 +20,16 @@ from hypothesis import strategies as st
 from smr_viz.analysis import stable_sigma_interval
 from smr_viz.control.budget import motion_budget
 from smr_viz.control.linear import balance_eigenvalues, balance_linearization
+from smr_viz.control.stiffness import StiffLoopError
 from smr_viz.params import Gains, RobotParams, SimConfig, field_spec, sigma_interval_eq17
 from smr_viz.simulator import STATUS_NAMES, Simulator
 
-# The one documented refusal of an accepted robot: the LQR baseline (balance = "lqr") has no gain where
-# scipy's Riccati solver finds no stabilizing solution, for some extreme robots (32 of the 1024 corners,
-# e.g. every field at its low edge but J_b2 = 1e4 kg m^2: a feather-light, nearly uncontrollable pitch,
-# h g = 1e-7 N m against J_b2 = 1e4); the simulator refuses it with that reason.
+# The documented refusals of accepted values, each with its reason:
+# - the LQR baseline (balance = "lqr") has no gain where scipy's Riccati solver finds no stabilizing
+#   solution, for some extreme robots (32 of the 1024 corners, e.g. every field at its low edge but
+#   J_b2 = 1e4 kg m^2: a feather-light, nearly uncontrollable pitch, h g = 1e-7 N m against J_b2 = 1e4);
+# - a closed loop too stiff for dt (control.stiffness.StiffLoopError: more RK4 substeps per step than
+#   allowed; the message gives the dt that works), e.g. gains at their upper edges (k_d = k_b = 1e4).
 LQR_REFUSAL = "balance = 'lqr' is not available for this robot"
 
 DERIVED = ("m", "J", "h", "a", "b", "c3", "c4")
@@ -63,7 +66,9 @@ configs = st.builds(
 
 
 def known(e: ValueError, config: SimConfig) -> bool:
-    """Whether e is the documented refusal above (only where the LQR is used)."""
+    """Whether e is one of the documented refusals above (the LQR one only where the LQR is used)."""
+    if isinstance(e, StiffLoopError):  # the refusal names what to change
+        return "use dt <=" in str(e) or "linearization is not finite" in str(e)
     return config.balance == "lqr" and str(e).startswith(LQR_REFUSAL)
 
 

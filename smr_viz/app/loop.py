@@ -233,7 +233,8 @@ class Frame:
     60 Hz, the status line reads them at a few Hz. ``stable`` (the interval of sigma with
     an asymptotically stable upright) is computed off the stepping thread
     (:class:`_Analyses`): ``stable_status`` is ``ready``, ``computing`` or ``failed``
-    (``stable_error`` says why).
+    (``stable_error`` says why). ``substep_note`` says how many RK4 substeps a step takes and why
+    when the closed loop is stiff for dt ('' otherwise).
     """
 
     t: float
@@ -253,6 +254,7 @@ class Frame:
     pending: tuple[str, ...]
     epoch: int
     scenario: str
+    substep_note: str = ""
     stable: tuple[float, float] | None = None
     stable_status: str = "computing"
     stable_error: str = ""
@@ -766,6 +768,7 @@ class SimLoop:
             pending=pending,
             epoch=self._epoch,
             scenario=self._scenario.name,
+            substep_note=sim.substep_note,
             stable=stable,
             stable_status=stable_status,
             stable_error=stable_error,

@@ -510,6 +510,8 @@ def _status_text(frame: Frame) -> str:
         lines.append(f"{frame.message}")
     if frame.pending:
         lines.append(f"pending until Reset: {', '.join(frame.pending)}")
+    if frame.substep_note:
+        lines.append(frame.substep_note)
     return "  \n".join(lines)
 
 

@@ -46,7 +46,7 @@ BALANCE_CODE: dict[str, int] = {m: i for i, m in enumerate(BALANCE_LAWS)}
 STATUS_OK, STATUS_FALLEN, STATUS_DIVERGED = 0, 1, 2
 
 # Columns of a recorded row (the trace names of smr_viz.trace.TRACE_FIELDS).
-N_COLS = 15
+N_COLS = 17
 
 
 class KernelParams(NamedTuple):
@@ -90,3 +90,6 @@ class KernelParams(NamedTuple):
     lqr_theta: float
     lqr_varphi_dot: float
     lqr_theta_dot: float
+    # integration (smr_viz.control.stiffness): a step of dt is `substeps` RK4 substeps of dt / substeps
+    substeps: int  # from the closed loop's fastest mode at the goal; 1 for the paper's gains at dt = 1 ms
+    fastest_rate: float  # 1/s, the spectral radius the rule used (not read by the kernels; for messages)

@@ -20,9 +20,9 @@ from typing import Any, NoReturn
 
 from .analysis import FALL_HORIZON, FALL_MARGIN, roa_map, stable_sigma_interval, table2
 from .control.linear import balance_eigenvalues
-from .limits import check_batch, check_run
+from .limits import MAX_STEPS, check_batch, check_run, check_work
 from .model import Posture, State
-from .params import FieldSpec, Gains, RobotParams, SimConfig, field_spec, shown, sigma_interval_eq17
+from .params import U_MAX_SPEC, FieldSpec, Gains, RobotParams, SimConfig, field_spec, shown, sigma_interval_eq17
 from .scenarios import Scenario, ScenarioError, bundled_scenarios, load_scenario
 
 __all__ = ["main", "apply_overrides", "UsageError", "number_arg", "check_out"]
@@ -457,19 +457,90 @@ def build_parser() -> _Parser:
     p.add_argument("--out", metavar="FILE", help="write FILE.csv (one row per grid point) or FILE.json")
     p.set_defaults(func=cmd_roa)
 
-    _register_extensions(sub)
+    _add_saturation_sweep(sub)
     return parser
 
 
-# Modules of this package that add their own subcommands through ``add_cli(subparsers)``.
-_EXTENSIONS: tuple[str, ...] = ("sweep",)
+# ---- saturation-sweep -------------------------------------------------------------------
+def _fmt_or_dash(v: float | None, spec: str) -> str:
+    return "-" if v is None else format(v, spec)
 
 
-def _register_extensions(sub: Any) -> None:
-    import importlib
+def cmd_saturation_sweep(args: argparse.Namespace) -> int:
+    from .sweep import (
+        MODES,
+        REACH_HEADING,
+        REACH_POSITION,
+        SMALLEST_HI,
+        SMALLEST_LO,
+        saturation_sweep,
+        smallest_bound,
+        smallest_runs,
+    )
 
-    for name in _EXTENSIONS:
-        importlib.import_module(f"{__package__}.{name}").add_cli(sub)
+    try:
+        sc = load_scenario(args.scenario)
+    except ScenarioError as e:
+        raise UsageError(str(e)) from None
+    lo = SMALLEST_LO
+    extra = len(MODES) * smallest_runs() if args.smallest else 0
+    runs = len(args.umax) * len(MODES) + extra
+    try:
+        steps = check_run(sc.config.duration, sc.config.dt, 10, duration_name="the scenario's duration")
+        most = (MAX_STEPS // max(steps, 1) - extra) // len(MODES)
+        change = f"give at most {most} bounds" if most >= 1 else "choose a shorter scenario"
+        check_work(runs * steps, f"a sweep of {runs} runs of {sc.config.duration:g} s", change)
+        rows = saturation_sweep(sc, args.umax)
+        smallest = {m: smallest_bound(sc, m, lo=lo, hi=SMALLEST_HI) for m in MODES} if args.smallest else None
+    except ValueError as e:
+        raise UsageError(f"saturation-sweep: {e}") from None
+    if args.json:
+        doc: dict[str, Any] = {"scenario": sc.name, "duration": sc.config.duration, "rows": rows}
+        if smallest is not None:
+            doc["smallest_bound"] = smallest
+        print(json.dumps(doc, indent=2, allow_nan=False))
+        return 0
+    print(
+        f"{sc.name}: |u1|, |u2| <= u_max for {sc.config.duration:g} s; reached = within {REACH_POSITION} m and "
+        f"{REACH_HEADING} rad at the end; settling = last time outside that band"
+    )
+    print(
+        f"{'u_max':>7} {'mode':>5} {'reached':>8} {'settling s':>11} {'peak |th|':>10} {'peak |u|':>9} {'effort':>10}  status"
+    )
+    for r in rows:
+        status = r["status"] if r["status"] == "ok" else f"{r['status']} at {r['t_end']:.2f} s"
+        print(
+            f"{r['u_max']:>7g} {r['mode']:>5} {'yes' if r['reached'] else 'no':>8} "
+            f"{_fmt_or_dash(r['settling_time'], '.1f'):>11} {r['peak_theta']:>10.3f} {max(r['peak_u1'], r['peak_u2']):>9.3g} {r['effort']:>10.4g}  {status}"
+        )
+    if smallest is not None:
+        for m, v in smallest.items():
+            text = f"none up to {SMALLEST_HI:g} N m" if v is None else (f"<= {lo:g} N m" if v <= lo else f"{v:.3g} N m")
+            print(f"smallest u_max that reaches the goal with {m}: {text}")
+    return 0
+
+
+def _add_saturation_sweep(sub: Any) -> None:
+    """``smr-viz saturation-sweep SCENARIO --umax ... [--json] [--smallest]``."""
+    from .sweep import REACH_HEADING, REACH_POSITION
+
+    p = sub.add_parser(
+        "saturation-sweep",
+        help="for each input bound u_max: does plain clipping / the saturation-aware layer reach the goal?",
+        description=(
+            "Run SCENARIO with |u1|, |u2| <= u_max for each bound, once with the paper's inputs clipped (clip) "
+            "and once with the saturation-aware motion layer (aware), and report whether the goal is reached "
+            f"(within {REACH_POSITION} m and {REACH_HEADING} rad at the end of the scenario's duration, upright), "
+            "the settling time (the last time the posture error is outside that band), the peak |theta|, the "
+            "control effort (integral of u1^2 + u2^2) and the status."
+        ),
+    )
+    p.add_argument("scenario", help="a bundled scenario name (see 'smr-viz scenarios') or a path to a .json file")
+    p.add_argument("--umax", type=number_arg(U_MAX_SPEC), nargs="+", default=[2.0, 3.0, 5.0, 10.0, 20.0], metavar="N_M",
+                   help="input bounds in N m (default: 2 3 5 10 20)")  # fmt: skip
+    p.add_argument("--smallest", action="store_true", help="also bisect for the smallest bound of each mode")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(func=cmd_saturation_sweep)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

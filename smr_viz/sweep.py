@@ -25,13 +25,11 @@ bound that reaches with one that does not just below it (within the tolerance).
 
 from __future__ import annotations
 
-import argparse
-import json
 import math
 from collections.abc import Iterable, Sequence
 from typing import Any
 
-from .scenarios import Scenario, ScenarioError, load_scenario
+from .scenarios import Scenario, load_scenario
 
 __all__ = [
     "REACH_POSITION",
@@ -43,7 +41,9 @@ __all__ = [
     "smallest_bound",
     "sizing_table",
     "sweep_markdown",
-    "add_cli",
+    "smallest_runs",
+    "SMALLEST_LO",
+    "SMALLEST_HI",
 ]
 
 REACH_POSITION = 0.05  # m
@@ -163,6 +163,10 @@ def sizing_table(scenarios: Sequence[Scenario | str], rel_tol: float = 0.02) -> 
     return rows
 
 
+def _fmt(v: float | None, spec: str) -> str:
+    return "-" if v is None else format(v, spec)
+
+
 def sweep_markdown(rows: Sequence[dict[str, Any]]) -> str:
     """The rows of :func:`saturation_sweep` as a compact Markdown table (for the app)."""
     lines = [
@@ -183,85 +187,10 @@ def sweep_markdown(rows: Sequence[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
-# ---- command line (registered by smr_viz.cli) --------------------------------------------
-SMALLEST_LO = 0.01  # N m, where --smallest starts doubling
+SMALLEST_LO = 0.01  # N m, where a search for the smallest bound starts doubling
 SMALLEST_HI = 1024.0  # N m, where it gives up
 
 
-def _smallest_runs(lo: float = SMALLEST_LO, hi: float = SMALLEST_HI, rel_tol: float = 0.02) -> int:
+def smallest_runs(lo: float = SMALLEST_LO, hi: float = SMALLEST_HI, rel_tol: float = 0.02) -> int:
     """At most how many runs :func:`smallest_bound` makes: lo, the doublings to hi, the bisection."""
     return 1 + math.ceil(math.log2(hi / lo)) + math.ceil(math.log2(1.0 / rel_tol))
-
-
-def _fmt(v: float | None, spec: str) -> str:
-    return "-" if v is None else format(v, spec)
-
-
-def cmd_saturation_sweep(args: argparse.Namespace) -> int:
-    from .cli import UsageError
-    from .limits import MAX_STEPS, check_run, check_work
-
-    try:
-        sc = load_scenario(args.scenario)
-    except ScenarioError as e:
-        raise UsageError(str(e)) from None
-    lo = SMALLEST_LO
-    extra = len(MODES) * _smallest_runs() if args.smallest else 0
-    runs = len(args.umax) * len(MODES) + extra
-    try:
-        steps = check_run(sc.config.duration, sc.config.dt, 10, duration_name="the scenario's duration")
-        most = (MAX_STEPS // max(steps, 1) - extra) // len(MODES)
-        change = f"give at most {most} bounds" if most >= 1 else "choose a shorter scenario"
-        check_work(runs * steps, f"a sweep of {runs} runs of {sc.config.duration:g} s", change)
-        rows = saturation_sweep(sc, args.umax)
-        smallest = {m: smallest_bound(sc, m, lo=lo, hi=SMALLEST_HI) for m in MODES} if args.smallest else None
-    except ValueError as e:
-        raise UsageError(f"saturation-sweep: {e}") from None
-    if args.json:
-        doc: dict[str, Any] = {"scenario": sc.name, "duration": sc.config.duration, "rows": rows}
-        if smallest is not None:
-            doc["smallest_bound"] = smallest
-        print(json.dumps(doc, indent=2, allow_nan=False))
-        return 0
-    print(
-        f"{sc.name}: |u1|, |u2| <= u_max for {sc.config.duration:g} s; reached = within {REACH_POSITION} m and "
-        f"{REACH_HEADING} rad at the end; settling = last time outside that band"
-    )
-    print(
-        f"{'u_max':>7} {'mode':>5} {'reached':>8} {'settling s':>11} {'peak |th|':>10} {'peak |u|':>9} {'effort':>10}  status"
-    )
-    for r in rows:
-        status = r["status"] if r["status"] == "ok" else f"{r['status']} at {r['t_end']:.2f} s"
-        print(
-            f"{r['u_max']:>7g} {r['mode']:>5} {'yes' if r['reached'] else 'no':>8} "
-            f"{_fmt(r['settling_time'], '.1f'):>11} {r['peak_theta']:>10.3f} {max(r['peak_u1'], r['peak_u2']):>9.3g} {r['effort']:>10.4g}  {status}"
-        )
-    if smallest is not None:
-        for m, v in smallest.items():
-            text = f"none up to {SMALLEST_HI:g} N m" if v is None else (f"<= {lo:g} N m" if v <= lo else f"{v:.3g} N m")
-            print(f"smallest u_max that reaches the goal with {m}: {text}")
-    return 0
-
-
-def add_cli(sub: Any) -> None:
-    """Register ``smr-viz saturation-sweep SCENARIO --umax ... [--json] [--smallest]``."""
-    from .cli import number_arg
-    from .params import U_MAX_SPEC
-
-    p = sub.add_parser(
-        "saturation-sweep",
-        help="for each input bound u_max: does plain clipping / the saturation-aware layer reach the goal?",
-        description=(
-            "Run SCENARIO with |u1|, |u2| <= u_max for each bound, once with the paper's inputs clipped (clip) "
-            "and once with the saturation-aware motion layer (aware), and report whether the goal is reached "
-            f"(within {REACH_POSITION} m and {REACH_HEADING} rad at the end of the scenario's duration, upright), "
-            "the settling time (the last time the posture error is outside that band), the peak |theta|, the "
-            "control effort (integral of u1^2 + u2^2) and the status."
-        ),
-    )
-    p.add_argument("scenario", help="a bundled scenario name (see 'smr-viz scenarios') or a path to a .json file")
-    p.add_argument("--umax", type=number_arg(U_MAX_SPEC), nargs="+", default=[2.0, 3.0, 5.0, 10.0, 20.0], metavar="N_M",
-                   help="input bounds in N m (default: 2 3 5 10 20)")  # fmt: skip
-    p.add_argument("--smallest", action="store_true", help="also bisect for the smallest bound of each mode")
-    p.add_argument("--json", action="store_true", help="print JSON")
-    p.set_defaults(func=cmd_saturation_sweep)

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import numbers
 from dataclasses import dataclass
 
 import numpy as np
@@ -13,7 +12,7 @@ from .control.baseline import lqr_gain
 from .control.budget import motion_budget
 from .control.stiffness import with_substeps
 from .kernels.record import BALANCE_CODE, CONTROLLER_CODE, SATURATION_CODE, KernelParams
-from .params import FieldSpec, Gains, RobotParams, SimConfig, shown
+from .params import FieldSpec, Gains, RobotParams, SimConfig
 
 __all__ = ["State", "Posture", "STATE_FIELDS", "field_range", "kernel_params", "POSTURE_EPS"]
 
@@ -88,21 +87,6 @@ def field_range(cls: type, name: str) -> FieldSpec:
     )
 
 
-def _checked(owner: str, name: str, value: object) -> float:
-    """value as a float if it is a number in the allowed range of field ``name``, else ValueError."""
-    lo, hi, unit, what = _RANGES[name]
-    allowed = f"[{lo:g}, {hi:g}] {unit}" if name != "theta" else "[-3.14159, 3.14159] rad"
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise ValueError(f"{owner}.{name} must be a number in {allowed}, got {shown(value)}")
-    try:
-        v = float(value)
-    except OverflowError:  # an int too large for a float
-        raise ValueError(f"{owner}.{name} = {shown(value)} is not allowed: {what}; allowed {allowed}") from None
-    if not (math.isfinite(v) and lo <= v <= hi):
-        raise ValueError(f"{owner}.{name} = {v!r} is not allowed: {what}; allowed {allowed}")
-    return v
-
-
 @dataclass(frozen=True)
 class State:
     """Full state X = [x, y, psi, varphi, theta, psi_dot, varphi_dot, theta_dot] (m, rad, /s)."""
@@ -118,7 +102,7 @@ class State:
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
-            object.__setattr__(self, f.name, _checked("initial", f.name, getattr(self, f.name)))
+            object.__setattr__(self, f.name, field_range(State, f.name).check(getattr(self, f.name), "initial"))
 
     def to_array(self) -> np.ndarray:
         return np.array([getattr(self, n) for n in STATE_FIELDS], dtype=np.float64)
@@ -141,7 +125,7 @@ class Posture:
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
-            object.__setattr__(self, f.name, _checked("goal", f.name, getattr(self, f.name)))
+            object.__setattr__(self, f.name, field_range(Posture, f.name).check(getattr(self, f.name), "goal"))
 
     def replace(self, **changes: float) -> Posture:
         return dataclasses.replace(self, **changes)

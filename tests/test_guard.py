@@ -47,14 +47,6 @@ INTERNAL: list[dict[str, Any]] = [
 ]
 
 
-@pytest.fixture(scope="module")
-def app() -> Iterator[App]:
-    a = App("127.0.0.1", free_port(), "parallel-parking", cheap_lighting=True)
-    a.start()
-    yield a
-    a.stop()
-
-
 # ---- item 8: only pages from the server's own address may connect ----------------------------------------
 def handshake_status(port: int, origin: str | None, host: str = "127.0.0.1") -> int:
     """The HTTP status of a websocket handshake from ``origin``: 101 if accepted."""

@@ -12,7 +12,7 @@ from smr_viz.model import Posture, State
     [
         (Posture, "x", 1e308, "goal.x = 1e+308 is not allowed"),
         (Posture, "y", 10**400, "goal.y = a 401-digit integer"),
-        (Posture, "psi", math.nan, "allowed [-10000, 10000] rad"),
+        (Posture, "psi", math.nan, "allowed range [-10000, 10000] rad"),
         (State, "theta", 4.0, "initial.theta = 4.0 is not allowed"),
         (State, "theta_dot", -1e4, "within 1000 rad/s"),
         (State, "x", "far", "initial.x must be a number"),

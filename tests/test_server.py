@@ -9,7 +9,6 @@ import socket
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -58,14 +57,6 @@ time.sleep(0.5)
 app.stop()
 print(json.dumps({"t": t, "before": served, "after": compiled[served:]}))
 """
-
-
-@pytest.fixture(scope="module")
-def app() -> Iterator[App]:
-    a = App("127.0.0.1", free_port(), "parallel-parking", cheap_lighting=True)
-    a.start()
-    yield a
-    a.stop()
 
 
 # ---- the server ------------------------------------------------------------------------------------------

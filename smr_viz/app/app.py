@@ -173,12 +173,6 @@ class App:
             host = f"[{host}]"
         return f"http://{host}:{self.port}"
 
-    def session_of(self, client_id: int) -> Session:
-        """The session a client sees (the shared one with ``shared``)."""
-        if self.shared_session is not None:
-            return self.shared_session
-        return self.sessions[client_id]
-
     def start(self) -> None:
         _warm_up(self.scenario)
         with origin_check(self.origins) as checked:

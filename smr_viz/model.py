@@ -161,10 +161,10 @@ def kernel_params(robot: RobotParams, gains: Gains, config: SimConfig, goal: Pos
     :class:`~smr_viz.control.stiffness.StiffLoopError` (a ValueError) when the closed loop is too stiff
     for ``config.dt``.
     """
-    caps = (0.0, 0.0, 0.0)
+    caps = (0.0, 0.0, 0.0, 0.0)
     if config.saturation == "aware" and config.controller == "full":
         budget = motion_budget(robot, gains, config.u_max, config.balance)
-        caps = (budget.v_max, budget.omega_max, budget.e_max)
+        caps = (budget.v_max, budget.omega_max, budget.e_max, budget.ref_gain)
     lqr = _lqr_row(robot) if config.balance == "lqr" else (0.0, 0.0, 0.0)
     p = KernelParams(
         J=robot.J,
@@ -196,6 +196,7 @@ def kernel_params(robot: RobotParams, gains: Gains, config: SimConfig, goal: Pos
         v_max=caps[0],
         omega_max=caps[1],
         e_max=caps[2],
+        ref_gain=caps[3],
         lqr_theta=lqr[0],
         lqr_varphi_dot=lqr[1],
         lqr_theta_dot=lqr[2],

@@ -12,10 +12,10 @@ from hypothesis import strategies as st
 from smr_viz.control import budget as B
 from smr_viz.kernels.balance import balance_input
 from smr_viz.kernels.bounded import governed_reference, motion_input
-from smr_viz.kernels.control import control, input_parts
+from smr_viz.kernels.control import closed_loop_rhs, control, input_parts
 from smr_viz.kernels.posture import posture_terms
 from smr_viz.kernels.record import KernelParams
-from smr_viz.model import Posture, kernel_params
+from smr_viz.model import Posture, State, kernel_params
 from smr_viz.params import Gains, RobotParams, SimConfig
 from smr_viz.scenarios import load_scenario
 from smr_viz.simulator import Simulator
@@ -303,3 +303,174 @@ def test_kernel_params_carry_the_budget_whenever_the_layer_can_run():
     for cfg in (SimConfig(u_max=U_MAX), SimConfig(u_max=U_MAX, saturation="aware", controller="balance")):
         q = kernel_params(robot, gains, cfg)
         assert (q.v_max, q.omega_max, q.e_max) == (0.0, 0.0, 0.0)
+
+
+# ---- where the layer holds: the goal loop, the yaw cap, the stiff clamped regime, the predicate ----------
+
+
+def _scenario_aware(name: str, duration: float, **gains: float):
+    sc = load_scenario(name)
+    return sc.replace(gains=sc.gains.replace(**gains), config=sc.config.replace(saturation="aware", duration=duration))
+
+
+def _as_before(robot, gains, config, goal) -> KernelParams:
+    """The layer as it was: governor factor 1 at the goal, yaw cap from the centrifugal term alone."""
+    p = kernel_params(robot, gains, config, goal)
+    return p._replace(ref_gain=1.0, omega_max=math.sqrt(B.YAW_CENTRIFUGAL_SHARE * robot.g / robot.ell))
+
+
+def test_reference_gain_is_one_at_the_paper_point_so_its_runs_are_unchanged():
+    robot, gains = RobotParams(), Gains()
+    assert B.reference_gain(robot, gains) == 1.0
+    b = B.motion_budget(robot, gains, U_MAX)
+    assert b.ref_gain == 1.0
+    assert b.omega_max == math.sqrt(B.YAW_CENTRIFUGAL_SHARE * robot.g / robot.ell)  # the yaw cap does not bind
+    assert b.goal_rate == pytest.approx(B.goal_decay(robot, gains, "cl", 1.0)) and b.goal_rate > B.GOAL_RATE_SHARE
+
+
+@pytest.mark.parametrize(
+    "changes", [{"sigma": -0.12}, {"sigma": -0.05}, {"k_c": 5.0}, {"k_c": 40.0}, {"k_d": 2.0}, {"k_d": 0.2}]
+)
+def test_reference_gain_is_the_largest_that_settles_at_the_goal(changes):
+    robot, gains = RobotParams(), Gains(**changes)
+    c = B.reference_gain(robot, gains)
+    assert 0.0 < c < 1.0
+    assert B.goal_decay(robot, gains, "cl", c) >= B.GOAL_RATE_SHARE * c
+    assert B.goal_decay(robot, gains, "cl", 1.001 * c) < B.GOAL_RATE_SHARE * 1.001 * c
+    # the LQR baseline has its own loop
+    assert B.reference_gain(robot, gains, "lqr") == B.reference_gain(robot, Gains(), "lqr")
+
+
+@pytest.mark.parametrize("changes", [{}, {"sigma": -0.12}, {"k_d": 2.0}])
+@pytest.mark.parametrize("balance", ["cl", "lqr"])
+def test_goal_loop_is_the_jacobian_of_the_compiled_layer_at_the_goal(changes, balance):
+    """goal_loop (closed form) equals a finite-difference Jacobian of the compiled closed loop at the goal."""
+    robot, gains = RobotParams(), Gains(**changes)
+    p = kernel_params(robot, gains, SimConfig(u_max=U_MAX, saturation="aware", balance=balance), Posture())
+    idx = (0, 4, 6, 7)  # x_e, theta, varphi_dot, theta_dot
+    J = np.zeros((4, 4))
+    h = 1e-7
+    for j, k in enumerate(idx):
+        xp, xm = np.zeros(8), np.zeros(8)
+        xp[k], xm[k] = h, -h
+        fp, fm = np.empty(8), np.empty(8)
+        closed_loop_rhs(xp, p, fp)
+        closed_loop_rhs(xm, p, fm)
+        J[:, j] = (fp[list(idx)] - fm[list(idx)]) / (2 * h)
+    M = B.goal_loop(robot, gains, balance, p.ref_gain)
+    np.testing.assert_allclose(J, M, rtol=1e-5, atol=1e-5 * np.max(np.abs(M)))
+
+
+@pytest.mark.parametrize("changes", [{"sigma": -0.12}, {"k_c": 5.0}, {"k_d": 2.0}])
+def test_goal_loop_unstable_at_factor_one_circles_the_goal_and_reference_gain_arrives(changes):
+    """One slider moved from the paper's values: at governor factor 1 the goal is an unstable focus of the
+    layer (the robot swings through it for good, out to 0.3-1.2 m); with ref_gain it arrives, within the bound."""
+    robot = RobotParams()
+    assert B.goal_decay(robot, Gains(**changes), "cl", 1.0) < 0.0
+    sc = _scenario_aware("switching-saturated", 120.0, **changes)
+    before = sc.simulator(record_every=100, make_params=_as_before)
+    before.run_until(120.0)
+    tr = before.trace()
+    dist = np.hypot(tr["x"] - sc.goal.x, tr["y"] - sc.goal.y)
+    late = dist[tr["t"] >= 60.0]
+    assert before.status == "ok" and np.max(late) > 0.3 and np.mean(late > 0.05) > 0.5  # through the goal and back
+    after = sc.simulator(record_every=1)
+    after.run_until(120.0)
+    tr = after.trace()
+    assert after.status == "ok"
+    x = after.state
+    assert math.hypot(x[0] - sc.goal.x, x[1] - sc.goal.y) < 0.01 and _wrapped(x[2] - sc.goal.psi) < 0.01
+    assert np.max(np.abs(tr["u1"])) <= U_MAX and np.max(np.abs(tr["u2"])) <= U_MAX
+
+
+def test_the_clamped_regime_is_the_stiff_one_for_a_light_wheel():
+    """fastest_rate covers the clamped regime: for light wheels under a heavy body its (theta, theta_dot)
+    block is ~40x stiffer than the loop, and RK4 at 1 ms then chatters and runs away in that regime."""
+    robot = RobotParams(m_w=0.151, m_b=35.34, J_w2=0.01413, J_b2=0.05504, ell=0.1728, r=0.1123, g=15.71)
+    gains = Gains(sigma=-0.9352, kappa=13.93, k_d=5.316, k_c=37.13, k_b=44.88, k_F=228.9)
+    A = B._loop(robot, gains, "cl")[0]
+    loop = float(np.max(np.abs(np.linalg.eigvals(A))))
+    held = float(np.max(np.abs(np.linalg.eigvals(A[np.ix_((0, 2), (0, 2))]))))
+    b = B.motion_budget(robot, gains, 67.5)
+    assert b.fastest_rate == held > 30 * loop
+    out = {}
+    for dt in (1e-3, 1.0 / 8192):  # 1 ms: dt |lambda| ~ 7 > 2.8 (RK4's limit); 1/8192 s: < 1
+        sim = Simulator(
+            robot=robot,
+            gains=gains,
+            config=SimConfig(u_max=67.5, saturation="aware", dt=dt, duration=20.0),
+            initial=State(x=-0.964, y=4.644, psi=2.221, theta=-0.0846),
+            record_every=1000,
+        )
+        sim.run_until(20.0)
+        out[dt] = sim.state
+    assert abs(out[1e-3][6]) > 20.0  # the wheel runs away: an artefact of the step
+    assert abs(out[1.0 / 8192][6]) < 5.0 and abs(out[1.0 / 8192][4]) < 0.1
+
+
+def test_yaw_cap_is_the_rate_the_bound_spins_up_in_the_time_to_cruise():
+    robot = RobotParams(J_w3=0.6516, J_b3=3.4725, ell=0.0246, l=0.46)  # a short robot with a heavy yaw inertia
+    gains = Gains()
+    for u_max in (1.0, 3.0, 10.0):
+        b = B.motion_budget(robot, gains, u_max)
+        spin = B.MOTION_SHARE * u_max / robot.J * b.v_max / b.accel_max
+        assert b.omega_max == pytest.approx(min(math.sqrt(B.YAW_CENTRIFUGAL_SHARE * robot.g / robot.ell), spin))
+    assert B.motion_budget(robot, gains, 1.0).omega_max < math.sqrt(B.YAW_CENTRIFUGAL_SHARE * robot.g / robot.ell)
+    assert B.motion_budget(robot, gains, None).omega_max == math.sqrt(B.YAW_CENTRIFUGAL_SHARE * robot.g / robot.ell)
+
+
+def test_holdable_tilt_is_where_the_holding_torque_reaches_the_bound():
+    from smr_viz.analysis import holding_torque
+
+    for robot in (RobotParams(), RobotParams(m_b=80.0, ell=1.2, r=0.05), RobotParams(m_w=0.2, J_w2=0.01, g=3.0)):
+        hg = robot.h * robot.g
+        for share in (0.01, 0.2, 0.7, 0.999):
+            th = B.holdable_tilt(robot, share * hg)
+            assert 0.0 < th < math.pi / 2
+            assert holding_torque(robot, th) == pytest.approx(share * hg, rel=1e-12)
+        assert B.holdable_tilt(robot, hg) == B.holdable_tilt(robot, None) == math.pi / 2
+
+
+@pytest.mark.parametrize(("share", "reached"), [(0.99, False), (1.05, True)])
+def test_a_start_tilt_beyond_holdable_tilt_falls_whatever_the_law(share, reached):
+    """attitude-tilted (theta0 = 0.2 rad) at u_max just below / above the holding torque u*(0.2 rad)."""
+    from smr_viz.analysis import holding_torque
+
+    sc = load_scenario("attitude-tilted")
+    u_max = share * holding_torque(sc.robot, sc.initial.theta)
+    assert (B.holdable_tilt(sc.robot, u_max) > sc.initial.theta) == reached
+    for mode in ("aware", "clip") if not reached else ("aware",):
+        sim = sc.replace(config=sc.config.replace(u_max=u_max, saturation=mode)).simulator(record_every=1000)
+        sim.run_until(sc.config.duration)
+        if reached:
+            assert sim.status == "ok" and sim.converged()
+        else:
+            assert sim.status == "fallen"
+
+
+def test_layer_validity_reasons():
+    robot = RobotParams()
+    ok = B.layer_validity(robot, Gains(), U_MAX)
+    assert ok.ok and ok.reason == "" and 10.0 < ok.time_to_goal < 30.0
+    cases = {
+        "no stable balance loop": Gains(k_d=0.0),
+        "barely damped balance loop": Gains(sigma=-0.76),
+        "too slow": Gains(sigma=-0.02),
+    }
+    for reason, gains in cases.items():
+        v = B.layer_validity(robot, gains, U_MAX)
+        assert not v.ok and v.reason.startswith(reason + ":"), v
+        assert "\n" not in v.reason
+    slow = B.layer_validity(robot, Gains(), 0.05)  # a tiny bound: the cruise speed is the limit
+    assert not slow.ok and "set by the cruise speed" in slow.reason and slow.time_to_goal > B.SETTLE_LIMIT
+    assert B.layer_validity(robot, Gains(sigma=-0.76), U_MAX).time_to_goal < B.SETTLE_LIMIT  # damping, not time
+
+
+def test_time_to_goal_estimates_the_paper_point():
+    """The switching case at 5 N m settles in 14.7 s from 6.4 m; the estimate is within 25 %."""
+    sc = load_scenario("switching-saturated")
+    b = B.motion_budget(sc.robot, sc.gains, U_MAX)
+    d = math.hypot(sc.initial.x - sc.goal.x, sc.initial.y - sc.goal.y)
+    assert b.time_to_goal(d) == pytest.approx(14.7, rel=0.25)
+    accel, cruise, approach = b.trip_phases(d)
+    assert accel == pytest.approx(b.v_max / b.accel_max) and cruise > 0.0 and approach > 0.0

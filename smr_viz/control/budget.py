@@ -1,23 +1,34 @@
-"""The budget of the saturation-aware motion layer: its caps e_max, v_max, omega_max for a bound u_max.
+"""The budget of the saturation-aware motion layer: its caps for a bound u_max, and where it holds.
 
 The layer (compiled: :mod:`smr_viz.kernels.bounded`; design, stability argument and
 measurements: docs/bounded.md) shows the balance loop at most the wheel-speed error e_max and
-slows the posture law's command to at most v_max and omega_max. The caps come from the
-balance loop linearized at the upright (:mod:`smr_viz.control.linear`): with the error
+slows the posture law's command by the governor's factor lambda (at most ref_gain, so that
+|r varphi_dot_ref| < v_max and |psi_dot_ref| < omega_max). The caps come from the balance loop
+linearized at the upright (:mod:`smr_viz.control.linear`): with the error
 e = varphi_dot - varphi_dot_ref, z = (theta, e, theta_dot) obeys z_dot = A z (varphi is cyclic).
 A step Delta of the error makes the loop answer with a fast spike (a stiff real pole, when
 there is one) and a slow response whose torque peaks at S_u Delta and whose lean peaks at
 S_theta Delta; an error held at Delta (the clamped regime) needs at most S_h Delta and a lean of
-at most Theta_h Delta. So
+at most Theta_h Delta, and accelerates the robot at alpha_h Delta. So
 
    e_max = min(beta u_max / S_u, beta u_max / S_h, theta_b / S_theta, theta_b / Theta_h)
-   v_max = r min(beta u_max / S_u, theta_b / S_theta),   omega_max = sqrt(gamma g / ell)
+   v_max = r min(beta u_max / S_u, theta_b / S_theta)
+   omega_max = min(sqrt(gamma g / ell), (beta u_max / J) t_v),   t_v = v_max / accel_max
 
 gives motion at most the share beta of u_max (the rest is reserved for balance) and a lean of
-at most theta_b whatever the reference does; omega_max keeps the centrifugal pitch torque
+at most theta_b whatever the reference does. omega_max keeps the centrifugal pitch torque
 h ell psi_dot^2 sin(theta) cos(theta) (eq. 31 line 3) below the share gamma of gravity's
-h g sin(theta). If the linearized balance loop is not asymptotically stable the caps are 0
-and the layer only balances.
+h g sin(theta), and is no more than the yaw rate that beta u_max spins the yaw inertia J up to
+in the time t_v the robot takes to reach v_max (a light yaw budget, e.g. a short or heavy robot,
+otherwise asks for turns the bound cannot make: the yaw input sits at the bound and the heading
+spins). ref_gain (:func:`reference_gain`) is the governor's factor at the goal: the largest
+c <= 1 at which the layer linearized at the goal (:func:`goal_loop`) settles at least at the
+share GOAL_RATE_SHARE of the kinematic rate c. If the linearized balance loop is not
+asymptotically stable the caps are 0 and the layer only balances.
+
+:func:`layer_validity` says whether the layer is expected to reach the goal for these
+parameters, and if not why; :func:`holdable_tilt` is the largest start lean any law can recover
+under the bound.
 """
 
 from __future__ import annotations
@@ -25,14 +36,32 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from ..params import BALANCE_LAWS, Gains, RobotParams
 from .baseline import lqr_gain
-from .linear import cl_row, closed_loop
+from .linear import cl_row, closed_loop, linear_model
 
-__all__ = ["MOTION_SHARE", "LEAN_BUDGET", "YAW_CENTRIFUGAL_SHARE", "MotionBudget", "motion_budget"]
+__all__ = [
+    "MOTION_SHARE",
+    "LEAN_BUDGET",
+    "YAW_CENTRIFUGAL_SHARE",
+    "GOAL_RATE_SHARE",
+    "DAMPING_MIN",
+    "TRIP_DISTANCE",
+    "SETTLE_LIMIT",
+    "MotionBudget",
+    "motion_budget",
+    "reference_gain",
+    "goal_loop",
+    "goal_decay",
+    "loop_rates",
+    "holdable_tilt",
+    "LayerValidity",
+    "layer_validity",
+]
 
 # Share beta of u_max that the slow response to the largest reference jump may use.
 MOTION_SHARE = 0.8
@@ -46,6 +75,20 @@ FAST_POLE_SEPARATION = 10.0
 # Samples per period of the fastest remaining mode when the responses are evaluated.
 SAMPLES_PER_PERIOD = 16
 MIN_SAMPLES, MAX_SAMPLES = 6001, 400_001
+# At the goal the layer's reference is lambda xi_bar with lambda -> ref_gain: the largest ref_gain <= 1
+# for which the loop linearized there decays at least at this share of the kinematic rate ref_gain.
+GOAL_RATE_SHARE = 0.25
+# The smallest ref_gain searched; below it the layer counts as unable to settle (ref_gain = 0).
+REF_GAIN_MIN = 1e-4
+# The band (m) the estimate MotionBudget.time_to_goal aims at (the reach criterion of smr_viz.sweep).
+REACH_BAND = 0.05
+# layer_validity: a start this far from the goal (the bench's and the app's range), the time beyond
+# which the layer counts as too slow to be of use, and the least damping ratio of the balance loop's
+# modes (below it the runs measured in docs/bounded.md fall: the motion keeps exciting a mode that
+# hardly decays, and the saturated loop loses it).
+TRIP_DISTANCE = 7.0  # m
+SETTLE_LIMIT = 600.0  # s
+DAMPING_MIN = 0.005
 
 
 @dataclass(frozen=True)
@@ -59,7 +102,11 @@ class MotionBudget:
     ``lean_per_speed`` (S_theta / r) for a step, ``held_torque_per_speed`` (S_h / r) and
     ``held_lean_per_speed`` (Theta_h / r) for a held error. ``stable``: whether the
     linearized balance loop is asymptotically stable (if not, the caps are 0 and the
-    layer only balances).
+    layer only balances). ``ref_gain``: the governor's factor at the goal (:func:`reference_gain`)
+    and ``goal_rate`` (1/s) the rate at which the layer then settles there (:func:`goal_decay`);
+    ``balance_rate`` (1/s), ``damping`` and ``fastest_rate`` (1/s): the slowest decay rate and the
+    least damping ratio of the balance loop's modes, and its fastest eigenvalue or that of its
+    clamped regime (:func:`loop_rates`; what an explicit integrator's step must resolve).
     """
 
     v_max: float
@@ -71,6 +118,26 @@ class MotionBudget:
     held_torque_per_speed: float
     held_lean_per_speed: float
     stable: bool
+    ref_gain: float
+    goal_rate: float
+    balance_rate: float
+    damping: float
+    fastest_rate: float
+
+    def trip_phases(self, distance: float) -> tuple[float, float, float]:
+        """Estimated (accelerate, cruise, approach) times (s) from rest at ``distance`` (m) into the
+        REACH_BAND: reach v_max at accel_max, cruise at v_max until the governor lets go (at the distance
+        v_max / ref_gain), then the final approach at goal_rate. inf if the layer cannot move."""
+        if not (self.v_max > 0.0 and self.goal_rate > 0.0 and self.accel_max > 0.0 and self.ref_gain > 0.0):
+            return math.inf, math.inf, math.inf
+        near = self.v_max / self.ref_gain
+        cruise = max(0.0, distance - near) / self.v_max
+        approach = math.log(max(min(distance, near), REACH_BAND) / REACH_BAND) / self.goal_rate
+        return self.v_max / self.accel_max, cruise, approach
+
+    def time_to_goal(self, distance: float) -> float:
+        """The sum of :meth:`trip_phases`: the budget's estimate of the time to the goal (s)."""
+        return sum(self.trip_phases(distance))
 
 
 def _fast_time(ev: np.ndarray) -> float:
@@ -141,6 +208,140 @@ def _sensitivities(robot: RobotParams, gains: Gains, balance: str) -> tuple[floa
     return out if all(math.isfinite(v) and v > 0.0 for v in out[:4]) else None
 
 
+def goal_loop(robot: RobotParams, gains: Gains, balance: str, ref_gain: float) -> np.ndarray:
+    """The layer linearized at the goal along the heading: w_dot = M w, w = (x_e, theta, varphi_dot, theta_dot).
+
+    Near the goal xi_bar_1 = -s_x / r with s_x = x_e, so the reference is ref1 = -ref_gain x_e / r;
+    x_e' = r varphi_dot and u1 = du . (theta, varphi_dot - ref1, theta_dot) (the balance loop in the frame
+    moving with the reference; the clamp is inactive for small errors).
+    """
+    A, du = _loop(robot, gains, balance)
+    _A0, B0 = linear_model(robot)
+    M = np.zeros((4, 4))
+    M[0, 2] = robot.r
+    M[1:, 1:] = A
+    M[1:, 0] = B0[:, 0] * du[1] * ref_gain / robot.r
+    return M
+
+
+def goal_decay(robot: RobotParams, gains: Gains, balance: str, ref_gain: float) -> float:
+    """-max Re(eig(goal_loop)): the rate (1/s) at which the layer settles at the goal (<= 0: it does not)."""
+    ev = np.linalg.eigvals(goal_loop(robot, gains, balance, ref_gain))
+    if not np.all(np.isfinite(ev)):
+        return -math.inf
+    return -float(np.max(ev.real))
+
+
+def _goal_ok(robot: RobotParams, gains: Gains, balance: str, ref_gain: float) -> bool:
+    return goal_decay(robot, gains, balance, ref_gain) >= GOAL_RATE_SHARE * ref_gain
+
+
+@functools.lru_cache(maxsize=256)
+def reference_gain(robot: RobotParams, gains: Gains, balance: str = "cl") -> float:
+    """The governor's factor at the goal: the largest c <= 1 with goal_decay(c) >= GOAL_RATE_SHARE c.
+
+    1 where the paper's rate is fine; smaller where the balance loop tracks the reference too slowly
+    for the kinematic law's rate 1/s (then, at c = 1, the goal is an unstable focus and the robot
+    circles it in a limit cycle); 0 if even c = REF_GAIN_MIN does not settle. Found on a log grid from 1
+    down and refined by bisection between the first grid value that passes and the one above it.
+    """
+    if _goal_ok(robot, gains, balance, 1.0):
+        return 1.0
+    grid = np.logspace(0.0, math.log10(REF_GAIN_MIN), 81)
+    for i in range(1, len(grid)):
+        if _goal_ok(robot, gains, balance, float(grid[i])):
+            lo, hi = float(grid[i]), float(grid[i - 1])
+            for _ in range(30):
+                mid = math.sqrt(lo * hi)
+                if _goal_ok(robot, gains, balance, mid):
+                    lo = mid
+                else:
+                    hi = mid
+            return lo
+    return 0.0
+
+
+def holdable_tilt(robot: RobotParams, u_max: float | None) -> float:
+    """The largest lean (rad) at which |u1| <= u_max can hold the body: u*(theta) = u_max.
+
+    u*(theta) = a h g sin(theta) / (a + h r cos(theta)) (analysis.holding_torque) increases on [0, pi/2]
+    up to h g; solved in closed form: A sin(theta) - B cos(theta) = C with A = a h g, B = u h r, C = u a.
+    pi/2 if u_max >= h g (or None).
+    """
+    a, h, r, g = robot.a, robot.h, robot.r, robot.g
+    if u_max is None or u_max >= h * g:
+        return 0.5 * math.pi
+    A, Bc, C = a * h * g, u_max * h * r, u_max * a
+    return math.atan2(Bc, A) + math.asin(C / math.hypot(A, Bc))
+
+
+class LayerValidity(NamedTuple):
+    """Whether the saturation-aware layer is expected to reach the goal for these parameters, and why not.
+
+    ``time_to_goal``: the budget's estimate for a start TRIP_DISTANCE from the goal (inf if it cannot move).
+    """
+
+    ok: bool
+    reason: str
+    time_to_goal: float
+
+
+def layer_validity(robot: RobotParams, gains: Gains, u_max: float | None, balance: str = "cl") -> LayerValidity:
+    """(ok, reason, time_to_goal): is the layer expected to reach a goal TRIP_DISTANCE away within SETTLE_LIMIT?
+
+    Not if the balance loop is not asymptotically stable (the layer then only balances), if one of its
+    modes is damped less than DAMPING_MIN, or if the budget's time to the goal (MotionBudget.time_to_goal)
+    is longer than SETTLE_LIMIT. ``reason`` is one line for the app and the command line ("" if ok). The
+    start matters too: a lean beyond :func:`holdable_tilt` cannot be recovered under the bound by any law.
+    Measured over the space the app reaches in docs/bounded.md ("Coverage").
+    """
+    b = motion_budget(robot, gains, u_max, balance)
+    if not b.stable:
+        return LayerValidity(
+            False,
+            "no stable balance loop: the balance loop linearized at the upright is not asymptotically "
+            "stable for these gains (sigma outside the stable interval, or k_d = 0), so the layer only balances",
+            math.inf,
+        )
+    if b.damping < DAMPING_MIN:
+        return LayerValidity(
+            False,
+            f"barely damped balance loop: a mode with damping ratio {b.damping:.2g} < {DAMPING_MIN:g} "
+            "(sigma near the edge of its stable interval, or a small k_d): the motion keeps exciting it and "
+            "the saturated loop can lose it",
+            b.time_to_goal(TRIP_DISTANCE),
+        )
+    phases = b.trip_phases(TRIP_DISTANCE)
+    t = sum(phases)
+    if t > SETTLE_LIMIT:
+        names = ("the acceleration", "the cruise speed", "the final approach")
+        limit = names[int(np.argmax(phases))] if math.isfinite(t) else "a goal loop that does not settle"
+        return LayerValidity(
+            False,
+            f"too slow: about {t:.3g} s to a goal {TRIP_DISTANCE:g} m away, set by {limit} (v_max = {b.v_max:.3g} "
+            f"m/s; the balance loop's slowest mode decays at {b.balance_rate:.3g} /s, the layer settles at the goal "
+            f"at {b.goal_rate:.3g} /s)",
+            t,
+        )
+    return LayerValidity(True, "", t)
+
+
+def loop_rates(robot: RobotParams, gains: Gains, balance: str = "cl") -> tuple[float, float, float]:
+    """(slowest decay rate, least damping ratio, fastest |eigenvalue|) of the balance loop at the upright.
+
+    The fastest rate is that of the loop or of its clamped regime (e fixed: the (theta, theta_dot)
+    block of A), whichever is larger: with the error clamped the wheel no longer takes up the body's
+    motion, and that block can be far stiffer than the loop (6978 /s against 183 /s for a light-wheeled
+    robot of the coverage bench).
+    """
+    A, _du = _loop(robot, gains, balance)
+    ev = np.linalg.eigvals(A)
+    evh = np.linalg.eigvals(A[np.ix_((0, 2), (0, 2))])
+    mag = np.abs(ev)
+    damping = float(np.min(np.where(mag > 0.0, -ev.real / np.where(mag > 0.0, mag, 1.0), 0.0))) + 0.0
+    return -float(np.max(ev.real)) + 0.0, damping, float(max(np.max(np.abs(ev)), np.max(np.abs(evh))))
+
+
 def motion_budget(robot: RobotParams, gains: Gains, u_max: float | None, balance: str = "cl") -> MotionBudget:
     """The layer's caps e_max, v_max, omega_max for the input bound u_max (None = unbounded).
 
@@ -153,7 +354,9 @@ def motion_budget(robot: RobotParams, gains: Gains, u_max: float | None, balance
     sens = _sensitivities(robot, gains, balance)
     if sens is None:
         inf = math.inf
-        return MotionBudget(0.0, 0.0, 0.0, 0.0, inf, inf, inf, inf, False)
+        finite = bool(np.all(np.isfinite(_loop(robot, gains, balance)[0])))
+        rates = loop_rates(robot, gains, balance) if finite else (0.0, 0.0, inf)
+        return MotionBudget(0.0, 0.0, 0.0, 0.0, inf, inf, inf, inf, False, 0.0, 0.0, *rates)
     S_u, S_th, S_h, Th_h, alpha_h = sens
     r = robot.r
     step = LEAN_BUDGET / S_th
@@ -162,14 +365,25 @@ def motion_budget(robot: RobotParams, gains: Gains, u_max: float | None, balance
         step = min(step, MOTION_SHARE * u_max / S_u)
         e_max = min(e_max, MOTION_SHARE * u_max / S_u, MOTION_SHARE * u_max / S_h)
     omega_max = math.sqrt(YAW_CENTRIFUGAL_SHARE * robot.g / robot.ell)
+    accel_max = r * alpha_h * e_max
+    if u_max is not None:
+        # the yaw rate that MOTION_SHARE u_max spins up in the time the robot takes to reach v_max
+        omega_max = min(omega_max, MOTION_SHARE * u_max / robot.J * (r * step) / accel_max)
+    c = reference_gain(robot, gains, balance)
+    rates = loop_rates(robot, gains, balance)
     return MotionBudget(
         v_max=r * step,
         omega_max=omega_max,
         e_max=e_max,
-        accel_max=r * alpha_h * e_max,
+        accel_max=accel_max,
         torque_per_speed=S_u / r,
         lean_per_speed=S_th / r,
         held_torque_per_speed=S_h / r,
         held_lean_per_speed=Th_h / r,
         stable=True,
+        ref_gain=c,
+        goal_rate=goal_decay(robot, gains, balance, c) if c > 0.0 else 0.0,
+        balance_rate=rates[0],
+        damping=rates[1],
+        fastest_rate=rates[2],
     )

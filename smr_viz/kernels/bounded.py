@@ -4,8 +4,8 @@ A cascade of the paper's two blocks (docs/bounded.md has the design, the argumen
 measurements): the SE(2) posture law's velocity command slowed by one scalar factor (a
 reference governor), the controlled-Lagrangian balance law (eq. 19) applied to the clamped
 wheel-speed error relative to that command, and eq. 28's yaw input on the governed command.
-Its caps (v_max, omega_max, e_max in the record) come from the linearized balance loop:
-:func:`smr_viz.control.budget.motion_budget`.
+Its caps (v_max, omega_max, e_max and the governor's factor at the goal ref_gain, in the record)
+come from the linearized balance loop: :func:`smr_viz.control.budget.motion_budget`.
 """
 
 from __future__ import annotations
@@ -25,18 +25,21 @@ def governed_reference(x, p):
     """(ref1, ref2, ref1_dot, ref2_dot, lambda, g2): lambda xi_bar and its rate along the motion.
 
     xi_bar and xi_bar_dot come from the posture law (eqs. 21-22, kernels.posture.posture_terms);
-    lambda = (1 + (r xi_bar_1 / v_max)^2 + (xi_bar_2 / omega_max)^2)^(-1/2) is the governor's speed
-    factor, so |r varphi_dot_ref| < v_max and |psi_dot_ref| < omega_max. g2 = dF/dpsi of eq. 23.
+    lambda = (1 / c^2 + (r xi_bar_1 / v_max)^2 + (xi_bar_2 / omega_max)^2)^(-1/2) in (0, c] is the
+    governor's speed factor, so |r varphi_dot_ref| < v_max and |psi_dot_ref| < omega_max, and
+    lambda -> c = ref_gain at the goal (c = 1 where the balance loop tracks the kinematic law's rate;
+    smaller where it would circle the goal, control.budget.reference_gain). g2 = dF/dpsi of eq. 23.
     """
     xb1, xb2, xb1d, xb2d, _g1, g2, _F = posture_terms(x, p)
     vmax = p.v_max
     wmax = p.omega_max
-    if not (vmax > 0.0 and wmax > 0.0):
+    c = p.ref_gain
+    if not (vmax > 0.0 and wmax > 0.0 and c > 0.0):
         return 0.0, 0.0, 0.0, 0.0, 0.0, g2
     r = p.r
     q1 = r * xb1 / vmax
     q2 = xb2 / wmax
-    lam = 1.0 / math.sqrt(1.0 + q1 * q1 + q2 * q2)
+    lam = 1.0 / math.sqrt(1.0 / (c * c) + q1 * q1 + q2 * q2)
     # lambda' = -lambda^3 (q1 q1' + q2 q2')
     lamd = -lam * lam * lam * (q1 * r * xb1d / vmax + q2 * xb2d / wmax)
     return lam * xb1, lam * xb2, lamd * xb1 + lam * xb1d, lamd * xb2 + lam * xb2d, lam, g2

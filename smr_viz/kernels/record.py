@@ -86,6 +86,7 @@ class KernelParams(NamedTuple):
     v_max: float  # m/s
     omega_max: float  # rad/s
     e_max: float  # rad/s, the largest wheel-speed error the balance loop is shown
+    ref_gain: float  # the governor's factor at the goal (<= 1: the near-goal cascade's stability)
     # the LQR baseline's row u1 = -K [theta, varphi_dot, theta_dot] (smr_viz.control.baseline)
     lqr_theta: float
     lqr_varphi_dot: float

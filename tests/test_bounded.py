@@ -474,3 +474,77 @@ def test_time_to_goal_estimates_the_paper_point():
     assert b.time_to_goal(d) == pytest.approx(14.7, rel=0.25)
     accel, cruise, approach = b.trip_phases(d)
     assert accel == pytest.approx(b.v_max / b.accel_max) and cruise > 0.0 and approach > 0.0
+
+
+def test_run_to_goal_is_advance_with_its_peaks():
+    """kernels.reach.run_to_goal takes the steps of kernels.integrate.advance, bit for bit."""
+    from smr_viz.kernels.integrate import advance
+    from smr_viz.kernels.reach import run_to_goal
+
+    for name, saturation in (("switching-saturated", "aware"), ("switching-saturated", "clip"), ("switching", "aware")):
+        sc = load_scenario(name)
+        p = sc.replace(config=sc.config.replace(saturation=saturation)).simulator().params
+        x0 = sc.initial.to_array()
+        xa, xr = x0.copy(), x0.copy()
+        st_a, n_a, mt_a = advance(xa, p, 1e-3, 3000, np.empty((3, 8)))
+        st_r, n_r, mt_r, pu1, pu2, t_out = run_to_goal(xr, p, 1e-3, 3000, 0.05, 0.05)
+        assert (st_a, n_a, mt_a) == (st_r, n_r, mt_r)
+        assert np.array_equal(xa, xr)
+        sim = sc.replace(config=sc.config.replace(saturation=saturation)).simulator(record_every=1)
+        sim.run_until(n_r * 1e-3)
+        tr = sim.trace()
+        assert (pu1, pu2) == (np.max(np.abs(tr["u1"])), np.max(np.abs(tr["u2"])))
+        dist = np.hypot(tr["x"] - sc.goal.x, tr["y"] - sc.goal.y)
+        out = (dist > 0.05) | (np.abs(np.remainder(tr["psi"] - sc.goal.psi + np.pi, 2 * np.pi) - np.pi) > 0.05)
+        assert t_out == pytest.approx(float(np.max(tr["t"][out])) if out.any() else 0.0)
+
+
+# ---- coverage: a seeded sample of the space the app reaches (bench/aware_coverage.py, small) ------------
+
+
+def _coverage():
+    import importlib
+    import sys
+    from pathlib import Path
+
+    bench = str(Path(__file__).resolve().parents[1] / "bench")
+    if bench not in sys.path:
+        sys.path.insert(0, bench)
+    return importlib.import_module("aware_coverage")
+
+
+def _coverage_sample(C, n_points: int, tilt_holdable: bool, max_steps: int):
+    """The first n_points of the seeded sample (space "all", seed 7) with the predicate's ok, the given tilt
+    class and a run of at most max_steps RK4 steps."""
+    chosen = []
+    for pt in C.iter_points(7, "all"):
+        if pt.sigma_interval is None or not B.layer_validity(pt.robot, pt.gains, pt.u_max).ok:
+            continue
+        if (B.holdable_tilt(pt.robot, pt.u_max) > abs(pt.start[4])) != tilt_holdable:
+            continue
+        b = B.motion_budget(pt.robot, pt.gains, pt.u_max)
+        duration = C.fair_duration(b, math.hypot(pt.start[0], pt.start[1]), 1840.0)
+        if duration / C.step_for(pt.robot, pt.gains) <= max_steps:
+            chosen.append(pt)
+        if len(chosen) == n_points:
+            break
+    return chosen
+
+
+def test_coverage_sample_inside_the_validity_region_reaches_the_goal_within_the_bound():
+    """Random robots, gains, sigma in the stable interval, kappa, u_max in [0.5, 300] N m and starts within
+    7 m (tilt up to 0.1 rad, holdable): every run with the layer reaches the goal (0.05 m, 0.05 rad) with
+    |u1|, |u2| <= u_max at every step; the paper's controller clipped falls in most of them."""
+    C = _coverage()
+    rows = C.run_points(_coverage_sample(C, 10, True, 300_000), threads=2)
+    for row in rows:
+        aware = row.outcomes["aware"]
+        assert aware.result == "reached", (row.point, aware)
+        assert aware.within_bound and aware.peak_u1 <= row.point.u_max and aware.peak_u2 <= row.point.u_max
+    assert sum(row.outcomes["clip"].result == "fell" for row in rows) >= 6
+
+
+def test_coverage_sample_with_a_start_tilt_beyond_holdable_tilt_falls():
+    C = _coverage()
+    rows = C.run_points(_coverage_sample(C, 3, False, 2_000_000), threads=2, modes=("aware",))
+    assert all(row.outcomes["aware"].result == "fell" for row in rows)

@@ -18,9 +18,9 @@ Each point is drawn independently (numpy's default_rng(seed); --space gains keep
 Each point runs twice, with the saturation-aware layer ("aware") and with the paper's controller
 clipped ("clip"), from the same start with the same step and duration:
 
-  dt         1 ms, halved until dt |lambda| <= 1 for the fastest eigenvalue lambda of the linearized
-             balance loop or of its clamped regime (MotionBudget.fastest_rate: stiff near sigma = 0 and
-             for light wheels, where RK4 at 1 ms diverges or chatters);
+  dt         1 ms, halved until dt |lambda| <= 1 for the fastest rate lambda of the linearized balance
+             loop, its clamped regime and the yaw-rate loop (MotionBudget.fastest_rate: stiff near
+             sigma = 0, for light wheels and for narrow robots, where RK4 at 1 ms diverges or chatters);
   duration   fair for the budgeted motion: 40 s + 3 MotionBudget.time_to_goal(d) (d: the start's
              distance; accelerate, cruise at v_max, approach at goal_rate), at most --max-duration;
   outcome    reached (upright, within 0.05 m and 0.05 rad of the goal at the end), fell, diverged, or late
@@ -147,10 +147,10 @@ def iter_points(seed: int, space: str = "all") -> Iterator[Point]:
         u = float(rng.uniform())  # drawn whatever the interval, so the stream does not depend on it
         if interval is not None:
             lo, hi = max(interval[0], SIGMA_SLIDER[0]), min(interval[1], SIGMA_SLIDER[1])
-            if lo < hi and space != "paper":
-                gains = gains.replace(sigma=lo + u * (hi - lo))
-            else:
+            if not lo < hi:
                 interval = None
+            elif space != "paper":
+                gains = gains.replace(sigma=lo + u * (hi - lo))
         u_max = _log_uniform(rng, *U_MAX_RANGE)
         if space == "paper":
             u_max = PAPER_U_MAX
@@ -163,8 +163,8 @@ def iter_points(seed: int, space: str = "all") -> Iterator[Point]:
 
 
 def step_for(robot: RobotParams, gains: Gains) -> float:
-    """1 ms, halved until dt |lambda| <= 1 for the fastest eigenvalue of the linearized balance loop and of
-    its clamped-error regime (MotionBudget.fastest_rate)."""
+    """1 ms, halved until dt |lambda| <= 1 for the fastest rate of the linearized balance loop, its
+    clamped-error regime and the yaw-rate loop (control.budget.loop_rates, MotionBudget.fastest_rate)."""
     fast = B.loop_rates(robot, gains)[2]
     dt = 1e-3
     while dt * fast > 1.0 and dt > 1e-9:
@@ -269,7 +269,7 @@ def _jsonable(row: Row) -> dict[str, object]:
         "u_max": pt.u_max,
         "start": list(pt.start),
         "sigma_interval": pt.sigma_interval,
-        "validity": {"ok": row.validity.ok, "reason": row.validity.reason},
+        "validity": {"ok": row.validity.ok, "reason": row.validity.reason, "time_to_goal": row.validity.time_to_goal},
         "tilt_holdable": row.tilt_holdable,
         "outcomes": {m: asdict(o) for m, o in row.outcomes.items()},
     }

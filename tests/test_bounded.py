@@ -394,7 +394,7 @@ def test_the_clamped_regime_is_the_stiff_one_for_a_light_wheel():
     b = B.motion_budget(robot, gains, 67.5)
     assert b.fastest_rate == held > 30 * loop
     out = {}
-    for dt in (1e-3, 1.0 / 8192):  # 1 ms: dt |lambda| ~ 7 > 2.8 (RK4's limit); 1/8192 s: < 1
+    for dt in (1e-3, 1.25e-4):  # 1 ms: dt |lambda| ~ 7 > 2.8 (RK4's limit); 1/8 ms: < 1
         sim = Simulator(
             robot=robot,
             gains=gains,
@@ -405,7 +405,33 @@ def test_the_clamped_regime_is_the_stiff_one_for_a_light_wheel():
         sim.run_until(20.0)
         out[dt] = sim.state
     assert abs(out[1e-3][6]) > 20.0  # the wheel runs away: an artefact of the step
-    assert abs(out[1.0 / 8192][6]) < 5.0 and abs(out[1.0 / 8192][4]) < 0.1
+    assert abs(out[1.25e-4][6]) < 5.0 and abs(out[1.25e-4][4]) < 0.1
+
+
+def test_fastest_rate_covers_the_yaw_rate_loop_of_a_narrow_robot():
+    """k_b c4 / J: 2 r^2 / l^2 in c4 makes the yaw-rate loop of eq. 28 stiff for a narrow robot with large
+    wheels (17600 /s here); at 1 ms its input then chatters at the bound while the robot stands at the goal."""
+    robot, gains = RobotParams(l=0.0546, r=0.737), Gains(k_b=48.3)
+    b = B.motion_budget(robot, gains, 20.0)
+    assert b.fastest_rate == gains.k_b * robot.c4 / robot.J > 10_000.0
+    A = B._loop(robot, gains, "cl")[0]
+    balance = max(np.max(np.abs(np.linalg.eigvals(A))), np.max(np.abs(np.linalg.eigvals(A[np.ix_((0, 2), (0, 2))]))))
+    assert b.fastest_rate > 10 * balance  # far beyond the balance loop's rates
+    at_bound = {}
+    for dt, every in ((1e-3, 1), (1.0 / 32_000, 32)):
+        assert (dt * b.fastest_rate <= 1.0) == (dt < 1e-3)
+        sim = Simulator(
+            robot=robot,
+            gains=gains,
+            config=SimConfig(u_max=20.0, saturation="aware", dt=dt, duration=10.0),
+            initial=State(psi=math.pi - 0.01),
+            record_every=every,
+        )
+        sim.run_until(10.0)
+        tr = sim.trace()
+        assert sim.status == "ok"
+        at_bound[dt] = float(np.mean(np.abs(tr["u2"][tr["t"] >= 9.0]) >= 20.0))
+    assert at_bound[1e-3] > 0.2 and at_bound[1.0 / 32_000] == 0.0
 
 
 def test_yaw_cap_is_the_rate_the_bound_spins_up_in_the_time_to_cruise():
@@ -417,6 +443,38 @@ def test_yaw_cap_is_the_rate_the_bound_spins_up_in_the_time_to_cruise():
         assert b.omega_max == pytest.approx(min(math.sqrt(B.YAW_CENTRIFUGAL_SHARE * robot.g / robot.ell), spin))
     assert B.motion_budget(robot, gains, 1.0).omega_max < math.sqrt(B.YAW_CENTRIFUGAL_SHARE * robot.g / robot.ell)
     assert B.motion_budget(robot, gains, None).omega_max == math.sqrt(B.YAW_CENTRIFUGAL_SHARE * robot.g / robot.ell)
+
+
+def test_yaw_cap_keeps_a_short_robot_with_a_heavy_yaw_inertia_from_spinning_at_the_goal():
+    """ell = 2.5 cm gives sqrt(g / 4 ell) = 13 rad/s; at 3 N m the heading law near the goal then keeps the
+    yaw input at the bound and the robot wanders up to 1.6 m around the goal. Capped (0.61 rad/s) it arrives."""
+    robot = RobotParams(
+        m_w=0.6872,
+        m_b=28.0381,
+        J_w2=0.0108,
+        J_w3=0.6516,
+        J_b2=0.61,
+        J_b3=3.4725,
+        l=0.4604,
+        ell=0.0246,
+        r=0.0991,
+        g=17.5267,
+    )
+    config = SimConfig(u_max=3.0, saturation="aware", duration=300.0)
+    start = State(x=-4.69, y=2.51, psi=0.585, theta=0.074)
+    centrifugal = math.sqrt(B.YAW_CENTRIFUGAL_SHARE * robot.g / robot.ell)
+    out = {}
+    for name, make in (("before", _as_before), ("after", kernel_params)):
+        sim = Simulator(robot=robot, gains=Gains(sigma=-0.1055), config=config, initial=start, make_params=make)
+        sim.run_until(config.duration)
+        tr = sim.trace()
+        assert sim.status == "ok" and sim.params.ref_gain == 1.0
+        assert np.max(np.abs(tr["u2"])) <= 3.0
+        out[name] = (sim.params.omega_max, np.hypot(tr["x"], tr["y"])[tr["t"] >= 100.0], sim.state)
+    assert out["before"][0] == centrifugal and out["after"][0] < 0.05 * centrifugal
+    assert np.max(out["before"][1]) > 0.5
+    x = out["after"][2]
+    assert np.max(out["after"][1]) < 0.05 and math.hypot(x[0], x[1]) < 0.01 and _wrapped(x[2]) < 0.05
 
 
 def test_holdable_tilt_is_where_the_holding_torque_reaches_the_bound():

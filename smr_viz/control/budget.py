@@ -105,8 +105,9 @@ class MotionBudget:
     layer only balances). ``ref_gain``: the governor's factor at the goal (:func:`reference_gain`)
     and ``goal_rate`` (1/s) the rate at which the layer then settles there (:func:`goal_decay`);
     ``balance_rate`` (1/s), ``damping`` and ``fastest_rate`` (1/s): the slowest decay rate and the
-    least damping ratio of the balance loop's modes, and its fastest eigenvalue or that of its
-    clamped regime (:func:`loop_rates`; what an explicit integrator's step must resolve).
+    least damping ratio of the balance loop's modes, and the fastest rate of the balance loop, its
+    clamped regime and the yaw-rate loop (:func:`loop_rates`; what an explicit integrator's step must
+    resolve).
     """
 
     v_max: float
@@ -327,19 +328,22 @@ def layer_validity(robot: RobotParams, gains: Gains, u_max: float | None, balanc
 
 
 def loop_rates(robot: RobotParams, gains: Gains, balance: str = "cl") -> tuple[float, float, float]:
-    """(slowest decay rate, least damping ratio, fastest |eigenvalue|) of the balance loop at the upright.
+    """(slowest decay rate, least damping ratio, fastest rate) in 1/s of the loops at the upright.
 
-    The fastest rate is that of the loop or of its clamped regime (e fixed: the (theta, theta_dot)
-    block of A), whichever is larger: with the error clamped the wheel no longer takes up the body's
-    motion, and that block can be far stiffer than the loop (6978 /s against 183 /s for a light-wheeled
-    robot of the coverage bench).
+    The first two are the balance loop's. The fastest rate is the largest of: the balance loop's
+    eigenvalues, those of its clamped regime (e fixed: the (theta, theta_dot) block of A: with the error
+    clamped the wheel no longer takes up the body's motion, and that block can be far stiffer than the
+    loop, 6978 /s against 183 /s for a light-wheeled robot of the coverage bench), and the yaw-rate
+    loop's pole k_b c4 / J (psi_dd = u2 / J with u2 = -c4 k_b psi_dot + ..., eq. 28; 2 r^2 / l^2 in c4
+    makes it stiff for a narrow robot with large wheels). What an explicit integrator's step must resolve.
     """
     A, _du = _loop(robot, gains, balance)
     ev = np.linalg.eigvals(A)
     evh = np.linalg.eigvals(A[np.ix_((0, 2), (0, 2))])
     mag = np.abs(ev)
     damping = float(np.min(np.where(mag > 0.0, -ev.real / np.where(mag > 0.0, mag, 1.0), 0.0))) + 0.0
-    return -float(np.max(ev.real)) + 0.0, damping, float(max(np.max(np.abs(ev)), np.max(np.abs(evh))))
+    yaw = gains.k_b * robot.c4 / robot.J
+    return -float(np.max(ev.real)) + 0.0, damping, float(max(np.max(mag), np.max(np.abs(evh)), yaw))
 
 
 def motion_budget(robot: RobotParams, gains: Gains, u_max: float | None, balance: str = "cl") -> MotionBudget:

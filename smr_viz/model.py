@@ -157,14 +157,18 @@ def kernel_params(robot: RobotParams, gains: Gains, config: SimConfig, goal: Pos
     here, so none can forget a part: the saturation-aware layer's caps (computed when that layer
     can run: ``saturation = "aware"`` with the full controller; zero otherwise), the LQR row
     (when ``balance = "lqr"``) and the number of RK4 substeps per step of ``config.dt``
-    (:mod:`smr_viz.control.stiffness`) come with the rest. Raises
+    (:mod:`smr_viz.control.stiffness`; with the saturation-aware layer the rule also resolves its clamped
+    regime, :attr:`~smr_viz.control.budget.MotionBudget.fastest_rate`) come with the rest. Raises
     :class:`~smr_viz.control.stiffness.StiffLoopError` (a ValueError) when the closed loop is too stiff
     for ``config.dt``.
     """
     caps = (0.0, 0.0, 0.0, 0.0)
+    regime_rate = 0.0
     if config.saturation == "aware" and config.controller == "full":
         budget = motion_budget(robot, gains, config.u_max, config.balance)
         caps = (budget.v_max, budget.omega_max, budget.e_max, budget.ref_gain)
+        if math.isfinite(budget.fastest_rate):  # the clamped regime's stiffness (not finite: no linear loop)
+            regime_rate = budget.fastest_rate
     lqr = _lqr_row(robot) if config.balance == "lqr" else (0.0, 0.0, 0.0)
     p = KernelParams(
         J=robot.J,
@@ -203,4 +207,4 @@ def kernel_params(robot: RobotParams, gains: Gains, config: SimConfig, goal: Pos
         substeps=1,
         fastest_rate=0.0,
     )
-    return with_substeps(p, config.dt)
+    return with_substeps(p, config.dt, regime_rate)

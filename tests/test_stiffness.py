@@ -277,3 +277,24 @@ def test_halving_the_step_changes_a_stable_run_by_less_than_the_rule_allows(
     assert b.status == "ok" and A.shape == B.shape
     event("substeps" if a.substeps > 1 else "one step per dt")
     np.testing.assert_array_less(np.abs(A[:, 1:9] - B[:, 1:9]), STEP_TOL * (1.0 + np.abs(B[:, 1:9])))
+
+
+def test_the_rule_resolves_the_saturation_aware_layers_clamped_regime():
+    """With the layer, kernel_params gives the rule the clamped regime's rate (MotionBudget.fastest_rate), which
+    the Jacobian at the goal does not see (the clamp is inactive there); a setup too stiff in that regime is
+    refused with a message that names it. Plain clipping keeps the rule at the goal."""
+    from smr_viz.control.budget import motion_budget
+    from smr_viz.control.stiffness import with_substeps
+
+    robot = RobotParams(m_w=0.151, m_b=35.34, J_w2=0.01413, J_b2=0.05504, ell=0.1728, r=0.1123, g=15.71)
+    gains = Gains(sigma=-0.9352, kappa=13.93, k_d=5.316, k_c=37.13, k_b=44.88, k_F=228.9)
+    aware = kernel_params(robot, gains, SimConfig(u_max=67.5, saturation="aware"))
+    clip = kernel_params(robot, gains, SimConfig(u_max=67.5, saturation="clip"))
+    held = motion_budget(robot, gains, 67.5).fastest_rate
+    assert aware.fastest_rate == held > 10 * fastest_rate(aware) and clip.fastest_rate == fastest_rate(clip)
+    assert aware.substeps == math.ceil(1e-3 * held / SUBSTEP_REACH) > clip.substeps
+    assert "clamped regime" in Simulator(robot, gains, SimConfig(u_max=67.5, saturation="aware")).substep_note
+    with pytest.raises(StiffLoopError, match="its fastest mode in the saturation-aware layer's clamped regime is"):
+        with_substeps(aware, 1e-3, 1e3 * held)
+    paper = kernel_params(RobotParams(), Gains(), SimConfig(u_max=5.0, saturation="aware"))
+    assert paper.substeps == 1  # the paper's robot: its clamped regime (206 /s) needs no substep at 1 ms

@@ -43,7 +43,7 @@ import numpy as np
 
 from ..kernels.control import input_parts
 from ..kernels.dynamics import forward_dynamics
-from ..kernels.record import BAL_CL, MODE_NONE, KernelParams
+from ..kernels.record import BAL_CL, MODE_NONE, SAT_AWARE, KernelParams
 
 __all__ = [
     "SUBSTEP_REACH",
@@ -154,9 +154,17 @@ def _sigma_that_works(p: KernelParams, dt: float) -> float | None:
     return good
 
 
-def with_substeps(p: KernelParams, dt: float) -> KernelParams:
-    """p with ``substeps`` and ``fastest_rate`` set by the rule for a step of dt; StiffLoopError above MAX_SUBSTEPS."""
-    rate = fastest_rate(p)
+def with_substeps(p: KernelParams, dt: float, regime_rate: float = 0.0) -> KernelParams:
+    """p with ``substeps`` and ``fastest_rate`` set by the rule for a step of dt; StiffLoopError above MAX_SUBSTEPS.
+
+    ``regime_rate`` (1/s): the fastest rate of a regime the loop enters away from the goal, which the Jacobian at
+    the goal does not see; the rule uses the larger of the two. The saturation-aware layer's clamped regime is one
+    (:attr:`smr_viz.control.budget.MotionBudget.fastest_rate`: with the wheel-speed error clamped, the body's
+    (theta, theta_dot) block can be 40x stiffer than the loop at the goal, and RK4 then chatters and the wheel
+    runs away).
+    """
+    at_goal = fastest_rate(p)
+    rate = max(at_goal, regime_rate)
     n = substeps_for(rate, dt)
     if n > MAX_SUBSTEPS:
         if not math.isfinite(rate):
@@ -169,11 +177,12 @@ def with_substeps(p: KernelParams, dt: float) -> KernelParams:
                 f"integrates it; {why}"
             )
         hint = f"use dt <= {MAX_SUBSTEPS * SUBSTEP_REACH / rate:.2g} s"
-        sigma = _sigma_that_works(p, dt)
+        sigma = _sigma_that_works(p, dt) if rate == at_goal else None  # its search sees the rate at the goal only
         if sigma is not None:
             hint += f", or sigma <= {sigma:.2g} with these gains"
+        where = "at the goal" if rate == at_goal else "in the saturation-aware layer's clamped regime"
         raise StiffLoopError(
-            f"the closed loop is too stiff for dt = {dt:g} s: its fastest mode at the goal is {rate:.3g} /s "
+            f"the closed loop is too stiff for dt = {dt:g} s: its fastest mode {where} is {rate:.3g} /s "
             f"(sigma = {p.sigma:g}, k_d = {p.k_d:g}, k_b = {p.k_b:g}), so RK4 would need {n} substeps per step, "
             f"more than the {MAX_SUBSTEPS} allowed; {hint}"
         )
@@ -185,8 +194,13 @@ def substep_note(p: KernelParams, dt: float) -> str:
     n = p.substeps
     if n <= 1:
         return ""
+    where = (
+        "at the goal"
+        if p.saturation != SAT_AWARE
+        else "(at the goal or in the saturation-aware layer's clamped regime)"
+    )
     return (
-        f"each step of dt = {dt:g} s is {n} RK4 substeps of {dt / n:.3g} s: the closed loop's fastest mode at the "
-        f"goal is {p.fastest_rate:.3g} /s, and a substep h keeps h x rate <= {SUBSTEP_REACH:g} (dt x rate = "
+        f"each step of dt = {dt:g} s is {n} RK4 substeps of {dt / n:.3g} s: the closed loop's fastest mode {where} "
+        f"is {p.fastest_rate:.3g} /s, and a substep h keeps h x rate <= {SUBSTEP_REACH:g} (dt x rate = "
         f"{dt * p.fastest_rate:.3g})"
     )

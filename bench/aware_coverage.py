@@ -1,7 +1,7 @@
 """Coverage of the saturation-aware layer: random setups over the whole space a user can reach in the app.
 
     python bench/aware_coverage.py [--points 600] [--seed 1] [--space all|gains|robot|paper] [--before]
-                                   [--threads 2] [--max-steps N] [--run-slow] [--json out.json]
+                                   [--threads 2] [--max-steps N] [--run-slow] [--quick] [--json out.json]
 
 Each point is drawn independently (numpy's default_rng(seed); --space gains keeps the paper's robot,
 --space robot the paper's gains except sigma, --space paper the paper's robot, gains and 5 N m):
@@ -16,18 +16,19 @@ Each point is drawn independently (numpy's default_rng(seed); --space gains keep
              pitch theta0 uniform in [-0.1, 0.1] rad, at rest.
 
 Each point runs twice, with the saturation-aware layer ("aware") and with the paper's controller
-clipped ("clip"), from the same start with the same step and duration:
+clipped ("clip"), from the same start for the same duration:
 
-  dt         1 ms, halved until dt |lambda| <= 1 for the fastest rate lambda of the linearized balance
-             loop, its clamped regime and the yaw-rate loop (MotionBudget.fastest_rate: stiff near
-             sigma = 0, for light wheels and for narrow robots, where RK4 at 1 ms diverges or chatters);
+  dt         1 ms, with the simulator's RK4 substeps (smr_viz.control.stiffness: from the closed loop's
+             fastest rate at the goal and, for the layer, its clamped regime, MotionBudget.fastest_rate:
+             stiff near sigma = 0, for light wheels and for narrow robots); a setup the simulator refuses
+             as too stiff for 1 ms (more than 200 substeps) is counted, not run;
   duration   fair for the budgeted motion: 40 s + 3 MotionBudget.time_to_goal(d) (d: the start's
              distance; accelerate, cruise at v_max, approach at goal_rate), at most --max-duration;
   outcome    reached (upright, within 0.05 m and 0.05 rad of the goal at the end), fell, diverged, or late
              (upright but not there at the end; "late, heading": within 0.05 m, heading still settling);
              peak |u1|, |u2| over every step, peak |theta|.
 
-Points whose run would take more than --max-steps RK4 steps (the stiff corner) are not run, nor are
+Points whose run would take more than --max-steps RK4 (sub)steps (the stiff corner) are not run, nor are
 those the predicate calls too slow (unless --run-slow); both are counted. --before runs the layer as
 it was before its goal factor and yaw cap (governor factor 1 at the goal, omega_max from the
 centrifugal term alone), with the same steps and durations. Every point is also classified by the
@@ -56,18 +57,24 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from smr_viz.analysis import stable_sigma_interval
 from smr_viz.control import budget as B
-from smr_viz.kernels.reach import run_to_goal
+from smr_viz.control.stiffness import StiffLoopError
+from smr_viz.kernels.integrate import advance
+from smr_viz.kernels.metrics import M_LAST_OUT, M_THETA, M_U1, M_U2, N_METRICS, fold_state, init_metrics
+from smr_viz.kernels.record import KernelParams
 from smr_viz.model import Posture, kernel_params
-from smr_viz.params import Gains, RobotParams, SimConfig, field_spec
+from smr_viz.params import U_MAX_SPEC, Gains, RobotParams, SimConfig, field_spec
 
 REACH_POSITION = 0.05  # m
 REACH_HEADING = 0.05  # rad
-START_RADIUS = 7.0  # m
-START_TILT = 0.1  # rad
-U_MAX_RANGE = (0.5, 300.0)  # N m
+START_RADIUS = B.TRIP_DISTANCE  # m
+START_TILT = B.MEASURED_TILT  # rad
+DT = 1e-3  # s, the app's step (the simulator adds substeps where the loop is stiff)
+U_MAX_RANGE = (U_MAX_SPEC.ui_min, U_MAX_SPEC.ui_max)  # N m, the app's u_max slider
 PAPER_U_MAX = 5.0  # N m, the paper's bound (sec. 5.2), for the space "paper"
-SIGMA_SLIDER = (-5.0, -0.01)
-GAIN_RANGES = {"kappa": (0.5, 20.0), "k_d": (0.0, 10.0), "k_c": (0.0, 50.0), "k_b": (0.0, 50.0), "k_F": (0.0, 500.0)}
+SIGMA_SLIDER = (field_spec(Gains, "sigma").ui_min, field_spec(Gains, "sigma").ui_max)
+GAIN_RANGES = {
+    k: (field_spec(Gains, k).ui_min, field_spec(Gains, k).ui_max) for k in ("kappa", "k_d", "k_c", "k_b", "k_F")
+}
 LOG_ROBOT = ("m_w", "m_b", "J_w2", "J_w3", "J_b2", "J_b3", "l", "ell", "r")
 BASE_DURATION = 40.0  # s
 DURATION_FACTOR = 3.0
@@ -89,9 +96,11 @@ class Point:
 @dataclass
 class Outcome:
     mode: str
-    result: str  # reached, fell, diverged, late (not in the band at the end; "late, heading": in position), not run
+    result: str  # reached, fell, diverged, late (not in the band at the end; "late, heading": in position), not run,
+    # too stiff (the simulator refuses the setup at DT)
     dt: float
     duration: float
+    substeps: int = 1
     steps: int = 0
     t_end: float = 0.0
     t_arrive: float | None = None
@@ -162,14 +171,11 @@ def iter_points(seed: int, space: str = "all") -> Iterator[Point]:
         yield Point(index, robot, gains, u_max, start, interval)
 
 
-def step_for(robot: RobotParams, gains: Gains) -> float:
-    """1 ms, halved until dt |lambda| <= 1 for the fastest rate of the linearized balance loop, its
-    clamped-error regime and the yaw-rate loop (control.budget.loop_rates, MotionBudget.fastest_rate)."""
-    fast = B.loop_rates(robot, gains)[2]
-    dt = 1e-3
-    while dt * fast > 1.0 and dt > 1e-9:
-        dt *= 0.5
-    return dt
+def params_for(point: Point, mode: str, duration: float) -> KernelParams:
+    """The simulator's kernel parameters for this point and mode at DT (with its substeps); StiffLoopError if it
+    refuses the setup as too stiff for DT."""
+    cfg = SimConfig(u_max=point.u_max, saturation=mode, dt=DT, duration=duration)
+    return kernel_params(point.robot, point.gains, cfg, Posture())
 
 
 def fair_duration(budget: B.MotionBudget, distance: float, max_duration: float) -> float:
@@ -192,35 +198,44 @@ def run_point(
     if point.sigma_interval is None:
         return row
     budget = B.motion_budget(robot, gains, u_max)
-    dt = step_for(robot, gains)
     duration = fair_duration(budget, math.hypot(start[0], start[1]), max_duration)
-    n = math.ceil(duration / dt)
+    n = math.ceil(duration / DT)
     for mode in modes:
-        out = Outcome(mode, "not run", dt, duration)
+        out = Outcome(mode, "not run", DT, duration)
         row.outcomes[mode] = out
-        if n > max_steps or (validity.reason.startswith("too slow") and not run_slow):
+        try:
+            p = params_for(point, mode, duration)
+        except StiffLoopError:
+            out.result = "too stiff"
             continue
-        cfg = SimConfig(u_max=u_max, saturation=mode, dt=dt, duration=duration)
-        p = kernel_params(robot, gains, cfg, Posture())
+        out.substeps = int(p.substeps)
+        if n * p.substeps > max_steps or (validity.reason.startswith("too slow") and not run_slow):
+            continue
         if before and mode == "aware":
             # the layer as it was: the governor's factor 1 at the goal, the yaw cap from the centrifugal term only
             p = p._replace(ref_gain=1.0, omega_max=math.sqrt(B.YAW_CENTRIFUGAL_SHARE * robot.g / robot.ell))
         x = start.copy()
-        st, steps, mt, pu1, pu2, last_out = run_to_goal(x, p, dt, n, REACH_POSITION, REACH_HEADING)
-        out.steps, out.t_end = int(steps), steps * dt
-        out.peak_theta, out.peak_u1, out.peak_u2 = float(mt), float(pu1), float(pu2)
-        out.within_bound = bool(pu1 <= u_max and pu2 <= u_max)
+        acc = np.empty((2, N_METRICS))
+        init_metrics(acc[0], REACH_POSITION, REACH_HEADING)
+        st, steps = advance(x, p, DT, n, np.empty((4, 8)), acc)
+        fold_state(acc[0], x, p)
+        m = acc[0]
+        out.steps, out.t_end = int(steps), steps * DT
+        out.peak_theta, out.peak_u1, out.peak_u2 = float(m[M_THETA]), float(m[M_U1]), float(m[M_U2])
+        out.within_bound = bool(out.peak_u1 <= u_max and out.peak_u2 <= u_max)
         head = abs(math.remainder(x[2], math.tau))
         out.final_error = (math.hypot(x[0], x[1]), head)
         if st == 1:
             out.result = "fell"
         elif st == 2:
             out.result = "diverged"
-        elif last_out >= n * dt - 0.5 * dt:
-            out.result = "late" if out.final_error[0] > REACH_POSITION else "late, heading"
+        elif out.final_error[0] > REACH_POSITION:
+            out.result = "late"
+        elif out.final_error[1] > REACH_HEADING:
+            out.result = "late, heading"
         else:
             out.result = "reached"
-            out.t_arrive = float(last_out)
+            out.t_arrive = max(0.0, float(m[M_LAST_OUT]))
     return row
 
 
@@ -228,7 +243,9 @@ def run_points(points: Iterable[Point], threads: int = 2, **kw: object) -> list[
     """run_point for every point, in `threads` threads (the compiled runs release the GIL)."""
     pts = list(points)
     if pts:  # compile once before the threads start
-        run_to_goal(np.zeros(8), kernel_params(RobotParams(), Gains(), SimConfig()), 1e-3, 1, 0.05, 0.05)
+        acc = np.empty((2, N_METRICS))
+        init_metrics(acc[0], REACH_POSITION, REACH_HEADING)
+        advance(np.zeros(8), kernel_params(RobotParams(), Gains(), SimConfig()), DT, 1, np.empty((4, 8)), acc)
     with ThreadPoolExecutor(max(1, threads)) as ex:
         return list(ex.map(lambda pt: run_point(pt, **kw), pts))  # type: ignore[arg-type]
 
@@ -243,6 +260,23 @@ def summarize(rows: Sequence[Row]) -> str:
         by = Counter(o.result for o in rs)
         over = sum(not o.within_bound for o in rs if o.result != "not run")
         lines.append(f"{mode:5s}: " + ", ".join(f"{k} {v}" for k, v in sorted(by.items())) + f"; |u| > u_max: {over}")
+    inside = [r.outcomes["aware"] for r in rows if "aware" in r.outcomes and r.validity.ok and r.tilt_holdable]
+    ran = [o for o in inside if o.result not in ("not run", "too stiff")]
+    by_in = Counter(o.result for o in ran)
+    lines.append(
+        f"CLAIM (the app's note is empty: layer_validity holds, start tilt holdable): aware reached "
+        f"{by_in['reached']} of {len(ran)} random starts run ("
+        + ", ".join(f"{k} {v}" for k, v in sorted(by_in.items()) if k != "reached")
+        + f"); not run {len(inside) - len(ran)} (too stiff or over --max-steps); "
+        f"|u| > u_max at some step: {sum(not o.within_bound for o in ran)}"
+    )
+    outside = [r.outcomes["aware"] for r in rows if "aware" in r.outcomes and not (r.validity.ok and r.tilt_holdable)]
+    ran_out = [o for o in outside if o.result not in ("not run", "too stiff")]
+    by_out = Counter(o.result for o in ran_out)
+    lines.append(
+        f"outside (the app shows a note): {len(outside)} setups, {len(ran_out)} run: "
+        + ", ".join(f"{k} {v}" for k, v in sorted(by_out.items()))
+    )
     lines.append("aware (clip) by layer_validity and the start tilt:")
     table: Counter[tuple[str, str, str]] = Counter()
     clip: Counter[tuple[str, str, str]] = Counter()
@@ -252,7 +286,8 @@ def summarize(rows: Sequence[Row]) -> str:
         cls = "holds" if r.validity.ok else r.validity.reason.split(":")[0]
         tilt = "tilt holdable" if r.tilt_holdable else "tilt beyond holdable_tilt"
         table[(cls, tilt, r.outcomes["aware"].result)] += 1
-        clip[(cls, tilt, r.outcomes["clip"].result)] += 1
+        if "clip" in r.outcomes:
+            clip[(cls, tilt, r.outcomes["clip"].result)] += 1
     for cls, tilt in sorted({k[:2] for k in table}):
         aw = ", ".join(f"{res} {v}" for (c, t, res), v in sorted(table.items()) if (c, t) == (cls, tilt))
         cl = ", ".join(f"{res} {v}" for (c, t, res), v in sorted(clip.items()) if (c, t) == (cls, tilt))
@@ -283,13 +318,18 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--space", choices=SPACES, default="all", help="what is drawn (sample_points)")
     ap.add_argument("--threads", type=int, default=2)
-    ap.add_argument("--max-steps", type=int, default=5_000_000, help="RK4 steps per run above which a point is not run")
+    ap.add_argument(
+        "--max-steps", type=int, default=5_000_000, help="RK4 (sub)steps per run above which a point is not run"
+    )
     ap.add_argument("--max-duration", type=float, default=1840.0, help="longest simulated duration (s)")
     ap.add_argument("--run-slow", action="store_true", help="also run the points the predicate calls too slow")
     ap.add_argument("--before", action="store_true", help="the layer as it was (governor factor 1 at the goal)")
     ap.add_argument("--only", type=str, help="run only these point indices (comma-separated), e.g. the stiff ones")
     ap.add_argument("--json", type=Path, help="write every point and outcome here")
+    ap.add_argument("--quick", action="store_true", help="a small sample: 24 points, runs of at most 2e6 steps")
     args = ap.parse_args()
+    if args.quick:
+        args.points, args.max_steps = min(args.points, 24), min(args.max_steps, 2_000_000)
     print(machine_header(f"aware coverage: {args.points} random setups, space {args.space}, seed {args.seed}"))
     w0 = time.perf_counter()
     points = sample_points(args.points, args.seed, args.space)

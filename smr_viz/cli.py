@@ -256,6 +256,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         meta = {"scenario": scenario.to_dict(), "status": status, "message": result.message, "metrics": m.as_dict()}
         _write("--out", out, lambda path: tr.write(path, meta))
         print(f"wrote {len(tr)} samples to {_one_line(str(out))} ({status})")
+        if sim.layer_note:
+            print(f"aware layer     {sim.layer_note}")
     else:
         band = f"{m.settle_band[0]:g} m / {m.settle_band[1]:g} rad"
         settling = "not settled" if m.settling_time is None else f"{m.settling_time:.4g} s"
@@ -263,6 +265,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         print(f"status          {status}: {result.message}")
         if sim.substeps > 1:
             print(f"integration     {sim.substep_note}")
+        if sim.layer_note:
+            print(f"aware layer     {sim.layer_note}")
         print(f"final error     {m.final_position_error:.4g} m, {m.final_heading_error:.4g} rad")
         print(f"settling        {settling} (the last time outside {band})")
         print(f"max |theta|     {m.peak_theta:.4g} rad at {m.t_peak_theta:.4g} s")

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .control.budget import coverage_note
 from .control.stiffness import substep_note
 from .kernels.control import input_parts
 from .kernels.integrate import MAX_PITCH_STEP, record_row, rk4_substeps, run_steps, run_steps_holding_gil
@@ -161,6 +162,18 @@ class Simulator:
     def substep_note(self) -> str:
         """'' when a step is one RK4 step, else one line saying how many substeps it takes and why (for a status line)."""
         return substep_note(self._p, self._dt)
+
+    @property
+    def layer_note(self) -> str:
+        """'' unless the saturation-aware layer runs outside the region where its reaching the goal holds and was
+        measured; then one sentence why (:func:`smr_viz.control.budget.coverage_note`, for a status line)."""
+        cfg = self.config
+        if cfg.saturation != "aware" or cfg.controller != "full":
+            return ""
+        s, g = self.initial, self.goal
+        at_rest = s.psi_dot == 0.0 and s.varphi_dot == 0.0 and s.theta_dot == 0.0
+        distance = math.hypot(s.x - g.x, s.y - g.y)
+        return coverage_note(self.robot, self.gains, cfg.u_max, cfg.balance, float(s.theta), distance, at_rest)
 
     def _switch(self, p: KernelParams) -> None:
         """Make p the parameters in force; the state now ends the old law's steps in the summary."""

@@ -383,9 +383,18 @@ def test_goal_loop_unstable_at_factor_one_circles_the_goal_and_reference_gain_ar
     assert np.max(np.abs(tr["u1"])) <= U_MAX and np.max(np.abs(tr["u2"])) <= U_MAX
 
 
-def test_the_clamped_regime_is_the_stiff_one_for_a_light_wheel():
-    """fastest_rate covers the clamped regime: for light wheels under a heavy body its (theta, theta_dot)
-    block is ~40x stiffer than the loop, and RK4 at 1 ms then chatters and runs away in that regime."""
+def _substeps_at_the_goal_only(robot, gains, config, goal) -> KernelParams:
+    """kernel_params with the substep rule of the closed loop's Jacobian at the goal alone (no clamped regime)."""
+    from smr_viz.control.stiffness import with_substeps
+
+    return with_substeps(kernel_params(robot, gains, config, goal), config.dt)
+
+
+def test_the_clamped_regime_is_the_stiff_one_for_a_light_wheel_and_the_simulator_substeps_for_it():
+    """fastest_rate covers the clamped regime: for light wheels under a heavy body its (theta, theta_dot) block is
+    ~40x stiffer than the loop. The substep rule from the Jacobian at the goal does not see it (the clamp is
+    inactive there): at 1 ms RK4 then chatters in that regime and the wheel runs away. With the layer the simulator
+    also resolves the clamped regime (kernel_params passes MotionBudget.fastest_rate to the rule) and arrives."""
     robot = RobotParams(m_w=0.151, m_b=35.34, J_w2=0.01413, J_b2=0.05504, ell=0.1728, r=0.1123, g=15.71)
     gains = Gains(sigma=-0.9352, kappa=13.93, k_d=5.316, k_c=37.13, k_b=44.88, k_F=228.9)
     A = B._loop(robot, gains, "cl")[0]
@@ -393,45 +402,57 @@ def test_the_clamped_regime_is_the_stiff_one_for_a_light_wheel():
     held = float(np.max(np.abs(np.linalg.eigvals(A[np.ix_((0, 2), (0, 2))]))))
     b = B.motion_budget(robot, gains, 67.5)
     assert b.fastest_rate == held > 30 * loop
+    config = SimConfig(u_max=67.5, saturation="aware", dt=1e-3, duration=20.0)
     out = {}
-    for dt in (1e-3, 1.25e-4):  # 1 ms: dt |lambda| ~ 7 > 2.8 (RK4's limit); 1/8 ms: < 1
+    for name, make in (("goal only", _substeps_at_the_goal_only), ("simulator", kernel_params)):
         sim = Simulator(
             robot=robot,
             gains=gains,
-            config=SimConfig(u_max=67.5, saturation="aware", dt=dt, duration=20.0),
+            config=config,
             initial=State(x=-0.964, y=4.644, psi=2.221, theta=-0.0846),
             record_every=1000,
+            make_params=make,
         )
         sim.run_until(20.0)
-        out[dt] = sim.state
-    assert abs(out[1e-3][6]) > 20.0  # the wheel runs away: an artefact of the step
-    assert abs(out[1.25e-4][6]) < 5.0 and abs(out[1.25e-4][4]) < 0.1
+        out[name] = (sim.substeps, sim.state)
+    n_goal, n_sim = out["goal only"][0], out["simulator"][0]
+    assert 1e-3 / n_goal * held > 2.8 and 1e-3 / n_sim * held <= 0.5  # beyond RK4's limit / resolved
+    assert abs(out["goal only"][1][6]) > 20.0  # the wheel runs away: an artefact of the step
+    x = out["simulator"][1]
+    assert abs(x[6]) < 5.0 and abs(x[4]) < 0.1
 
 
 def test_fastest_rate_covers_the_yaw_rate_loop_of_a_narrow_robot():
     """k_b c4 / J: 2 r^2 / l^2 in c4 makes the yaw-rate loop of eq. 28 stiff for a narrow robot with large
-    wheels (17600 /s here); at 1 ms its input then chatters at the bound while the robot stands at the goal."""
+    wheels (17600 /s here); at one RK4 step of 1 ms its input chatters at the bound while the robot stands at the
+    goal; with the simulator's substeps (which see this rate) it does not."""
     robot, gains = RobotParams(l=0.0546, r=0.737), Gains(k_b=48.3)
     b = B.motion_budget(robot, gains, 20.0)
     assert b.fastest_rate == gains.k_b * robot.c4 / robot.J > 10_000.0
     A = B._loop(robot, gains, "cl")[0]
     balance = max(np.max(np.abs(np.linalg.eigvals(A))), np.max(np.abs(np.linalg.eigvals(A[np.ix_((0, 2), (0, 2))]))))
     assert b.fastest_rate > 10 * balance  # far beyond the balance loop's rates
+
+    def one_step(robot, gains, config, goal) -> KernelParams:
+        return kernel_params(robot, gains, config, goal)._replace(substeps=1)
+
     at_bound = {}
-    for dt, every in ((1e-3, 1), (1.0 / 32_000, 32)):
-        assert (dt * b.fastest_rate <= 1.0) == (dt < 1e-3)
+    for name, make in (("one RK4 step", one_step), ("simulator", kernel_params)):
         sim = Simulator(
             robot=robot,
             gains=gains,
-            config=SimConfig(u_max=20.0, saturation="aware", dt=dt, duration=10.0),
+            config=SimConfig(u_max=20.0, saturation="aware", dt=1e-3, duration=10.0),
             initial=State(psi=math.pi - 0.01),
-            record_every=every,
+            record_every=1,
+            make_params=make,
         )
         sim.run_until(10.0)
         tr = sim.trace()
         assert sim.status == "ok"
-        at_bound[dt] = float(np.mean(np.abs(tr["u2"][tr["t"] >= 9.0]) >= 20.0))
-    assert at_bound[1e-3] > 0.2 and at_bound[1.0 / 32_000] == 0.0
+        at_bound[name] = float(np.mean(np.abs(tr["u2"][tr["t"] >= 9.0]) >= 20.0))
+        if name == "simulator":
+            assert 1e-3 / sim.substeps * b.fastest_rate <= 0.5
+    assert at_bound["one RK4 step"] > 0.2 and at_bound["simulator"] == 0.0
 
 
 def test_yaw_cap_is_the_rate_the_bound_spins_up_in_the_time_to_cruise():
@@ -534,27 +555,79 @@ def test_time_to_goal_estimates_the_paper_point():
     assert accel == pytest.approx(b.v_max / b.accel_max) and cruise > 0.0 and approach > 0.0
 
 
-def test_run_to_goal_is_advance_with_its_peaks():
-    """kernels.reach.run_to_goal takes the steps of kernels.integrate.advance, bit for bit."""
-    from smr_viz.kernels.integrate import advance
-    from smr_viz.kernels.reach import run_to_goal
+def test_coverage_note_says_where_the_layer_holds_and_was_measured():
+    """'' at the paper's point; one sentence naming why otherwise: the predicate's reasons, a start lean beyond
+    holdable_tilt, and a setup outside the region the coverage bench measured (a slider's range, no bound,
+    another balance law)."""
+    robot, gains = RobotParams(), Gains()
+    assert B.coverage_note(robot, gains, U_MAX) == ""
+    assert B.coverage_note(robot, gains, U_MAX, "cl", 0.1, 7.0) == ""  # the edge of the measured starts
+    not_expected = "The saturation-aware layer is not expected to reach the goal here: "
+    cases = {
+        (robot, Gains(k_d=0.0), U_MAX, "cl", 0.0): not_expected + "no stable balance loop",
+        (robot, Gains(sigma=-0.76), U_MAX, "cl", 0.0): not_expected + "barely damped balance loop",
+        (robot, gains, 0.05, "cl", 0.0): not_expected + "too slow",
+        (robot, gains, U_MAX, "cl", 0.25): "The saturation-aware layer cannot reach the goal from here: the start "
+        "lean 0.25 rad is more than u_max = 5 N m can hold (0.2",
+        (robot, Gains(kappa=40.0), U_MAX, "cl", 0.0): "The saturation-aware layer was not measured for this setup: "
+        "kappa = 40 is outside 0.5 to 20, the range it was measured over",
+        (RobotParams(l=3.0), gains, U_MAX, "cl", 0.0): "The saturation-aware layer was not measured for this setup: "
+        "l = 3 m is outside 0.05 to 2 m",
+        (robot, gains, 400.0, "cl", 0.0): "was not measured for this setup: u_max = 400 N m is outside 0.5 to 300 N m",
+        (robot, gains, None, "cl", 0.0): "was not measured for this setup: it was measured with the inputs bounded",
+        (robot, gains, U_MAX, "lqr", 0.0): "was not measured for this setup: it was measured with the balance law 'cl'",
+        (robot, gains, U_MAX, "cl", 0.15): "was not measured for this setup: the start lean is 0.15 rad; it was "
+        "measured from leans up to 0.1 rad",
+        (robot, gains, U_MAX, "cl", 0.0, 9.0): "the start is 9 m from the goal; it was measured from starts within 7 m",
+        (robot, gains, U_MAX, "cl", 0.0, 1.0, False): "the start is moving; it was measured from starts at rest",
+    }
+    for args, start in cases.items():
+        note = B.coverage_note(*args)
+        assert start in note and "\n" not in note and note.endswith("."), (args, note)
+    # every bound of the measured region is a slider's (the bench draws from the same FieldSpecs)
+    C = _coverage()
+    assert (B.measured_ranges()["u_max"].ui_min, B.measured_ranges()["u_max"].ui_max) == C.U_MAX_RANGE
+    for name, (lo, hi) in C.GAIN_RANGES.items():
+        assert (lo, hi) == (B.measured_ranges()[name].ui_min, B.measured_ranges()[name].ui_max)
 
-    for name, saturation in (("switching-saturated", "aware"), ("switching-saturated", "clip"), ("switching", "aware")):
-        sc = load_scenario(name)
-        p = sc.replace(config=sc.config.replace(saturation=saturation)).simulator().params
-        x0 = sc.initial.to_array()
-        xa, xr = x0.copy(), x0.copy()
-        st_a, n_a, mt_a = advance(xa, p, 1e-3, 3000, np.empty((3, 8)))
-        st_r, n_r, mt_r, pu1, pu2, t_out = run_to_goal(xr, p, 1e-3, 3000, 0.05, 0.05)
-        assert (st_a, n_a, mt_a) == (st_r, n_r, mt_r)
-        assert np.array_equal(xa, xr)
-        sim = sc.replace(config=sc.config.replace(saturation=saturation)).simulator(record_every=1)
-        sim.run_until(n_r * 1e-3)
-        tr = sim.trace()
-        assert (pu1, pu2) == (np.max(np.abs(tr["u1"])), np.max(np.abs(tr["u2"])))
-        dist = np.hypot(tr["x"] - sc.goal.x, tr["y"] - sc.goal.y)
-        out = (dist > 0.05) | (np.abs(np.remainder(tr["psi"] - sc.goal.psi + np.pi, 2 * np.pi) - np.pi) > 0.05)
-        assert t_out == pytest.approx(float(np.max(tr["t"][out])) if out.any() else 0.0)
+
+def test_simulator_layer_note_only_with_the_layer():
+    sc = load_scenario("switching-saturated")
+    tilted = State(theta=0.3)
+    for saturation, controller, initial, noted in (
+        ("aware", "full", sc.initial, False),
+        ("aware", "full", tilted, True),
+        ("clip", "full", tilted, False),
+        ("aware", "balance", tilted, False),  # the layer runs only with the full controller
+    ):
+        cfg = sc.config.replace(saturation=saturation, controller=controller)
+        sim = sc.replace(config=cfg, initial=initial).simulator()
+        assert bool(sim.layer_note) == noted, (saturation, controller, sim.layer_note)
+
+
+def test_the_coverage_bench_runs_the_simulator():
+    """bench/aware_coverage.run_point's figures are the simulator's (the same kernel parameters, substeps and
+    metrics record): final state, peaks and the reach band's last exit."""
+    C = _coverage()
+    pts = [pt for pt in C.iter_points(3, "paper")][:1] + _coverage_sample(C, 1, True, 300_000)
+    for pt in pts:
+        row = C.run_point(pt, max_duration=30.0)
+        for mode, out in row.outcomes.items():
+            p = C.params_for(pt, mode, out.duration)
+            sim = Simulator(
+                robot=pt.robot,
+                gains=pt.gains,
+                config=SimConfig(u_max=pt.u_max, saturation=mode, dt=C.DT, duration=out.duration),
+                initial=State(*pt.start),
+                record_every=1000,
+                settle_band=(C.REACH_POSITION, C.REACH_HEADING),
+            )
+            assert sim.params == p
+            sim.run_until(out.duration)
+            m = sim.metrics()
+            assert (m.peak_u1, m.peak_u2, m.peak_theta) == (out.peak_u1, out.peak_u2, out.peak_theta)
+            assert out.steps * out.dt == pytest.approx(m.t_end)
+            assert (out.result == "reached") == (sim.status == "ok" and m.settling_time is not None)
 
 
 # ---- coverage: a seeded sample of the space the app reaches (bench/aware_coverage.py, small) ------------
@@ -582,7 +655,11 @@ def _coverage_sample(C, n_points: int, tilt_holdable: bool, max_steps: int):
             continue
         b = B.motion_budget(pt.robot, pt.gains, pt.u_max)
         duration = C.fair_duration(b, math.hypot(pt.start[0], pt.start[1]), 1840.0)
-        if duration / C.step_for(pt.robot, pt.gains) <= max_steps:
+        try:
+            substeps = C.params_for(pt, "aware", duration).substeps
+        except ValueError:  # too stiff for the simulator at 1 ms
+            continue
+        if duration / C.DT * substeps <= max_steps:
             chosen.append(pt)
         if len(chosen) == n_points:
             break

@@ -159,3 +159,23 @@ def test_simulate_says_when_it_substeps_and_refuses_a_loop_too_stiff(capsys, tmp
     r = cli("saturation-sweep", str(stiff), "--umax", "5")
     assert r.returncode == 2 and "Traceback" not in r.stderr and "too stiff" in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
+
+
+def test_simulate_says_when_the_saturation_aware_layer_is_outside_where_it_holds(capsys, tmp_path):
+    """Trust issue, item 14: the summary names why the layer is not expected to reach the goal (or was not
+    measured) for the setup; nothing at the paper's point, nor without the layer."""
+    base = ["simulate", "switching-saturated", "--duration", "0.2", "--set", "saturation=aware"]
+    assert main(base) == 0
+    assert "aware layer" not in capsys.readouterr().out  # the paper's robot and gains at 5 N m: inside
+    main([*base, "--set", "k_d=0"])
+    out = capsys.readouterr().out
+    assert (
+        "aware layer     The saturation-aware layer is not expected to reach the goal here: no stable balance loop"
+        in out
+    )
+    main([*base, "--set", "initial.theta=0.3"])
+    assert "the start lean 0.3 rad is more than u_max = 5 N m can hold" in capsys.readouterr().out
+    main([*base, "--set", "m_b=500", "--out", str(tmp_path / "r.csv")])
+    assert "was not measured for this setup: m_b = 500 kg is outside 1 to 100 kg" in capsys.readouterr().out
+    main(["simulate", "switching-saturated", "--duration", "0.2", "--set", "k_d=0"])
+    assert "aware layer" not in capsys.readouterr().out  # plain clipping: the note is about the layer only

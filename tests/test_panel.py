@@ -129,3 +129,29 @@ def test_the_controls_are_generated_from_the_parameter_definitions(live_panel) -
     assert tuple(panel.gui_controller.options) == CONTROLLER_MODES
     assert tuple(panel.gui_sign.options) == POSTURE_SIGNS
     assert panel.read_gains() == Gains() and panel.read_robot() == RobotParams()
+
+
+def test_the_panel_says_when_the_saturation_aware_layer_is_outside_where_it_holds() -> None:
+    """Trust issue, item 14: with the layer on and a setup where it is not expected to hold (here a barely damped
+    balance loop, sigma at the edge of its interval), the status line and a warning beside the saturation controls
+    say why in one sentence; back inside the region, or with plain clipping, the warning goes."""
+    from smr_viz.app.app import STATUS_EVERY
+    from smr_viz.app.loop import Change, SetConfig
+
+    ticks = 2 * STATUS_EVERY  # the status is shown every STATUS_EVERY frames
+    scn = load_scenario("switching-saturated")
+    session = Session(FakeScene(), FakeGui(), scn, lambda t, b: None)
+    loop, panel = session.loop, session.panel
+    loop.post(SetConfig(scn.config.replace(saturation="aware")))
+    loop.run_ticks(ticks)
+    assert not panel.gui_layer_note.visible and "saturation-aware layer" not in panel.gui_status.content
+    loop.post(Change("gains", (("sigma", -0.76),)))
+    frame = loop.run_ticks(ticks)
+    assert frame.layer_note.startswith(
+        "The saturation-aware layer is not expected to reach the goal here: barely damped"
+    )
+    assert panel.gui_layer_note.visible and frame.layer_note in panel.gui_layer_note.content
+    assert frame.layer_note in panel.gui_status.content
+    loop.post(SetConfig(scn.config.replace(saturation="clip")))
+    loop.run_ticks(ticks)
+    assert not panel.gui_layer_note.visible and "saturation-aware layer" not in panel.gui_status.content

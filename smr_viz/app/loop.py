@@ -234,7 +234,9 @@ class Frame:
     an asymptotically stable upright) is computed off the stepping thread
     (:class:`_Analyses`): ``stable_status`` is ``ready``, ``computing`` or ``failed``
     (``stable_error`` says why). ``substep_note`` says how many RK4 substeps a step takes and why
-    when the closed loop is stiff for dt ('' otherwise).
+    when the closed loop is stiff for dt ('' otherwise); ``layer_note`` why the saturation-aware layer, when it
+    runs, is outside the region where its reaching the goal holds and was measured ('' inside it;
+    :attr:`smr_viz.simulator.Simulator.layer_note`).
     """
 
     t: float
@@ -255,6 +257,7 @@ class Frame:
     epoch: int
     scenario: str
     substep_note: str = ""
+    layer_note: str = ""
     stable: tuple[float, float] | None = None
     stable_status: str = "computing"
     stable_error: str = ""
@@ -769,6 +772,7 @@ class SimLoop:
             epoch=self._epoch,
             scenario=self._scenario.name,
             substep_note=sim.substep_note,
+            layer_note=sim.layer_note,
             stable=stable,
             stable_status=stable_status,
             stable_error=stable_error,

@@ -209,6 +209,9 @@ class Panel:
             hint="SimConfig.saturation = aware: governed velocity reference, balance in the moving frame (docs/bounded.md)",
         )  # fmt: skip
         self.gui_budget = gui.add_markdown("")
+        # why the layer, when on, is outside the region where its reaching the goal holds and was measured
+        self.gui_layer_note = gui.add_markdown(" ")
+        self.gui_layer_note.visible = False
         self.gui_sweep = gui.add_button(
             "sweep u_max " + " ".join(f"{u:g}" for u in SWEEP_BOUNDS),
             hint="run this setup with clip and aware for each bound (smr_viz.sweep)",
@@ -491,6 +494,10 @@ class Panel:
             f"paper's condition kappa > 2: {'met' if kappa > 2.0 else '**not met**'} (kappa = {kappa:.3g})",
         )
         self._show("budget", self.gui_budget, _budget_text(frame))
+        note = _layer_note_text(frame)
+        self._show("layer", self.gui_layer_note, note or " ")
+        if self.gui_layer_note.visible != bool(note):
+            self.gui_layer_note.visible = bool(note)
 
 
 def _status_text(frame: Frame) -> str:
@@ -512,7 +519,14 @@ def _status_text(frame: Frame) -> str:
         lines.append(f"pending until Reset: {', '.join(frame.pending)}")
     if frame.substep_note:
         lines.append(frame.substep_note)
+    if frame.layer_note:
+        lines.append(frame.layer_note)
     return "  \n".join(lines)
+
+
+def _layer_note_text(frame: Frame) -> str:
+    """The layer's note as a warning next to the saturation controls ('' when there is none)."""
+    return f"**Warning:** {frame.layer_note}" if frame.layer_note else ""
 
 
 def _sigma_text(frame: Frame) -> str:

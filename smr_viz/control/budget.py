@@ -28,7 +28,9 @@ asymptotically stable the caps are 0 and the layer only balances.
 
 :func:`layer_validity` says whether the layer is expected to reach the goal for these
 parameters, and if not why; :func:`holdable_tilt` is the largest start lean any law can recover
-under the bound.
+under the bound. :func:`coverage_note` puts both together with the region the layer was measured
+over (:func:`measured_ranges`: bench/aware_coverage.py, docs/bounded.md "Coverage") in one sentence
+for the app and the command line.
 """
 
 from __future__ import annotations
@@ -40,7 +42,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..params import BALANCE_LAWS, Gains, RobotParams
+from ..params import BALANCE_LAWS, U_MAX_SPEC, FieldSpec, Gains, RobotParams, field_spec
 from .baseline import lqr_gain
 from .linear import cl_row, closed_loop, linear_model
 
@@ -61,6 +63,10 @@ __all__ = [
     "holdable_tilt",
     "LayerValidity",
     "layer_validity",
+    "MEASURED_BALANCE",
+    "MEASURED_TILT",
+    "measured_ranges",
+    "coverage_note",
 ]
 
 # Share beta of u_max that the slow response to the largest reference jump may use.
@@ -391,3 +397,73 @@ def motion_budget(robot: RobotParams, gains: Gains, u_max: float | None, balance
         damping=rates[1],
         fastest_rate=rates[2],
     )
+
+
+# The region bench/aware_coverage.py draws its setups from (docs/bounded.md, "Coverage"): every robot parameter and
+# gain over its GUI slider range (FieldSpec ui_min..ui_max; sigma within the stable interval), u_max over
+# U_MAX_SPEC's, the CL balance law, starts within TRIP_DISTANCE of the goal.
+MEASURED_BALANCE = "cl"
+MEASURED_TILT = 0.1  # rad, the largest start lean drawn (from rest, within TRIP_DISTANCE of the goal)
+
+
+def measured_ranges() -> dict[str, FieldSpec]:
+    """The field specs whose slider ranges (ui_min..ui_max) the coverage was measured over, by name."""
+    specs = {f: field_spec(RobotParams, f) for f in RobotParams.__dataclass_fields__}
+    specs.update({f: field_spec(Gains, f) for f in Gains.__dataclass_fields__})
+    specs["u_max"] = U_MAX_SPEC
+    return specs
+
+
+def _outside_measured(robot: RobotParams, gains: Gains, u_max: float | None, balance: str) -> str:
+    if balance != MEASURED_BALANCE:
+        return f"it was measured with the balance law {MEASURED_BALANCE!r} only, not {balance!r}"
+    if u_max is None:
+        return (
+            f"it was measured with the inputs bounded (u_max {U_MAX_SPEC.ui_min:g} to {U_MAX_SPEC.ui_max:g} "
+            f"{U_MAX_SPEC.unit}); without a bound, only on the bundled scenarios"
+        )
+    for name, spec in measured_ranges().items():
+        v = float(u_max if name == "u_max" else getattr(gains if name in Gains.__dataclass_fields__ else robot, name))
+        if not spec.ui_min <= v <= spec.ui_max:
+            unit = f" {spec.unit}" if spec.unit else ""
+            return f"{name} = {v:.4g}{unit} is outside {spec.ui_min:g} to {spec.ui_max:g}{unit}, the range it was measured over"
+    return ""
+
+
+@functools.lru_cache(maxsize=256)
+def coverage_note(
+    robot: RobotParams,
+    gains: Gains,
+    u_max: float | None,
+    balance: str = "cl",
+    theta0: float = 0.0,
+    distance: float = 0.0,
+    at_rest: bool = True,
+) -> str:
+    """'' if the saturation-aware layer is expected to reach the goal here and was measured to, else one sentence why not.
+
+    In this order: :func:`layer_validity` (the layer itself does not hold: no stable or a barely damped balance
+    loop, too slow), a start lean theta0 beyond :func:`holdable_tilt` (no law recovers it under the bound), and a
+    setup outside the region the layer was measured over (a parameter outside its slider range, no bound, another
+    balance law than the one measured, or a start further than TRIP_DISTANCE from the goal, leaning more than
+    MEASURED_TILT or moving).
+    """
+    v = layer_validity(robot, gains, u_max, balance)
+    if not v.ok:
+        return f"The saturation-aware layer is not expected to reach the goal here: {v.reason}."
+    tilt = holdable_tilt(robot, u_max)
+    if abs(theta0) > tilt and u_max is not None:
+        return (
+            f"The saturation-aware layer cannot reach the goal from here: the start lean {abs(theta0):.3g} rad is more "
+            f"than u_max = {u_max:g} N m can hold ({tilt:.3g} rad), so no controller brings the robot back."
+        )
+    why = _outside_measured(robot, gains, u_max, balance)
+    if not why and distance > TRIP_DISTANCE:
+        why = f"the start is {distance:.3g} m from the goal; it was measured from starts within {TRIP_DISTANCE:g} m"
+    if not why and abs(theta0) > MEASURED_TILT:
+        why = f"the start lean is {abs(theta0):.3g} rad; it was measured from leans up to {MEASURED_TILT:g} rad"
+    if not why and not at_rest:
+        why = "the start is moving; it was measured from starts at rest"
+    if why:
+        return f"The saturation-aware layer was not measured for this setup: {why} (docs/bounded.md, Coverage)."
+    return ""

@@ -12,7 +12,6 @@ Modules, each standing only on those before it:
   metrics    a run's summary (peaks, effort, time at the bound, settling), folded in at every step
   integrate  the fixed-step RK4 (with substeps for a stiff loop), the run's checks, the recorded rows
   batch      many robots at once, vectorized across robots
-  reach      one robot run to its goal with peak inputs and the time it last left a band
 
 The record is built from the parameter dataclasses by :func:`smr_viz.model.kernel_params`.
 Where the paper is misprinted or ambiguous the reading used is the one recorded in

@@ -377,8 +377,10 @@ def motion_budget(robot: RobotParams, gains: Gains, u_max: float | None, balance
     omega_max = math.sqrt(YAW_CENTRIFUGAL_SHARE * robot.g / robot.ell)
     accel_max = r * alpha_h * e_max
     if u_max is not None:
-        # the yaw rate that MOTION_SHARE u_max spins up in the time the robot takes to reach v_max
-        omega_max = min(omega_max, MOTION_SHARE * u_max / robot.J * (r * step) / accel_max)
+        # the yaw rate that MOTION_SHARE u_max spins up in the time the robot takes to reach v_max (0 if a tiny
+        # bound underflows the acceleration: then v_max is 0 too and the layer only balances)
+        spin = MOTION_SHARE * u_max / robot.J * (r * step) / accel_max if accel_max > 0.0 else 0.0
+        omega_max = min(omega_max, spin)
     c = reference_gain(robot, gains, balance)
     rates = loop_rates(robot, gains, balance)
     return MotionBudget(

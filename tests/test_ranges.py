@@ -119,7 +119,11 @@ def test_a_simulator_is_built_and_steps_for_every_accepted_value(robot, gains, c
         status = sim.step(10)  # 0.01 s
     assert status in STATUS_NAMES.values()
     caps = (budget.e_max, budget.v_max, budget.omega_max)
-    assert all(math.isfinite(c) and c >= 0 for c in caps) and (budget.omega_max > 0) == budget.stable
+    assert all(math.isfinite(c) and c >= 0 for c in caps)
+    # an unstable loop gets no motion at all; a stable one a positive yaw cap unless the bound is so small that the
+    # caps underflow (then the layer only balances, u_max = 5e-324 is accepted)
+    assert budget.stable or caps == (0.0, 0.0, 0.0)
+    assert not budget.stable or budget.omega_max > 0 or budget.v_max < 1e-300
     assert sim.t <= 0.01 + 1e-12
 
 

@@ -157,14 +157,18 @@ def kernel_params(robot: RobotParams, gains: Gains, config: SimConfig, goal: Pos
     here, so none can forget a part: the saturation-aware layer's caps (computed when that layer
     can run: ``saturation = "aware"`` with the full controller; zero otherwise), the LQR row
     (when ``balance = "lqr"``) and the number of RK4 substeps per step of ``config.dt``
-    (:mod:`smr_viz.control.stiffness`) come with the rest. Raises
+    (:mod:`smr_viz.control.stiffness`; with the saturation-aware layer the rule also resolves its clamped
+    regime, :attr:`~smr_viz.control.budget.MotionBudget.fastest_rate`) come with the rest. Raises
     :class:`~smr_viz.control.stiffness.StiffLoopError` (a ValueError) when the closed loop is too stiff
     for ``config.dt``.
     """
-    caps = (0.0, 0.0, 0.0)
+    caps = (0.0, 0.0, 0.0, 0.0)
+    regime_rate = 0.0
     if config.saturation == "aware" and config.controller == "full":
         budget = motion_budget(robot, gains, config.u_max, config.balance)
-        caps = (budget.v_max, budget.omega_max, budget.e_max)
+        caps = (budget.v_max, budget.omega_max, budget.e_max, budget.ref_gain)
+        if math.isfinite(budget.fastest_rate):  # the clamped regime's stiffness (not finite: no linear loop)
+            regime_rate = budget.fastest_rate
     lqr = _lqr_row(robot) if config.balance == "lqr" else (0.0, 0.0, 0.0)
     p = KernelParams(
         J=robot.J,
@@ -196,10 +200,11 @@ def kernel_params(robot: RobotParams, gains: Gains, config: SimConfig, goal: Pos
         v_max=caps[0],
         omega_max=caps[1],
         e_max=caps[2],
+        ref_gain=caps[3],
         lqr_theta=lqr[0],
         lqr_varphi_dot=lqr[1],
         lqr_theta_dot=lqr[2],
         substeps=1,
         fastest_rate=0.0,
     )
-    return with_substeps(p, config.dt)
+    return with_substeps(p, config.dt, regime_rate)

@@ -1,18 +1,23 @@
-"""States, postures, and the record of parameters the compiled kernels read."""
+"""States, postures, and the record of parameters the compiled kernels read.
+
+Imported by every command, ``smr-viz --help`` and ``smr-viz scenarios`` included: numpy, scipy and the
+kernels are imported by the functions that use them, not here (docs/performance.md, "Start-up").
+"""
 
 from __future__ import annotations
 
 import dataclasses
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-import numpy as np
-
-from .control.baseline import lqr_gain
-from .control.budget import motion_budget
-from .control.stiffness import with_substeps
 from .kernels.record import BALANCE_CODE, CONTROLLER_CODE, SATURATION_CODE, KernelParams
 from .params import FieldSpec, Gains, RobotParams, SimConfig
+
+if TYPE_CHECKING:
+    import numpy as np
+
+    from .kernels.backend import Backend
 
 __all__ = ["State", "Posture", "STATE_FIELDS", "field_range", "kernel_params", "POSTURE_EPS"]
 
@@ -105,6 +110,8 @@ class State:
             object.__setattr__(self, f.name, field_range(State, f.name).check(getattr(self, f.name), "initial"))
 
     def to_array(self) -> np.ndarray:
+        import numpy as np
+
         return np.array([getattr(self, n) for n in STATE_FIELDS], dtype=np.float64)
 
     @classmethod
@@ -136,6 +143,10 @@ _ORIGIN = Posture()
 
 def _lqr_row(robot: RobotParams) -> tuple[float, float, float]:
     """The LQR baseline's gain row, or ValueError saying why this robot has none."""
+    import numpy as np
+
+    from .control.baseline import lqr_gain
+
     try:
         k = lqr_gain(robot)
     except np.linalg.LinAlgError as e:  # the Riccati equation has no stabilizing solution (scipy gives up)
@@ -150,7 +161,9 @@ def _lqr_row(robot: RobotParams) -> tuple[float, float, float]:
     return float(k[0]), float(k[1]), float(k[2])
 
 
-def kernel_params(robot: RobotParams, gains: Gains, config: SimConfig, goal: Posture = _ORIGIN) -> KernelParams:
+def kernel_params(
+    robot: RobotParams, gains: Gains, config: SimConfig, goal: Posture = _ORIGIN, *, kernels: Backend | None = None
+) -> KernelParams:
     """The one record the compiled kernels read, built from the parameter dataclasses.
 
     Every caller (the simulator, the batched analyses, the sweeps) builds its kernel parameters
@@ -159,10 +172,15 @@ def kernel_params(robot: RobotParams, gains: Gains, config: SimConfig, goal: Pos
     (when ``balance = "lqr"``) and the number of RK4 substeps per step of ``config.dt``
     (:mod:`smr_viz.control.stiffness`) come with the rest. Raises
     :class:`~smr_viz.control.stiffness.StiffLoopError` (a ValueError) when the closed loop is too stiff
-    for ``config.dt``.
+    for ``config.dt``. ``kernels``: the implementation the substep rule evaluates the closed loop with
+    (:mod:`smr_viz.kernels.backend`; default the compiled one).
     """
+    from .control.stiffness import with_substeps
+
     caps = (0.0, 0.0, 0.0)
     if config.saturation == "aware" and config.controller == "full":
+        from .control.budget import motion_budget
+
         budget = motion_budget(robot, gains, config.u_max, config.balance)
         caps = (budget.v_max, budget.omega_max, budget.e_max)
     lqr = _lqr_row(robot) if config.balance == "lqr" else (0.0, 0.0, 0.0)
@@ -202,4 +220,4 @@ def kernel_params(robot: RobotParams, gains: Gains, config: SimConfig, goal: Pos
         substeps=1,
         fastest_rate=0.0,
     )
-    return with_substeps(p, config.dt)
+    return with_substeps(p, config.dt, kernels)

@@ -4,7 +4,9 @@ Integration is classical RK4 with a fixed step (default dt = 1 ms), taken as sev
 substeps when the closed loop is stiff for dt (smr_viz.control.stiffness); the controller is
 evaluated inside the right-hand side, so the closed loop is integrated as one ODE. Every
 integration step is folded into the run's summary (:meth:`Simulator.metrics`).
-The same inputs give bit-identical traces. Parameter changes (gains, goal, input
+The same inputs give bit-identical traces, on the compiled kernels and on the same kernels
+interpreted (:mod:`smr_viz.kernels.backend`; a simulator takes its kernels as a ``backend`` and can
+change them between two steps). Parameter changes (gains, goal, input
 bound, controller options) take effect at the next step; nothing is reset.
 
 A run stops with a status instead of raising:
@@ -26,14 +28,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from .control.stiffness import substep_note
-from .kernels.control import input_parts
-from .kernels.integrate import MAX_PITCH_STEP, record_row, rk4_substeps, run_steps, run_steps_holding_gil
-from .kernels.metrics import N_METRICS, fold_state, init_metrics
+from .kernels import backend as _backend
+from .kernels.backend import Backend
+from .kernels.integrate import MAX_PITCH_STEP
+from .kernels.metrics import N_METRICS
 from .kernels.record import N_COLS, STATUS_DIVERGED, STATUS_FALLEN, STATUS_OK, KernelParams
 from .limits import check_run
 from .metrics import SETTLE_BAND, SETTLE_HEADING, SETTLE_POSITION, RunMetrics, check_band
 from .model import Posture, State, kernel_params
 from .params import Gains, RobotParams, SimConfig
+from .progress import NO_PROGRESS, Advance
 from .se2 import wrap_angle
 from .trace import History, Trace
 
@@ -48,25 +52,27 @@ CONVERGED_POSITION = SETTLE_POSITION  # m
 CONVERGED_HEADING = SETTLE_HEADING  # rad
 
 
-def step(x: np.ndarray, p: KernelParams, dt: float) -> np.ndarray:
+def step(x: np.ndarray, p: KernelParams, dt: float, backend: Backend | None = None) -> np.ndarray:
     """The pure step: x(t + dt) from x(t) for the kernel parameters p (p.substeps RK4 substeps of dt / p.substeps)."""
     x = np.asarray(x, dtype=np.float64)
     out = np.empty(8)
     k, tmp, y = (np.empty(8) for _ in range(3))
-    rk4_substeps(x, p, dt, out, k, tmp, y, np.zeros(N_METRICS), 0.0)  # (with a summary no one reads)
+    kernels = backend or _backend.compiled()
+    kernels.rk4_substeps(x, p, dt, out, k, tmp, y, np.zeros(N_METRICS), 0.0)  # (with a summary no one reads)
     return out
 
 
-def stepper(n: int) -> Callable[..., tuple[int, int, int]]:
+def stepper(n: int, backend: Backend | None = None) -> Callable[..., tuple[int, int, int]]:
     """The step loop for a call of n steps: :func:`~smr_viz.kernels.integrate.run_steps_holding_gil` for a
     frame's worth (n <= GIL_RELEASE_STEPS), :func:`~smr_viz.kernels.integrate.run_steps` (which releases
     the GIL) for longer calls. The same code either way, bit for bit."""
-    return run_steps if n > GIL_RELEASE_STEPS else run_steps_holding_gil
+    kernels = backend or _backend.compiled()
+    return kernels.run_steps if n > GIL_RELEASE_STEPS else kernels.run_steps_holding_gil
 
 
-def inputs_at(x: np.ndarray, p: KernelParams) -> tuple[float, float, float]:
+def inputs_at(x: np.ndarray, p: KernelParams, backend: Backend | None = None) -> tuple[float, float, float]:
     """(u1, u2, u_s): the inputs the controller applies at state x and the balance input u_s (eq. 19) in them."""
-    u1, u2, us = input_parts(x, p)
+    u1, u2, us = (backend or _backend.compiled()).input_parts(x, p)
     return float(u1), float(u2), float(us)
 
 
@@ -93,8 +99,10 @@ class Simulator:
     ``record_every`` steps make one history row; ``capacity`` rows are kept (the
     oldest are dropped), ``None`` keeps enough for ``config.duration``. ``make_params``
     builds the kernels' record from the parameter dataclasses (default
-    :func:`smr_viz.model.kernel_params`; a test can give one that alters the result).
-    ``settle_band`` (m, rad) is the band of the summary's settling time (:meth:`metrics`).
+    :func:`smr_viz.model.kernel_params` with this simulator's kernels; a test can give one that alters
+    the result). ``settle_band`` (m, rad) is the band of the summary's settling time (:meth:`metrics`).
+    ``backend``: the kernels it runs on (default the compiled ones; :mod:`smr_viz.kernels.backend`),
+    changed between steps with :meth:`use_backend`.
     """
 
     def __init__(
@@ -107,10 +115,12 @@ class Simulator:
         *,
         record_every: int = 10,
         capacity: int | None = None,
-        make_params: Callable[[RobotParams, Gains, SimConfig, Posture], KernelParams] = kernel_params,
+        make_params: Callable[[RobotParams, Gains, SimConfig, Posture], KernelParams] | None = None,
         settle_band: tuple[float, float] = SETTLE_BAND,
+        backend: Backend | None = None,
     ) -> None:
-        self._make_params = make_params
+        self._backend = backend or _backend.compiled()
+        self._make_params = make_params or self._default_params
         self.settle_band = check_band(settle_band)
         self._acc = np.empty((2, N_METRICS))  # the run's metrics record and a scratch row (kernels.metrics)
         self.robot = robot or RobotParams()
@@ -147,6 +157,18 @@ class Simulator:
             config = config.replace(dt=self._dt)
         return self._make_params(robot or self.robot, gains or self.gains, config, goal or self.goal)
 
+    def _default_params(self, robot: RobotParams, gains: Gains, config: SimConfig, goal: Posture) -> KernelParams:
+        return kernel_params(robot, gains, config, goal, kernels=self._backend)
+
+    @property
+    def backend(self) -> Backend:
+        """The kernels the simulator runs on."""
+        return self._backend
+
+    def use_backend(self, backend: Backend) -> None:
+        """Run the next steps on ``backend``'s kernels (the same results, bit for bit; a step boundary)."""
+        self._backend = backend
+
     @property
     def params(self) -> KernelParams:
         """The kernel parameters in force (an immutable record)."""
@@ -164,7 +186,7 @@ class Simulator:
 
     def _switch(self, p: KernelParams) -> None:
         """Make p the parameters in force; the state now ends the old law's steps in the summary."""
-        fold_state(self._acc[0], self._x, self._p)
+        self._backend.fold_state(self._acc[0], self._x, self._p)
         self._p = p
 
     def set_gains(self, gains: Gains) -> None:
@@ -195,7 +217,7 @@ class Simulator:
             self._dt = self.config.dt
             self._p = self._kernel_params()
         self._x = self.initial.to_array()
-        init_metrics(self._acc[0], *self.settle_band)
+        self._backend.init_metrics(self._acc[0], *self.settle_band)
         self._steps = 0
         self._status = STATUS_OK
         self._status_t = 0.0
@@ -251,7 +273,7 @@ class Simulator:
         same instant, so the history shows the jump."""
         if not math.isfinite(theta_dot_delta):
             raise ValueError(f"the kick must be a finite pitch-rate change in rad/s, got {theta_dot_delta!r}")
-        fold_state(self._acc[0], self._x, self._p)  # the state before the push ends the steps so far
+        self._backend.fold_state(self._acc[0], self._x, self._p)  # the state before the push ends the steps so far
         self._x[7] += theta_dot_delta
         self._append_row()
 
@@ -259,13 +281,13 @@ class Simulator:
         x = np.asarray(x, dtype=np.float64)
         if x.shape != (8,):
             raise ValueError(f"a state has 8 entries, got shape {x.shape}")
-        fold_state(self._acc[0], self._x, self._p)
+        self._backend.fold_state(self._acc[0], self._x, self._p)
         self._x = x.copy()
 
     # ---- stepping ------------------------------------------------------------------
     def _append_row(self) -> None:
         row = np.empty((1, N_COLS))
-        record_row(self._x, self._p, self.t, row[0])
+        self._backend.record_row(self._x, self._p, self.t, row[0])
         self.history.extend(row)
 
     def step(self, n: int = 1) -> str:
@@ -275,7 +297,9 @@ class Simulator:
         if self._status != STATUS_OK or n == 0:
             return self.status
         rec = np.empty((n // self.record_every + 2, N_COLS))
-        status, done, rows = stepper(n)(self._x, self._p, self._dt, self._steps, n, self.record_every, rec, self._acc)
+        status, done, rows = stepper(n, self._backend)(
+            self._x, self._p, self._dt, self._steps, n, self.record_every, rec, self._acc
+        )
         self._steps += int(done)
         self.history.extend(rec[:rows])
         if status != STATUS_OK:
@@ -292,19 +316,26 @@ class Simulator:
         if last is None or last[0] < self.t - 1e-12 * max(1.0, self.t):
             self._append_row()
 
-    def run_until(self, t_end: float, chunk: int = 100_000) -> str:
-        """Advance until t >= t_end (to the nearest step) or the run stops."""
+    def run_until(self, t_end: float, chunk: int = 100_000, progress: Advance = NO_PROGRESS) -> str:
+        """Advance until t >= t_end (to the nearest step) or the run stops; ``progress`` is told the steps taken
+        after each ``chunk`` of them (smr_viz.progress)."""
         target = round(t_end / self._dt)
         while self._steps < target and self._status == STATUS_OK:
+            before = self._steps
             self.step(min(chunk, target - self._steps))
+            progress(self._steps - before)
         self._end_history()  # always end the history at the final time
         return self.status
+
+    def steps_to(self, t_end: float) -> int:
+        """The steps :meth:`run_until` takes to t_end from now if the run does not stop (0 if t_end is past)."""
+        return max(0, round(t_end / self._dt) - self._steps)
 
     def metrics(self) -> RunMetrics:
         """The run's summary since the last reset, from every integration step and the current state
         (smr_viz.metrics.RunMetrics): peaks with their times, effort, time at the bound, settling, final error."""
         record = self._acc[0].copy()
-        fold_state(record, self._x, self._p)
+        self._backend.fold_state(record, self._x, self._p)
         return RunMetrics.from_record(record, posture_error(self._x, self.goal), self.status)
 
     def result(self) -> RunResult:

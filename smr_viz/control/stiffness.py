@@ -41,8 +41,7 @@ import math
 
 import numpy as np
 
-from ..kernels.control import input_parts
-from ..kernels.dynamics import forward_dynamics
+from ..kernels import backend as _backend
 from ..kernels.record import BAL_CL, MODE_NONE, KernelParams
 
 __all__ = [
@@ -71,8 +70,13 @@ def goal_state(p: KernelParams) -> np.ndarray:
     return np.array([p.goal_x, p.goal_y, p.goal_psi, 0.0, 0.0, 0.0, 0.0, 0.0])
 
 
-def closed_loop_jacobian(p: KernelParams, x: np.ndarray | None = None) -> np.ndarray:
+def closed_loop_jacobian(
+    p: KernelParams, x: np.ndarray | None = None, kernels: _backend.Backend | None = None
+) -> np.ndarray:
     """d x_dot / d x (8 x 8) of the compiled closed loop at x (default: the goal equilibrium), central differences.
+
+    ``kernels``: the implementation to differentiate (default the compiled one; the interpreted one gives the
+    same bits, :mod:`smr_viz.kernels.backend`).
 
     At the goal: the loop is invariant under moving the goal (the posture error g_d^-1 g is left-invariant),
     so it is differentiated with the goal at the origin, where every state component is 0 and an absolute
@@ -97,6 +101,8 @@ def closed_loop_jacobian(p: KernelParams, x: np.ndarray | None = None) -> np.nda
         rows[2 * j + 1, 1 + j] -= steps[j]
     taken = rows[0::2, 1:].diagonal() - rows[1::2, 1:].diagonal()
     f = np.empty((16, 8))
+    k = kernels or _backend.compiled()
+    input_parts, forward_dynamics = k.input_parts, k.forward_dynamics
     for i in range(16):  # closed_loop_rhs as two calls that other callers compile anyway (no third copy)
         xi = rows[i, 1:]
         u1, u2, _us = input_parts(xi, p)
@@ -104,9 +110,9 @@ def closed_loop_jacobian(p: KernelParams, x: np.ndarray | None = None) -> np.nda
     return ((f[0::2] - f[1::2]) / taken[:, None]).T
 
 
-def fastest_rate(p: KernelParams) -> float:
+def fastest_rate(p: KernelParams, kernels: _backend.Backend | None = None) -> float:
     """rho: the spectral radius of :func:`closed_loop_jacobian` at the goal (1/s); inf if it is not finite."""
-    J = closed_loop_jacobian(p)
+    J = closed_loop_jacobian(p, kernels=kernels)
     if not np.all(np.isfinite(J)):
         return math.inf
     return float(np.max(np.abs(np.linalg.eigvals(J))))
@@ -120,7 +126,7 @@ def substeps_for(rate: float, dt: float) -> int:
     return max(1, math.ceil(need))
 
 
-def _sigma_that_works(p: KernelParams, dt: float) -> float | None:
+def _sigma_that_works(p: KernelParams, dt: float, kernels: _backend.Backend | None) -> float | None:
     """A sigma (further from 0) at which the loop needs at most MAX_SUBSTEPS substeps, if changing sigma helps.
 
     The stiffness that grows near sigma = 0 is the CL law's; with the LQR baseline, no controller, or a
@@ -131,7 +137,7 @@ def _sigma_that_works(p: KernelParams, dt: float) -> float | None:
     limit = MAX_SUBSTEPS * SUBSTEP_REACH / dt
 
     def ok(s: float) -> bool:
-        return fastest_rate(p._replace(sigma=s)) <= limit
+        return fastest_rate(p._replace(sigma=s), kernels) <= limit
 
     bad, good = p.sigma, None
     s = p.sigma
@@ -154,9 +160,11 @@ def _sigma_that_works(p: KernelParams, dt: float) -> float | None:
     return good
 
 
-def with_substeps(p: KernelParams, dt: float) -> KernelParams:
-    """p with ``substeps`` and ``fastest_rate`` set by the rule for a step of dt; StiffLoopError above MAX_SUBSTEPS."""
-    rate = fastest_rate(p)
+def with_substeps(p: KernelParams, dt: float, kernels: _backend.Backend | None = None) -> KernelParams:
+    """p with ``substeps`` and ``fastest_rate`` set by the rule for a step of dt; StiffLoopError above MAX_SUBSTEPS.
+
+    ``kernels``: the implementation the rule evaluates the closed loop with (default the compiled one)."""
+    rate = fastest_rate(p, kernels)
     n = substeps_for(rate, dt)
     if n > MAX_SUBSTEPS:
         if not math.isfinite(rate):
@@ -169,7 +177,7 @@ def with_substeps(p: KernelParams, dt: float) -> KernelParams:
                 f"integrates it; {why}"
             )
         hint = f"use dt <= {MAX_SUBSTEPS * SUBSTEP_REACH / rate:.2g} s"
-        sigma = _sigma_that_works(p, dt)
+        sigma = _sigma_that_works(p, dt, kernels)
         if sigma is not None:
             hint += f", or sigma <= {sigma:.2g} with these gains"
         raise StiffLoopError(

@@ -1,0 +1,72 @@
+"""The kernels by dependency injection (smr_viz.kernels.backend): the interpreted kernels give the compiled ones'
+bits, so the live app can start on them and switch at a step boundary without changing a number."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from smr_viz.control.stiffness import closed_loop_jacobian
+from smr_viz.kernels import backend
+from smr_viz.model import kernel_params
+from smr_viz.scenarios import bundled_scenarios, load_scenario
+from smr_viz.simulator import Simulator, step
+
+INTERPRETED = backend.interpreted()
+COMPILED = backend.compiled()
+
+
+def _same_run(a: Simulator, b: Simulator) -> None:
+    np.testing.assert_array_equal(a.state, b.state)
+    np.testing.assert_array_equal(a.trace().data, b.trace().data)
+    assert a.params == b.params and a.metrics() == b.metrics() and a.status == b.status and a.steps == b.steps
+
+
+def test_the_backends_are_what_they_say() -> None:
+    assert COMPILED.is_compiled and not INTERPRETED.is_compiled
+    assert hasattr(COMPILED.run_steps, "py_func") and not hasattr(INTERPRETED.run_steps, "py_func")
+    assert Simulator().backend is COMPILED
+    assert load_scenario("switching").simulator(backend=INTERPRETED).backend is INTERPRETED
+
+
+@pytest.mark.parametrize("name", bundled_scenarios())
+def test_interpreted_and_compiled_runs_are_bit_identical(name: str) -> None:
+    sc = load_scenario(name)
+    a = sc.simulator(backend=INTERPRETED)
+    b = sc.simulator()
+    a.run_until(1.5)
+    b.run_until(1.5)
+    _same_run(a, b)
+
+
+def test_a_switch_at_a_step_boundary_changes_no_number() -> None:
+    """Interpreted, then compiled from step 700 on (with a push and a gain change on the interpreted side), equals the
+    run on the compiled kernels throughout; and back again."""
+    sc = load_scenario("switching")
+    runs = [sc.simulator(backend=INTERPRETED), sc.simulator()]
+    for sim in runs:
+        sim.step(350)
+        sim.kick(0.3)
+        sim.set_gains(sim.gains.replace(k_d=sim.gains.k_d * 1.1))
+        sim.step(350)
+    runs[0].use_backend(COMPILED)
+    for sim in runs:
+        sim.step(2500)  # a long call: the GIL-releasing loop
+    _same_run(*runs)
+    runs[1].use_backend(INTERPRETED)
+    for sim in runs:
+        sim.step(40)
+    _same_run(*runs)
+
+
+def test_the_substep_rule_gives_the_same_record_on_both() -> None:
+    """kernel_params evaluates the closed loop (its Jacobian at the goal) with the kernels it is given: a stiff loop
+    (sigma = -0.05: 8 substeps) gets the same record, substeps and rate included, from either."""
+    sc = load_scenario("parallel-parking")
+    gains = sc.gains.replace(sigma=-0.05)
+    p_i = kernel_params(sc.robot, gains, sc.config, sc.goal, kernels=INTERPRETED)
+    p_c = kernel_params(sc.robot, gains, sc.config, sc.goal)
+    assert p_i == p_c and p_c.substeps == 8
+    np.testing.assert_array_equal(closed_loop_jacobian(p_c, kernels=INTERPRETED), closed_loop_jacobian(p_c))
+    x = sc.initial.to_array()
+    np.testing.assert_array_equal(step(x, p_c, 1e-3, INTERPRETED), step(x, p_c, 1e-3))

@@ -40,3 +40,94 @@ def test_compiled_plot_plumbing_equals_numpy() -> None:
     got = A.columns_of(p, q, r)
     np.testing.assert_array_equal(got, np.concatenate((p, q, r)).T)
     assert got.flags.c_contiguous
+
+
+def _same(got: object, want: object) -> None:
+    """Equal values, and for arrays the same dtype, shape and memory layout (what numba types a call by)."""
+    if isinstance(want, tuple):
+        assert isinstance(got, tuple) and len(got) == len(want)
+        for g, w in zip(got, want, strict=True):
+            _same(g, w)
+    elif isinstance(want, np.ndarray):
+        assert isinstance(got, np.ndarray)
+        assert (got.dtype, got.shape) == (want.dtype, want.shape)
+        assert (got.flags.c_contiguous, got.flags.f_contiguous) == (want.flags.c_contiguous, want.flags.f_contiguous)
+        np.testing.assert_array_equal(got, want)
+    else:
+        assert type(got) is type(want) and got == want
+
+
+def test_the_numpy_stand_ins_return_what_the_compiled_loops_return() -> None:
+    """Until the compiled helpers are loaded a live server runs their numpy stand-ins (arrays.NUMPY); an array made by
+    one is later handed to the other, so each returns the same values, dtypes and layouts, for C, F and strided inputs."""
+    from smr_viz import arrays as A
+
+    rng = np.random.default_rng(5)
+    for _ in range(300):
+        n, k = int(rng.integers(0, 9)), int(rng.integers(1, 5))
+        base = rng.normal(size=(n + 3, k + 2))
+        for rows in (base[:n, :k].copy(), np.asfortranarray(base[:n, :k]), base[1 : n + 1, 1 : k + 1]):
+            other = np.asfortranarray(rng.normal(size=(int(rng.integers(0, 5)), k)))
+            third = rng.normal(size=(2, k))[:, ::-1]
+            for name, args in (
+                ("concat_rows", (rows, other)),
+                ("concat_rows", (other, rows)),
+                ("columns_of", (rows, other, third)),
+                ("gather_columns", (rows, np.arange(k, dtype=np.intp)[::-1].copy())),
+            ):
+                _same(getattr(A.NUMPY, name)(*args), getattr(A.COMPILED, name)(*args))
+        t = np.sort(rng.uniform(0.0, 2.0, size=n))
+        _same(A.NUMPY.bucket_starts(t, 0.3), A.COMPILED.bucket_starts(t, 0.3))
+        if n:
+            v = rng.integers(0, 3, size=n).astype(float)
+            a = int(rng.integers(0, n))
+            _same(A.NUMPY.argmin_argmax(v, a, n), A.COMPILED.argmin_argmax(v, a, n))
+            _same(A.NUMPY.searchsorted(t, 1.0, True), A.COMPILED.searchsorted(t, 1.0, True))
+        cap = n + 2
+        buf = rng.normal(size=(cap, 3))
+        start, m = int(rng.integers(0, cap)), int(rng.integers(0, cap + 1))
+        outs = [np.full((m, 3), np.nan) for _ in range(2)]
+        A.NUMPY.copy_ring(buf, start, m, outs[0])
+        A.COMPILED.copy_ring(buf, start, m, outs[1])
+        _same(outs[0], outs[1])
+        pts = int(rng.integers(1, 6))
+        xs, ys = rng.normal(size=10), rng.normal(size=10)
+        idx = np.sort(rng.integers(0, 10, size=pts)).astype(np.intp)
+        segs = [np.full((7, 2, 3), np.nan, dtype=np.float32) for _ in range(2)]
+        A.NUMPY.fill_segments(xs, ys, idx, 0.01, segs[0])
+        A.COMPILED.fill_segments(xs, ys, idx, 0.01, segs[1])
+        _same(segs[0], segs[1])
+
+
+def test_the_entry_points_follow_the_switch() -> None:
+    """arrays.copy_ring & co. run whichever implementation is in use; the switch changes no result."""
+    from smr_viz import arrays as A
+
+    rows = np.arange(12.0).reshape(4, 3)
+    try:
+        for compiled in (False, True):
+            A.use_compiled(compiled)
+            assert A.compiled_in_use() is compiled
+            _same(A.concat_rows(rows, rows[:1]), np.concatenate((rows, rows[:1])))
+    finally:
+        A.use_compiled(True)
+
+
+def test_loaded_only_runs_numpy_for_argument_types_not_compiled_yet() -> None:
+    """With loaded_only (the live server once its compiled helpers are loaded) a call with argument types the helper
+    was never compiled for runs the numpy stand-in: the same result, and nothing compiled in the caller's thread."""
+    from smr_viz import arrays as A
+
+    a = np.arange(6.0).reshape(3, 2)
+    A.concat_rows(a, a)  # (C, C) compiled
+    odd = np.arange(8).reshape(4, 2)[::-1]  # int64, strided: argument types no other test uses
+    odd.setflags(write=False)
+    known = list(A.COMPILED.concat_rows.signatures)
+    try:
+        A.use_compiled(True, loaded_only=True)
+        _same(A.concat_rows(a, odd), A.NUMPY.concat_rows(a, odd))
+        assert A.COMPILED.concat_rows.signatures == known
+    finally:
+        A.use_compiled(True)
+    _same(A.concat_rows(a, odd), A.NUMPY.concat_rows(a, odd))  # compiling is allowed again
+    assert len(A.COMPILED.concat_rows.signatures) == len(known) + 1

@@ -2,7 +2,8 @@
 
 The physics kernels are written as plain scalar Python (``math`` only) so that they
 read like the paper's equations and run without numba. When numba is importable (it
-is a declared dependency) they are compiled to machine code and cached on disk.
+is a declared dependency) they are compiled to machine code and cached on disk, per machine, in the
+user's cache directory (:func:`kernel_cache_dir`), not in the source tree.
 Set ``SMR_VIZ_NO_JIT=1`` to run the same functions as plain Python (slow, but handy
 for debugging and for checking that the compiled and interpreted paths agree).
 
@@ -14,8 +15,11 @@ handing the GIL over and getting it back costs more than such a call (docs/perfo
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import os
+import sys
+import tempfile
 from collections.abc import Callable
 from typing import Any, TypeVar
 
@@ -38,6 +42,7 @@ except ImportError:  # pragma: no cover - exercised with SMR_VIZ_NO_JIT=1
 _PKG_DIR = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))  # smr_viz/
 
 
+@functools.cache
 def _package_stamp() -> str:
     h = hashlib.sha256()
     for root, dirs, files in os.walk(_PKG_DIR):
@@ -47,6 +52,36 @@ def _package_stamp() -> str:
                 with open(os.path.join(root, name), "rb") as f:
                     h.update(name.encode() + b"\0" + f.read())
     return h.hexdigest()
+
+
+def user_cache_dir() -> str:
+    """The user's cache directory for smr-viz, as platformdirs has it: $XDG_CACHE_HOME/smr-viz (default
+    ~/.cache/smr-viz) on Linux, ~/Library/Caches/smr-viz on macOS, %LOCALAPPDATA%\\smr-viz\\Cache on Windows."""
+    if sys.platform == "win32":
+        base = os.environ.get("LOCALAPPDATA") or os.path.join(os.path.expanduser("~"), "AppData", "Local")
+        return os.path.join(base, "smr-viz", "Cache")
+    if sys.platform == "darwin":
+        return os.path.join(os.path.expanduser("~/Library/Caches"), "smr-viz")
+    xdg = os.environ.get("XDG_CACHE_HOME", "").strip()
+    base = xdg if os.path.isabs(xdg) else os.path.join(os.path.expanduser("~"), ".cache")
+    return os.path.join(base, "smr-viz")
+
+
+@functools.cache
+def cache_stamp() -> str:
+    """What the compiled kernels depend on: the core's sources, numba's and Python's versions (16 hex digits)."""
+    versions = f"{getattr(_numba, '__version__', 'no numba')} {sys.version}"
+    return hashlib.sha256((_package_stamp() + versions).encode()).hexdigest()[:16]
+
+
+def kernel_cache_dir() -> str:
+    """Where the compiled kernels of this version of the core are cached on this machine: under
+    NUMBA_CACHE_DIR if the user set it (as numba does), else in the user's cache directory
+    (:func:`user_cache_dir`), in a directory of its own per :func:`cache_stamp`; never in the source tree."""
+    numba_dir = os.environ.get("NUMBA_CACHE_DIR", "").strip()
+    if numba_dir:
+        return os.path.join(os.path.abspath(numba_dir), f"smr-viz-{cache_stamp()}")
+    return os.path.join(user_cache_dir(), cache_stamp())
 
 
 def _install_package_stamp() -> None:
@@ -68,14 +103,30 @@ def _install_package_stamp() -> None:
                     return None
                 return super().from_function(py_func, py_file)
 
+        Locator.__qualname__ = Locator.__name__ = f"Stamped{base.__name__}"
         return Locator
 
-    # NUMBA_CACHE_DIR, else __pycache__ beside the source, else (package directory not writable)
-    # the user-wide cache (~/.cache/numba): the fallback must carry the stamp as well.
+    class UserCacheLocator(caching.UserWideCacheLocator):  # type: ignore[misc, name-defined]
+        """The kernels' own directory of the user's cache (:func:`kernel_cache_dir`)."""
+
+        def __init__(self, py_func: Any, py_file: str) -> None:
+            super().__init__(py_func, py_file)
+            self._cache_path = os.path.join(kernel_cache_dir(), self.get_suitable_cache_subpath(py_file))
+
+    class TempCacheLocator(caching.UserWideCacheLocator):  # type: ignore[misc, name-defined]
+        """The last resort when the user's cache directory is not writable: a directory of this user's in /tmp."""
+
+        def __init__(self, py_func: Any, py_file: str) -> None:
+            super().__init__(py_func, py_file)
+            user = str(os.getuid()) if hasattr(os, "getuid") else "user"
+            base = os.path.join(tempfile.gettempdir(), f"smr-viz-{user}", cache_stamp())
+            self._cache_path = os.path.join(base, self.get_suitable_cache_subpath(py_file))
+
+    # NUMBA_CACHE_DIR if set, else the user's cache directory, else /tmp: every one carries the stamp.
     impl._locator_classes[:0] = [
         stamped(caching.UserProvidedCacheLocator),
-        stamped(caching.InTreeCacheLocator),
-        stamped(caching.UserWideCacheLocator),
+        stamped(UserCacheLocator),
+        stamped(TempCacheLocator),
     ]
 
 

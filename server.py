@@ -101,6 +101,7 @@ def main(argv: list[str] | None = None) -> int:
         sys.stderr.write(f"server.py: error: {problem}\n")
         return 2
     from smr_viz.app.app import DEFAULT_SCENARIO, App
+    from smr_viz.app.backends import LIVE
     from smr_viz.app.guard import is_loopback
     from smr_viz.scenarios import Scenario, ScenarioError, load_scenario
 
@@ -132,10 +133,6 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, lambda *_: done.set())
     try:
         try:
-            print(
-                "smr-viz: loading the simulator (the first start on a machine compiles it, ~20-60 s; later starts ~1 s)",
-                flush=True,
-            )
             app.start()
         except OSError as e:
             sys.stderr.write(f"server.py: error: cannot listen on {args.host}:{args.port}: {e}\n")
@@ -143,6 +140,12 @@ def main(argv: list[str] | None = None) -> int:
         mode = "one robot for all clients" if args.shared else "one robot per browser tab"
         where = f" (or this machine's address, port {app.port})" if args.host in ("0.0.0.0", "::") else ""
         print(f"smr-viz: scenario {scenario.name!r}, {mode}. Open {app.url}{where}  (Ctrl-C to stop)", flush=True)
+        if LIVE.state == "compiling":
+            print(
+                "smr-viz: the first start of this version on this machine: the kernels are compiled in the background "
+                "(~30 s); until then the robots run on the interpreted kernels (the status line says so)",
+                flush=True,
+            )
         while not done.wait(0.5):
             pass
     except KeyboardInterrupt:

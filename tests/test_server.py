@@ -1,9 +1,11 @@
-"""The server: start and stop, server.py's flags, the scenarios it offers, nothing compiled while it serves."""
+"""The server: start and stop, server.py's flags, the scenarios it offers, served at once, nothing compiled while it steps."""
 
 from __future__ import annotations
 
 import json
+import os
 import pathlib
+import shutil
 import signal
 import socket
 import subprocess
@@ -21,8 +23,8 @@ from smr_viz.scenarios import load_scenario
 pytestmark = pytest.mark.filterwarnings("ignore:Queued a .* on a closed connection:UserWarning")
 
 
-_NO_COMPILE_AFTER_START = r"""
-import json, sys, threading, time
+_NO_COMPILE_IN_THE_STEPPING_THREAD = r"""
+import json, os, sys, threading, time
 from numba.core import dispatcher, sigutils
 
 compiled = []
@@ -35,27 +37,38 @@ def spy(self, sig):
     return original(self, sig)
 
 dispatcher.Dispatcher.compile = spy
+t0 = time.monotonic()
 from smr_viz.app.app import App
+from smr_viz.app.backends import LIVE
 from smr_viz.app.loop import Kick, Reset, SetPaused, SetSpeed
 
 app = App("127.0.0.1", int(sys.argv[1]), "parallel-parking", cheap_lighting=True, shared=True)
-app.start()  # warms up, then serves: the shared robot runs in the stepping thread from here on
-served = len(compiled)
+app.start()  # serves at once; the kernels are compiled (or loaded) in the background
+state_at_start = LIVE.state
 loop = app.shared_session.loop
+deadline = time.monotonic() + 400
+while app.shared_session.count < 1 and time.monotonic() < deadline:
+    time.sleep(0.01)
+first = {"s": time.monotonic() - t0, "kernels": repr(loop.frame().backend), "note": loop.frame().kernels_note}
+while not LIVE.ready.wait(0.05) and time.monotonic() < deadline:
+    pass
+time.sleep(0.3)  # a few frames on the compiled kernels
+switched = repr(loop.sim.backend)
 loop.post(SetSpeed(10.0))
-deadline = time.monotonic() + 120
-while loop.sim.t < 14.0 and time.monotonic() < deadline:  # the plots fill, thin and slide
+t_switch = loop.sim.t
+while loop.sim.t < t_switch + 14.0 and time.monotonic() < deadline:  # the plots fill, thin and slide
     time.sleep(0.05)
 loop.post(Kick(0.5))
 time.sleep(0.5)
-t = loop.sim.t
+t = loop.sim.t - t_switch
 loop.post(SetPaused(True))
 loop.post(Reset())  # paused: the next frames' traces hold one row
 time.sleep(0.5)
 loop.post(SetPaused(False))
 time.sleep(0.5)
 app.stop()
-print(json.dumps({"t": t, "before": served, "after": compiled[served:]}))
+print(json.dumps({"t": t, "state": state_at_start, "first": first, "switched": switched, "compiled": compiled,
+                  "compiled_here": LIVE.compiled_here}))
 """
 
 
@@ -209,15 +222,44 @@ def test_server_py_refuses_two_scenario_files_of_one_name(tmp_path: Path, capsys
     assert "another --scenario is also named 'same'" in line
 
 
-def test_nothing_compiles_in_the_stepping_thread_once_the_app_serves() -> None:
-    """In a fresh interpreter: every kernel the frames, pushes and plot updates need was compiled (or loaded
-    from the cache) by the warm-up, before the first client could be served; none in the stepping thread."""
-
+def _run_app_script(env: dict[str, str]) -> dict[str, Any]:
     out = subprocess.run(
-        [sys.executable, "-c", _NO_COMPILE_AFTER_START, str(free_port())],
-        capture_output=True, text=True, cwd=ROOT, timeout=600,
+        [sys.executable, "-c", _NO_COMPILE_IN_THE_STEPPING_THREAD, str(free_port())],
+        capture_output=True, text=True, cwd=ROOT, timeout=600, env={**os.environ, **env},
     )  # fmt: skip
     assert out.returncode == 0, out.stderr[-2000:]
-    result = json.loads(out.stdout.strip().splitlines()[-1])
-    assert result["t"] > 14.0 and result["before"] > 0
-    assert result["after"] == [], result["after"]
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def test_nothing_compiles_in_the_stepping_thread() -> None:
+    """In a fresh interpreter: the app serves at once; the kernels are compiled or loaded from the cache by the
+    loader thread (or the process it runs), the robot switches to them, and no kernel is ever compiled or loaded
+    in the stepping thread, before the switch or after it (plots filling, a push, a reset)."""
+    result = _run_app_script({})
+    assert result["t"] > 14.0
+    assert result["switched"] == "<compiled kernels>"
+    stepping = [name for thread, name in result["compiled"] if thread != "kernel-loader"]
+    assert stepping == [], stepping
+    assert any(thread == "kernel-loader" for thread, _ in result["compiled"])
+
+
+def test_a_cold_start_serves_on_the_interpreted_kernels_and_switches_when_they_are_compiled(tmp_path: Path) -> None:
+    """An empty kernel cache (here: numba's cache of the kernels without the app's entry-point file, so that the
+    compiling process has little to compile): the first frame is served on the interpreted kernels, saying so, while
+    a background process builds the compiled ones; then the robot switches and nothing compiles in the stepping thread
+    (the old code compiled for 20-40 s before it served)."""
+    from smr_viz.app.backends import ENTRY_FILE
+    from smr_viz.kernels._jit import kernel_cache_dir
+
+    numba_dir = tmp_path / "numba-cache"
+    warm = Path(kernel_cache_dir())
+    if warm.is_dir():
+        shutil.copytree(warm, numba_dir, ignore=shutil.ignore_patterns(ENTRY_FILE))
+    result = _run_app_script({"NUMBA_CACHE_DIR": str(numba_dir)})
+    assert result["state"] == "compiling"
+    assert result["first"]["kernels"] == "<interpreted kernels>"
+    assert "interpreted kernels while the compiled ones are built" in result["first"]["note"]
+    assert result["switched"] == "<compiled kernels>" and result["compiled_here"] == 0
+    stepping = [name for thread, name in result["compiled"] if thread != "kernel-loader"]
+    assert stepping == [], stepping
+    assert list(numba_dir.glob(f"smr-viz-*/{ENTRY_FILE}"))

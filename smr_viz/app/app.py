@@ -22,8 +22,9 @@ import numpy as np
 import viser
 
 from ..scenarios import Scenario, bundled_scenarios, load_scenario, scenario_dir
+from .backends import LIVE
 from .guard import GuiGuard, OriginPolicy, origin_check
-from .loop import Frame, Kick, Reset, SetSpeed, SimLoop
+from .loop import Frame, SimLoop
 from .panel import Panel
 from .scene import RobotScene, setup_world
 
@@ -174,11 +175,18 @@ class App:
         return f"http://{host}:{self.port}"
 
     def start(self) -> None:
-        _warm_up(self.scenario)
-        with origin_check(self.origins) as checked:
-            server = viser.ViserServer(host=self.host, port=self.requested_port, verbose=False)
+        # Serve at once: the robots run on the interpreted kernels until the compiled ones are loaded (compiled
+        # in a background process on a cold cache); each switches at a step boundary (smr_viz.app.backends).
+        LIVE.start()
+        try:
+            with origin_check(self.origins) as checked:
+                server = viser.ViserServer(host=self.host, port=self.requested_port, verbose=False)
+        except BaseException:
+            LIVE.stop()
+            raise
         if not checked:  # the block wraps only this server's start: a port recorded means the check is in place
             server.stop()
+            LIVE.stop()
             raise RuntimeError(
                 f"viser {viser.__version__} did not start its server through websockets.asyncio.server.serve, "
                 "so the Origin check (smr_viz.app.guard) is not in place; refusing to serve"
@@ -251,45 +259,4 @@ class App:
         if self.server is not None:
             self.server.stop()
             self.server = None
-
-
-class _Headless:
-    """Stands in for viser's scene and GUI APIs and for every handle they give: takes any call and assignment."""
-
-    def __getattr__(self, name: str) -> Any:
-        if name.startswith("__"):
-            raise AttributeError(name)
-        return _Headless()
-
-    def __call__(self, *args: Any, **kwargs: Any) -> Any:
-        return _Headless()
-
-    def __enter__(self) -> Any:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        return None
-
-
-def _warm_up(scn: Scenario) -> None:
-    """Compile (or load from numba's cache) every kernel that frames and plot updates call, before serving.
-
-    A first call of a compiled function compiles it (or loads it from the cache) where it is made; made
-    in the shared stepping thread, the first frame, push or plot update that needed a kernel froze every
-    robot (11-30 s on a cold cache). So a robot runs here headless through the very views the app draws
-    with (scene, panel, plots on stand-ins for viser), long enough for the time plots to thin (> 400
-    rows) and to slide their buckets, with a push and a reset. numba compiles a kernel once per argument
-    layout: a run's first frame has a trace of one row, whose columns are contiguous (later ones are
-    strided views), so that frame is drawn too.
-    """
-    session = Session(_Headless(), _Headless(), scn, lambda title, body: None)
-    loop = session.loop
-    loop.run_ticks(1, wall_per_tick=0.0)  # the first frame of a run: a trace of one row
-    loop.post(SetSpeed(10.0))
-    loop.run_ticks(60)  # 10 s of simulated time: the plots fill and thin
-    loop.post(Kick(0.5))
-    loop.run_ticks(48)
-    loop.post(Reset())
-    frame = loop.run_ticks(12)
-    if frame.status == "error" or not math.isfinite(frame.t):
-        raise RuntimeError(f"the app's views failed on {scn.name!r} before serving: {frame.message}")
+            LIVE.stop()

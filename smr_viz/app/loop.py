@@ -26,12 +26,14 @@ from typing import Any, Generic, Literal, TypeVar
 import numpy as np
 
 from ..analysis import stable_sigma_interval
+from ..kernels.backend import Backend
 from ..kernels.record import KernelParams
 from ..model import Posture, State
 from ..params import Gains, RobotParams, SimConfig, sigma_interval_eq17
 from ..scenarios import Scenario
 from ..simulator import Simulator, inputs_at, posture_error
 from ..trace import Trace
+from .backends import LIVE
 from .frames import TRAIL_WINDOW, ViewData, ViewPreparer, ViewSettings
 
 __all__ = [
@@ -234,7 +236,9 @@ class Frame:
     an asymptotically stable upright) is computed off the stepping thread
     (:class:`_Analyses`): ``stable_status`` is ``ready``, ``computing`` or ``failed``
     (``stable_error`` says why). ``substep_note`` says how many RK4 substeps a step takes and why
-    when the closed loop is stiff for dt ('' otherwise).
+    when the closed loop is stiff for dt ('' otherwise). ``backend`` is the kernels the simulator ran
+    on (the readouts use them too); ``kernels_note`` says why when they are not the compiled ones
+    ('' otherwise; :mod:`smr_viz.app.backends`).
     """
 
     t: float
@@ -262,6 +266,8 @@ class Frame:
     views: ViewData | None = None
     events: tuple[tuple[str, str], ...] = field(default=())
     refused: tuple[Command, ...] = field(default=())
+    backend: Backend | None = None
+    kernels_note: str = ""
 
     @_lazy
     def finite(self) -> bool:
@@ -269,7 +275,7 @@ class Frame:
 
     @_lazy
     def _inputs(self) -> tuple[float, float, float]:
-        return inputs_at(self.state, self.params) if self.finite else (math.nan, math.nan, math.nan)
+        return inputs_at(self.state, self.params, self.backend) if self.finite else (math.nan, math.nan, math.nan)
 
     @property
     def inputs(self) -> tuple[float, float]:
@@ -532,7 +538,8 @@ class SimLoop:
 
     # ---- the loop -------------------------------------------------------------------------
     def _load(self, scenario: Scenario) -> None:
-        sim = scenario.simulator(record_every=10, capacity=int(TRAIL_WINDOW / (10 * scenario.config.dt)) + 8)
+        capacity = int(TRAIL_WINDOW / (10 * scenario.config.dt)) + 8
+        sim = scenario.simulator(record_every=10, capacity=capacity, backend=LIVE.backend)
         self._scenario = scenario
         self._sim = sim
         self._pending_robot: RobotParams | None = None
@@ -548,6 +555,7 @@ class SimLoop:
         wall = now - self._last
         self._last = now
         try:
+            self._follow_kernels()
             self._drain()
             advanced = 0.0
             if not self._paused and not self._sim.stopped:
@@ -567,6 +575,13 @@ class SimLoop:
         self._next_tick += period
         if self._next_tick < time.perf_counter() - period:  # far behind: do not try to catch up
             self._next_tick = time.perf_counter()
+
+    def _follow_kernels(self) -> None:
+        """Step on the kernels the app runs on now (a step boundary: the compiled ones replace the interpreted
+        ones once they are loaded, :mod:`smr_viz.app.backends`; the results are the same bits)."""
+        kernels = LIVE.backend
+        if kernels is not self._sim.backend:
+            self._sim.use_backend(kernels)
 
     def _advance(self, wall: float, carry: float, period: float) -> tuple[float, float]:
         """Step the simulator by wall * speed seconds within a compute budget; returns (advanced, carry)."""
@@ -776,6 +791,8 @@ class SimLoop:
             views=views,
             events=events,
             refused=refused,
+            backend=sim.backend,
+            kernels_note="" if sim.backend.is_compiled else (LIVE.note() or "interpreted kernels"),
         )
 
     def _publish(self) -> None:
@@ -800,6 +817,7 @@ class SimLoop:
         carry = 0.0
         for _ in range(n):
             try:
+                self._follow_kernels()
                 self._drain()
                 if not self._paused and not self._sim.stopped:
                     _, carry = self._advance(wall, carry, math.inf)

@@ -512,6 +512,8 @@ def _status_text(frame: Frame) -> str:
         lines.append(f"pending until Reset: {', '.join(frame.pending)}")
     if frame.substep_note:
         lines.append(frame.substep_note)
+    if frame.kernels_note:
+        lines.append(frame.kernels_note)
     return "  \n".join(lines)
 
 

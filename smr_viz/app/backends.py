@@ -1,0 +1,222 @@
+"""The kernels the live app runs on: interpreted from the first second, compiled as soon as they are loaded.
+
+On a cold start (an empty kernel cache: a fresh install, or an edited core) numba compiled 20-40 s of
+kernels before the page was served. Now :meth:`LiveKernels.start` (called by ``App.start``) returns at
+once and every robot runs on the interpreted kernels (:func:`smr_viz.kernels.backend.interpreted`, the
+same source, bit for bit the same results; ~170 us per RK4 step, so one robot keeps real time at
+dt = 1 ms) with the per-frame array helpers on numpy (:func:`smr_viz.arrays.use_compiled`). A loader
+thread, meanwhile:
+
+1. if this version's entry-point file is missing from the kernel cache (:func:`smr_viz.kernels._jit.kernel_cache_dir`),
+   runs ``python -m smr_viz.app.warm`` in a background process at a lower priority: it compiles every
+   kernel the app calls into numba's cache by running a robot headless through the app's views, and
+   writes the file (the argument types each entry point was called with);
+2. loads every entry point for those argument types from the cache (numba's ``Dispatcher.compile`` of a
+   cached signature compiles nothing), then publishes the compiled kernels. Each robot's loop switches
+   to them at its next step boundary (``SimLoop``), and the array helpers switch.
+
+The stepping thread never waits for the compile nor for the loading: until the compiled kernels are
+published it keeps stepping on the interpreted ones. A warm start (the file is there) skips step 1.
+One process-wide instance, :data:`LIVE`: the compiled kernels are process-wide (numba's dispatchers).
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+import subprocess
+import sys
+import threading
+import time
+from typing import Any
+
+from .. import arrays
+from ..kernels import backend as _backend
+from ..kernels.backend import Backend
+
+__all__ = ["LiveKernels", "LIVE", "ENTRY_FILE", "entry_points", "save_signatures", "load_signatures"]
+
+ENTRY_FILE = "entry-points.pkl"  # in the kernel cache directory: the entry points' signatures
+
+
+def entry_points() -> dict[str, Any]:
+    """Every compiled function the app calls from Python, by name: the compiled backend's and the array helpers'."""
+    compiled = _backend.compiled()
+    found = {f"kernels.{n}": getattr(compiled, n) for n in _backend.ENTRY_POINTS}
+    found.update({f"arrays.{n}": getattr(arrays.COMPILED, n) for n in vars(arrays.COMPILED)})
+    return {name: fn for name, fn in found.items() if hasattr(fn, "signatures")}  # none without numba
+
+
+def save_signatures(path: str) -> int:
+    """Write the argument types every entry point has been called with so far to ``path`` (atomically);
+    returns how many there are."""
+    sigs = {name: list(fn.signatures) for name, fn in entry_points().items()}
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    tmp = f"{path}.{os.getpid()}.tmp"
+    with open(tmp, "wb") as f:
+        pickle.dump(sigs, f)
+    os.replace(tmp, path)
+    return sum(len(v) for v in sigs.values())
+
+
+def _read_signatures(path: str) -> dict[str, list[Any]] | None:
+    try:
+        with open(path, "rb") as f:
+            sigs = pickle.load(f)  # written by smr_viz.app.warm into this user's cache, beside numba's own pickles
+    except FileNotFoundError:
+        return None
+    except Exception:  # a truncated or foreign file: build it again
+        return None
+    return sigs if isinstance(sigs, dict) else None
+
+
+def load_signatures(sigs: dict[str, list[Any]]) -> int:
+    """Load every entry point for the argument types in ``sigs`` (from numba's cache where it has them, else
+    compiled here); returns how many had to be compiled here (0 when the cache was complete)."""
+    points = entry_points()
+    missed = 0
+    for name, fn in points.items():
+        for sig in sigs.get(name, ()):
+            before = sum(fn.stats.cache_misses.values())
+            fn.compile(sig)
+            missed += sum(fn.stats.cache_misses.values()) - before
+    return missed
+
+
+class LiveKernels:
+    """Which kernels the live app's robots run on now (:attr:`backend`), and the loader that brings the compiled ones.
+
+    ``command``: how to run the compiling process (default ``python -m smr_viz.app.warm OUT``; OUT is
+    appended). ``start``/``stop`` are counted: the compiling process is stopped when the last app stops.
+    """
+
+    def __init__(self, command: list[str] | None = None) -> None:
+        self._command = command or [sys.executable, "-m", "smr_viz.app.warm"]
+        self._lock = threading.Lock()
+        self._users = 0
+        self._backend: Backend | None = None  # None: compiled (no app asked for the interpreted start)
+        self._state = "compiled"
+        self._error = ""
+        self._proc: subprocess.Popen[bytes] | None = None
+        self._thread: threading.Thread | None = None
+        self._stopping = threading.Event()
+        self.ready = threading.Event()  # set once the compiled kernels are published
+        self.started_at = 0.0
+        self.ready_after: float | None = None  # s from start() to the compiled kernels, once they are in
+        self.compiled_here = 0  # signatures the loader compiled itself (the cache lacked them)
+
+    @property
+    def backend(self) -> Backend:
+        """The kernels a robot should step on now (read at every step boundary)."""
+        b = self._backend
+        return b if b is not None else _backend.compiled()
+
+    @property
+    def state(self) -> str:
+        """``compiled``, ``compiling`` (the background process runs), ``loading`` (from the cache) or ``failed``."""
+        return self._state
+
+    def note(self) -> str:
+        """'' on the compiled kernels, else one line for a status line saying what the robots run on and why."""
+        state = self._state
+        if state == "compiled":
+            return ""
+        if state == "failed":
+            return f"interpreted kernels (slower): the compiled ones could not be built ({self._error})"
+        if state == "compiling":
+            return "interpreted kernels while the compiled ones are built (the first start of this version on this machine, ~30 s)"
+        return "interpreted kernels while the compiled ones are loaded"
+
+    def start(self) -> None:
+        """Serve on the interpreted kernels until the compiled ones are loaded (at once if they already are)."""
+        with self._lock:
+            self._users += 1
+            if self.ready.is_set() or self._thread is not None:
+                return
+            if not _has_numba():  # SMR_VIZ_NO_JIT=1 or no numba: the "compiled" kernels are the plain functions
+                self.ready.set()
+                self.ready_after = 0.0
+                return
+            self._backend = _backend.interpreted()
+            arrays.use_compiled(False)
+            path = self._entry_file()
+            self._state = "loading" if os.path.exists(path) else "compiling"
+            self._stopping.clear()
+            self.started_at = time.perf_counter()
+            self._thread = threading.Thread(target=self._run, args=(path,), name="kernel-loader", daemon=True)
+            self._thread.start()
+
+    def stop(self) -> None:
+        """One app fewer; with none left, stop a compiling process (the kernels compiled so far stay cached)."""
+        with self._lock:
+            self._users = max(0, self._users - 1)
+            if self._users > 0:
+                return
+            self._stopping.set()
+            proc = self._proc
+            thread = self._thread
+        if proc is not None and proc.poll() is None:
+            proc.terminate()
+            try:
+                proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:  # pragma: no cover - a compiler that ignores SIGTERM
+                proc.kill()
+                proc.wait()
+        if thread is not None:
+            thread.join(timeout=30)
+
+    @staticmethod
+    def _entry_file() -> str:
+        from ..kernels._jit import kernel_cache_dir
+
+        return os.path.join(kernel_cache_dir(), ENTRY_FILE)
+
+    def _run(self, path: str) -> None:
+        try:
+            sigs = _read_signatures(path)
+            if sigs is None:
+                self._state = "compiling"
+                self._compile(path)
+                if self._stopping.is_set():
+                    return
+                sigs = _read_signatures(path)
+                if sigs is None:
+                    raise RuntimeError(f"the compiling process wrote no readable {ENTRY_FILE}")
+            self._state = "loading"
+            self.compiled_here = load_signatures(sigs)
+            compiled = _backend.compiled()
+            with self._lock:
+                arrays.use_compiled(True, loaded_only=True)  # never a compile in the stepping thread
+                self._backend = compiled  # the loops switch at their next step boundary
+                self._state = "compiled"
+                self.ready_after = time.perf_counter() - self.started_at
+                self.ready.set()
+        except Exception as e:  # stay on the interpreted kernels and say why
+            self._error = f"{type(e).__name__}: {e}"[:300]
+            self._state = "failed"
+            sys.stderr.write(f"smr-viz: the compiled kernels are not available, running interpreted: {self._error}\n")
+        finally:
+            with self._lock:
+                self._thread = None
+                self._proc = None
+
+    def _compile(self, path: str) -> None:
+        with self._lock:
+            if self._stopping.is_set():
+                return
+            self._proc = proc = subprocess.Popen(
+                [*self._command, path], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
+            )
+        _, err = proc.communicate()
+        if proc.returncode != 0 and not self._stopping.is_set():
+            last = err.decode(errors="replace").strip().splitlines()[-1:] or [f"exit status {proc.returncode}"]
+            raise RuntimeError(f"the compiling process failed: {last[0]}")
+
+
+def _has_numba() -> bool:
+    from ..kernels import _jit
+
+    return _jit._numba is not None
+
+
+LIVE = LiveKernels()

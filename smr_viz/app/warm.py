@@ -1,0 +1,83 @@
+"""Compile every kernel the live app calls into numba's cache: ``python -m smr_viz.app.warm OUT``.
+
+The process :class:`smr_viz.app.backends.LiveKernels` runs in the background on a cold start (at a lower
+priority than the server). It runs robots headless through the very views the app draws with (scene,
+panel and plots on stand-ins for viser) on the compiled kernels: long enough for the time plots to
+thin (> 400 rows) and slide their buckets, with a push, a gain change, a long step, a reset and the
+first frame of a run (a trace of one row, whose columns are contiguous: numba compiles a kernel once
+per argument layout). Then it writes to OUT the argument types every entry point was called with
+(:func:`smr_viz.app.backends.save_signatures`), which the server loads from the cache. Exit status 0
+when done, 1 (with one line on stderr) if a view failed.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+from typing import Any
+
+from ..scenarios import Scenario, load_scenario
+from .app import DEFAULT_SCENARIO, Session
+from .backends import save_signatures
+from .loop import Change, Kick, Reset, SetSpeed, Step
+
+__all__ = ["warm_up", "main"]
+
+
+class _Headless:
+    """Stands in for viser's scene and GUI APIs and for every handle they give: takes any call and assignment."""
+
+    def __getattr__(self, name: str) -> Any:
+        if name.startswith("__"):
+            raise AttributeError(name)
+        return _Headless()
+
+    def __call__(self, *args: Any, **kwargs: Any) -> Any:
+        return _Headless()
+
+    def __enter__(self) -> Any:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        return None
+
+
+def warm_up(scn: Scenario) -> None:
+    """Run one robot of ``scn`` headless through the app's views, calling every kernel a live session calls."""
+    session = Session(_Headless(), _Headless(), scn, lambda title, body: None)
+    loop = session.loop
+    loop.run_ticks(1, wall_per_tick=0.0)  # the first frame of a run: a trace of one row
+    loop.post(SetSpeed(10.0))
+    loop.run_ticks(60)  # 10 s of simulated time: the plots fill and thin
+    loop.post(Kick(0.5))
+    loop.post(Change("gains", (("k_d", scn.gains.k_d * 1.01),)))  # new kernel parameters: the substep rule
+    loop.run_ticks(48)
+    loop.post(Step(3000))  # a long step releases the GIL (smr_viz.simulator.GIL_RELEASE_STEPS)
+    loop.post(Reset())
+    loop.run_ticks(12)
+    loop.post(SetSpeed(0.1))  # few rows per plot update: one-row arrays (both C- and F-contiguous)
+    frame = loop.run_ticks(90)
+    loop.sim.metrics()
+    if frame.status == "error" or not math.isfinite(frame.t):
+        raise RuntimeError(f"the app's views failed on {scn.name!r}: {frame.message}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = sys.argv[1:] if argv is None else argv
+    if len(args) != 1:
+        sys.stderr.write("usage: python -m smr_viz.app.warm OUT\n")
+        return 2
+    if hasattr(os, "nice"):
+        os.nice(10)  # the server's robots and the browser go first
+    try:
+        warm_up(load_scenario(DEFAULT_SCENARIO))
+        save_signatures(args[0])
+    except Exception as e:
+        sys.stderr.write(f"{type(e).__name__}: {e}\n")
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

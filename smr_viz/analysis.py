@@ -25,7 +25,8 @@ from .kernels.record import N_COLS, STATUS_FALLEN, STATUS_OK
 from .limits import MAX_STEPS, check_batch, check_run, check_work
 from .metrics import SETTLE_BAND, new_records
 from .model import State, kernel_params
-from .params import Gains, RobotParams, SimConfig, field_spec, shown
+from .params import FALL_HORIZON, FALL_MARGIN, Gains, RobotParams, SimConfig, field_spec, shown
+from .progress import NO_PROGRESS, Advance
 
 __all__ = [
     "stable_sigma_interval",
@@ -34,6 +35,7 @@ __all__ = [
     "holding_torque",
     "PAPER_TABLE2",
     "FALL_MARGIN",
+    "table2_steps",
 ]
 
 
@@ -121,12 +123,8 @@ PAPER_TABLE2: dict[float, tuple[float, float, float]] = {
     0.1: (2.50, 2.33, 0.53),
 }
 
-# The body "falls" under a saturation level when, starting at rest at theta0, |theta|
-# exceeds |theta0| + FALL_MARGIN within FALL_HORIZON seconds. Unsaturated, the undamped
-# CL loop oscillates between -theta0 and theta0, so any torque that cannot hold the
-# body at theta0 lets it run past at once.
-FALL_MARGIN = 0.1  # rad
-FALL_HORIZON = 5.0  # s
+# The body "falls" under a saturation level when, starting at rest at theta0, |theta| exceeds
+# |theta0| + FALL_MARGIN within FALL_HORIZON seconds (smr_viz.params, where the command line's help reads them).
 TABLE2_DT = 1e-4  # s, fine enough for the sharp peak at theta0 = 2
 
 
@@ -212,12 +210,18 @@ def _free_oscillation(
     return int(status), rec[: rows + 1] if record else rec, p
 
 
+def table2_steps(rows: int, duration: float = 10.0) -> int:
+    """The integration steps a Table 2 of ``rows`` rows takes at most (its oscillations and its bisections)."""
+    return rows * (check_run(duration, TABLE2_DT, 1) + TABLE2_BISECTIONS * check_run(FALL_HORIZON, 1e-3))
+
+
 def table2(
     theta0s: tuple[float, ...] | list[float] = (2.0, 1.0, 0.5, 0.3, 0.1),
     robot: RobotParams | None = None,
     sigma: float = -0.2,
     *,
     duration: float = 10.0,
+    progress: Advance = NO_PROGRESS,
 ) -> list[Table2Row]:
     """The paper's Table 2 for u1 = u_c alone (k_c = 1, k_d = 0), undamped, as the paper made it.
 
@@ -225,20 +229,23 @@ def table2(
     over ``duration`` s of the free oscillation (RK4, dt = 1e-4 s, every step recorded,
     parabolic refinement of the peak), and by bisection the saturation level below
     which the body falls (see FALL_MARGIN), next to the closed-form holding torque u*.
+    ``progress`` is told the steps of each run (at most :func:`table2_steps` in all; smr_viz.progress).
     """
     robot = robot or RobotParams()
     sigma = Gains(sigma=sigma).sigma  # refuses a sigma out of its range
     theta0s = [_table2_theta0(v) for v in theta0s]
     if not theta0s:
         raise ValueError("theta0: give at least one initial deviation in rad")
-    per_row = check_run(duration, TABLE2_DT, 1) + TABLE2_BISECTIONS * check_run(FALL_HORIZON, 1e-3)
+    per_row = table2_steps(1, duration)
     check_work(
         len(theta0s) * per_row, f"a Table 2 of {len(theta0s)} rows", f"ask for at most {MAX_STEPS // per_row} rows"
     )
+    oscillation_steps, fall_steps = round(duration / TABLE2_DT), round(FALL_HORIZON / 1e-3)
     out: list[Table2Row] = []
     for theta0 in theta0s:
         limit = abs(theta0) + FALL_MARGIN
         status, rows, p = _free_oscillation(robot, sigma, theta0, duration, None, limit, TABLE2_DT, True)
+        progress(oscillation_steps)
         if status != STATUS_OK:
             raise ValueError(
                 f"the free oscillation from theta0 = {theta0} rad does not stay bounded for sigma = {sigma} "
@@ -251,6 +258,7 @@ def table2(
 
         def falls(u: float, theta0: float = theta0, limit: float = limit) -> bool:
             st, _, _ = _free_oscillation(robot, sigma, theta0, FALL_HORIZON, u, limit, 1e-3, False)
+            progress(fall_steps)
             return st != STATUS_OK
 
         lo, hi = 0.0, max_input * 1.01  # falls(lo) is certain; hi holds (it never saturates)
@@ -285,6 +293,7 @@ ROA_FELL, ROA_UP, ROA_SETTLED = 0, 1, 2
 ROA_SETTLED_THETA = 0.02  # rad
 ROA_SETTLED_RATE = 0.05  # rad/s
 ROA_CSV_FIELDS: tuple[str, ...] = ("theta0", "theta_dot0", "code", "max_abs_theta")
+ROA_CHUNK = 512  # robots per call of run_batch: blocks of kernels.batch.LANES = 64 for each of the threads
 
 
 @dataclass(frozen=True)
@@ -370,11 +379,14 @@ def roa_map(
     config: SimConfig | None = None,
     *,
     duration: float = 5.0,
+    progress: Advance = NO_PROGRESS,
 ) -> RoaMap:
     """Region of attraction of the upright from batched simulation (kernels.batch.run_batch).
 
     Every grid point is one robot, all run in parallel with the same parameters; the
     controller and fall angle come from ``config`` (default: the balance law u_s alone).
+    The robots run ROA_CHUNK at a time (each robot's run is the same whatever its neighbours), and
+    ``progress`` is told the robot-steps of each chunk (smr_viz.progress).
     """
     robot = robot or RobotParams()
     gains = gains or Gains()
@@ -392,7 +404,11 @@ def roa_map(
     p = kernel_params(robot, gains, config)
     status = np.zeros(TH.size, dtype=np.int64)
     records = new_records(TH.size)
-    run_batch(X, p, config.dt, round(duration / config.dt), status, records)
+    n_steps = round(duration / config.dt)
+    for a in range(0, TH.size, ROA_CHUNK):
+        b = min(a + ROA_CHUNK, TH.size)
+        run_batch(X[a:b], p, config.dt, n_steps, status[a:b], records[a:b])
+        progress((b - a) * n_steps)
     settled = (np.abs(X[:, 4]) < ROA_SETTLED_THETA) & (np.abs(X[:, 7]) < ROA_SETTLED_RATE)
     code = np.where(status != STATUS_OK, ROA_FELL, np.where(settled, ROA_SETTLED, ROA_UP))
     return RoaMap(

@@ -1,7 +1,9 @@
 """The headless command line: ``smr-viz scenarios | simulate | table2 | stability ...``.
 
 Exit status 0: done; 1: the run fell or diverged; 2: a bad argument, reported in one line on
-stderr naming the flag, the value and what is allowed (never a traceback). Every request is
+stderr naming the flag, the value and what is allowed (never a traceback). A long command (simulate,
+table2, roa, saturation-sweep) draws a progress bar on stderr when stderr is a terminal (not with
+``--quiet``; :mod:`smr_viz.progress`). Every request is
 checked against the limits of :mod:`smr_viz.limits` before anything is computed, so no argument
 makes the command hang, and every value echoed from the command line or a file is escaped.
 """
@@ -18,12 +20,24 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
-from .analysis import FALL_HORIZON, FALL_MARGIN, roa_map, stable_sigma_interval, table2
-from .control.linear import balance_eigenvalues
 from .limits import MAX_STEPS, check_batch, check_run, check_work
 from .model import Posture, State
-from .params import U_MAX_SPEC, FieldSpec, Gains, RobotParams, SimConfig, field_spec, shown, sigma_interval_eq17
+from .params import (
+    FALL_HORIZON,
+    FALL_MARGIN,
+    U_MAX_SPEC,
+    FieldSpec,
+    Gains,
+    RobotParams,
+    SimConfig,
+    field_spec,
+    shown,
+    sigma_interval_eq17,
+)
 from .scenarios import Scenario, ScenarioError, bundled_scenarios, load_scenario
+
+# What a command computes with (numpy, scipy, the compiled kernels) is imported by that command, not here:
+# `smr-viz --help` and `smr-viz scenarios` need none of it (docs/performance.md, "Start-up").
 
 __all__ = ["main", "apply_overrides", "UsageError", "number_arg", "check_out"]
 
@@ -158,7 +172,8 @@ def check_out(flag: str, text: str | None, suffixes: tuple[str, ...] = (".csv", 
     where = f"{flag} {shown(text)}"
     path = Path(text)
     if path.suffix.lower() not in suffixes:
-        raise UsageError(f"{where}: the output file must end in {' or '.join(suffixes)}")
+        allowed = " or ".join(suffixes) if len(suffixes) < 3 else f"{', '.join(suffixes[:-1])} or {suffixes[-1]}"
+        raise UsageError(f"{where}: the output file must end in {allowed}")
     try:
         if "\0" in text:
             raise UsageError(f"{where}: a file name cannot contain a NUL character")
@@ -222,7 +237,14 @@ def cmd_scenarios(args: argparse.Namespace) -> int:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
-    out = check_out("--out", args.out)
+    from .trace import FORMATS, ExportError, check_format
+
+    out = check_out("--out", args.out, FORMATS)
+    if out is not None:
+        try:
+            check_format(out)  # Parquet needs pyarrow: say so before the run
+        except ExportError as e:
+            raise UsageError(f"--out {shown(str(out))}: {e}") from None
     scenario = apply_overrides(_load(args.scenario), args.set or [])
     changes = {k: v for k, v in (("dt", args.dt), ("duration", args.duration)) if v is not None}
     try:
@@ -247,7 +269,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     except ValueError as e:
         raise _refused("", e) from None
     _probe("--out", out)
-    sim.run_until(cfg.duration)
+    from .progress import progress
+
+    with progress(sim.steps_to(cfg.duration), f"simulate {scenario.name}", quiet=args.quiet) as advance:
+        sim.run_until(cfg.duration, progress=advance)
     result = sim.result()
     tr = result.trace
     m = result.metrics  # from every integration step, whatever --sample-dt is
@@ -287,9 +312,13 @@ def cmd_table2(args: argparse.Namespace) -> int:
                 f"--set {shown(name)}: table2 is made with u1 = u_c alone (k_c = 1, k_d = 0) as in the paper; "
                 f"it accepts the robot parameters and sigma: {', '.join(sorted(allowed))}"
             )
+    from .analysis import table2, table2_steps
+    from .progress import progress
+
     scenario = apply_overrides(Scenario(name="table2"), args.set or [])
     try:
-        rows = table2(args.theta0, scenario.robot, scenario.gains.sigma)
+        with progress(table2_steps(len(args.theta0)), "table2", quiet=args.quiet) as advance:
+            rows = table2(args.theta0, scenario.robot, scenario.gains.sigma, progress=advance)
     except ValueError as e:
         raise _refused("table2", e) from None
     if args.json:
@@ -315,6 +344,9 @@ def cmd_table2(args: argparse.Namespace) -> int:
 
 
 def cmd_stability(args: argparse.Namespace) -> int:
+    from .analysis import stable_sigma_interval
+    from .control.linear import balance_eigenvalues
+
     scenario = apply_overrides(Scenario(name="stability"), args.set or [])
     robot, gains = scenario.robot, scenario.gains
     try:
@@ -355,6 +387,8 @@ def _grid(flag: str, values: Sequence[float]) -> Any:
 
 
 def cmd_roa(args: argparse.Namespace) -> int:
+    from .analysis import roa_map
+
     out = check_out("--out", args.out)
     scenario = apply_overrides(Scenario(name="roa", config=SimConfig(controller="balance")), args.set or [])
     th = _grid("--theta0", args.theta0)
@@ -364,8 +398,14 @@ def cmd_roa(args: argparse.Namespace) -> int:
     except ValueError as e:
         raise _refused("roa", e) from None
     _probe("--out", out)
+    from .progress import progress
+
+    total = th.size * td.size * round(args.duration / scenario.config.dt)
     try:
-        m = roa_map(th, td, scenario.robot, scenario.gains, scenario.config, duration=args.duration)
+        with progress(total, "roa", quiet=args.quiet, unit="robot-step") as advance:
+            m = roa_map(
+                th, td, scenario.robot, scenario.gains, scenario.config, duration=args.duration, progress=advance
+            )
     except ValueError as e:
         raise _refused("roa", e) from None
     if out is not None:
@@ -410,7 +450,11 @@ def build_parser() -> _Parser:
         "--sample-dt", type=number_arg(SAMPLE_DT_SPEC), default=0.01,
         help="output sample interval in s, a multiple of dt (default 0.01); samples start at t = 0 and end at the final time",
     )  # fmt: skip
-    p.add_argument("--out", metavar="FILE", help="write the trace to FILE.csv or FILE.json instead of a summary")
+    p.add_argument(
+        "--out", metavar="FILE",
+        help="write the trace to FILE.csv, FILE.json or FILE.parquet (with pyarrow) instead of a summary",
+    )  # fmt: skip
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar on stderr")
     p.set_defaults(func=cmd_simulate)
 
     p = sub.add_parser(
@@ -429,6 +473,7 @@ def build_parser() -> _Parser:
                    help="initial deviations in rad (default: 2 1 0.5 0.3 0.1, the paper's)")  # fmt: skip
     p.add_argument("--set", action="append", metavar="NAME=VALUE", help="robot parameters or sigma; repeatable")
     p.add_argument("--json", action="store_true", help="print a JSON list of rows")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar on stderr")
     p.set_defaults(func=cmd_table2)
 
     p = sub.add_parser("stability", help="the sigma interval with a stable upright: eq. 17 and for the current gains")
@@ -455,6 +500,7 @@ def build_parser() -> _Parser:
     p.add_argument("--set", action="append", metavar="NAME=VALUE", help="robot parameters, gains, options")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.add_argument("--out", metavar="FILE", help="write FILE.csv (one row per grid point) or FILE.json")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar on stderr")
     p.set_defaults(func=cmd_roa)
 
     _add_saturation_sweep(sub)
@@ -467,6 +513,7 @@ def _fmt_or_dash(v: float | None, spec: str) -> str:
 
 
 def cmd_saturation_sweep(args: argparse.Namespace) -> int:
+    from .progress import progress
     from .sweep import (
         MODES,
         REACH_HEADING,
@@ -490,8 +537,13 @@ def cmd_saturation_sweep(args: argparse.Namespace) -> int:
         most = (MAX_STEPS // max(steps, 1) - extra) // len(MODES)
         change = f"give at most {most} bounds" if most >= 1 else "choose a shorter scenario"
         check_work(runs * steps, f"a sweep of {runs} runs of {sc.config.duration:g} s", change)
-        rows = saturation_sweep(sc, args.umax)
-        smallest = {m: smallest_bound(sc, m, lo=lo, hi=SMALLEST_HI) for m in MODES} if args.smallest else None
+        with progress(runs * steps, "saturation sweep", quiet=args.quiet) as advance:
+            rows = saturation_sweep(sc, args.umax, progress=advance)
+            smallest = (
+                {m: smallest_bound(sc, m, lo=lo, hi=SMALLEST_HI, progress=advance) for m in MODES}
+                if args.smallest
+                else None
+            )
     except ValueError as e:
         raise UsageError(f"saturation-sweep: {e}") from None
     if args.json:
@@ -540,6 +592,7 @@ def _add_saturation_sweep(sub: Any) -> None:
                    help="input bounds in N m (default: 2 3 5 10 20)")  # fmt: skip
     p.add_argument("--smallest", action="store_true", help="also bisect for the smallest bound of each mode")
     p.add_argument("--json", action="store_true", help="print JSON")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar on stderr")
     p.set_defaults(func=cmd_saturation_sweep)
 
 

@@ -174,6 +174,13 @@ def _validate(obj: Any) -> None:
 # the simulator are finite: the largest products stay below 1e15 and the smallest above 1e-30
 # (tests/test_ranges.py checks this over the whole space). A run at extreme values may of course
 # fall or diverge; that is its status, not an error.
+# Table 2's fall criterion (smr_viz.analysis.table2): the body "falls" under a saturation level when, starting
+# at rest at theta0, |theta| exceeds |theta0| + FALL_MARGIN within FALL_HORIZON seconds. Unsaturated, the undamped
+# CL loop oscillates between -theta0 and theta0, so any torque that cannot hold the body at theta0 lets it run past
+# at once.
+FALL_MARGIN = 0.1  # rad
+FALL_HORIZON = 5.0  # s
+
 _MASS = (1e-3, 1e4)  # kg: a 1 g toy wheel to a 10 t vehicle
 _INERTIA = (1e-9, 1e4)  # kg m^2: a 1 g disc of 1.4 mm radius to 10 t at 1 m
 _LENGTH = (1e-3, 100.0)  # m: 1 mm to 100 m

@@ -24,11 +24,13 @@ import re
 import stat
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from .model import Posture, State
 from .params import Gains, RobotParams, SimConfig, shown
-from .simulator import Simulator
+
+if TYPE_CHECKING:
+    from .simulator import Simulator
 
 __all__ = [
     "Scenario",
@@ -87,6 +89,9 @@ class Scenario:
         return self.config.duration
 
     def simulator(self, **kwargs: Any) -> Simulator:
+        """A simulator of this scenario (keyword arguments: :class:`~smr_viz.simulator.Simulator`'s)."""
+        from .simulator import Simulator  # not at the top: listing scenarios needs neither numpy nor the kernels
+
         return Simulator(self.robot, self.gains, self.config, self.initial, self.goal, **kwargs)
 
     def replace(self, **changes: Any) -> Scenario:

@@ -29,6 +29,7 @@ import math
 from collections.abc import Iterable, Sequence
 from typing import Any
 
+from .progress import NO_PROGRESS, Advance
 from .scenarios import Scenario, load_scenario
 
 __all__ = [
@@ -68,14 +69,17 @@ def _check_mode(mode: str) -> str:
     return mode
 
 
-def run_bounded(scenario: Scenario | str, u_max: float, mode: str, record_every: int = 10) -> dict[str, Any]:
-    """Run ``scenario`` with |u_i| <= u_max in saturation mode ``mode`` and summarise it (module docstring)."""
+def run_bounded(
+    scenario: Scenario | str, u_max: float, mode: str, record_every: int = 10, progress: Advance = NO_PROGRESS
+) -> dict[str, Any]:
+    """Run ``scenario`` with |u_i| <= u_max in saturation mode ``mode`` and summarise it (module docstring);
+    ``progress`` is told the steps taken (smr_viz.progress)."""
     sc = _scenario(scenario)
     u_max = _check_bound(u_max)
     mode = _check_mode(mode)
     cfg = sc.config.replace(u_max=u_max, saturation=mode)
     sim = sc.replace(config=cfg).simulator(record_every=record_every, settle_band=REACH_BAND)
-    sim.run_until(cfg.duration)
+    sim.run_until(cfg.duration, progress=progress)
     m = sim.metrics()
     return {
         "scenario": sc.name,
@@ -96,20 +100,28 @@ def run_bounded(scenario: Scenario | str, u_max: float, mode: str, record_every:
 
 
 def saturation_sweep(
-    scenario: Scenario | str, u_max_values: Iterable[float], modes: Sequence[str] = MODES
+    scenario: Scenario | str,
+    u_max_values: Iterable[float],
+    modes: Sequence[str] = MODES,
+    progress: Advance = NO_PROGRESS,
 ) -> list[dict[str, Any]]:
-    """One row per (u_max, mode): see the module docstring for the fields."""
+    """One row per (u_max, mode): see the module docstring for the fields; ``progress`` is told the steps taken."""
     sc = _scenario(scenario)
     values = [_check_bound(u) for u in u_max_values]
     if not values:
         raise ValueError("u_max_values is empty: give at least one input bound in N m")
     for m in modes:
         _check_mode(m)
-    return [run_bounded(sc, u, m) for u in values for m in modes]
+    return [run_bounded(sc, u, m, progress=progress) for u in values for m in modes]
 
 
 def smallest_bound(
-    scenario: Scenario | str, mode: str, lo: float = 0.01, hi: float = 1024.0, rel_tol: float = 0.02
+    scenario: Scenario | str,
+    mode: str,
+    lo: float = 0.01,
+    hi: float = 1024.0,
+    rel_tol: float = 0.02,
+    progress: Advance = NO_PROGRESS,
 ) -> float | None:
     """The smallest u_max (N m) in [lo, hi] at which ``mode`` reaches the goal, by bisection.
 
@@ -124,7 +136,7 @@ def smallest_bound(
         raise ValueError(f"need lo < hi and 0 < rel_tol < 1, got lo = {lo!r}, hi = {hi!r}, rel_tol = {rel_tol!r}")
 
     def reaches(u: float) -> bool:
-        return bool(run_bounded(sc, u, mode)["reached"])
+        return bool(run_bounded(sc, u, mode, progress=progress)["reached"])
 
     if reaches(lo):
         return lo

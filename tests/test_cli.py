@@ -102,7 +102,7 @@ def test_stability_reports_both_intervals(capsys):
         (["simulate", "switching", "--set", "sigma"], "expects NAME=VALUE"),
         (["simulate", "switching", "--dt", "-1"], "argument --dt: dt = -1.0 is not allowed"),
         (["simulate", "switching", "--sample-dt", "0.0015"], "must be a whole multiple of dt"),
-        (["simulate", "switching", "--out", "run.txt"], "must end in .csv or .json"),
+        (["simulate", "switching", "--out", "run.txt"], "must end in .csv, .json or .parquet"),
         (["table2", "--theta0", "x"], "invalid float value"),
         (["table2", "--set", "k_d=1"], "table2 is made with u1 = u_c alone"),
         (["frobnicate"], "invalid choice"),

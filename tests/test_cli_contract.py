@@ -387,7 +387,7 @@ def test_out_paths_that_cannot_be_written_exit_2_before_computing(place, command
         return
     assert rc == 2 and out == "", err
     assert {"dir.csv": "is a directory", "/nonexistent/r.csv": "does not exist", "/proc/r.csv": "cannot write",
-            "out/r.txt": "must end in .csv or .json"}[rel] in err  # fmt: skip
+            "out/r.txt": "the output file must end in .csv"}[rel] in err  # fmt: skip
 
 
 def test_a_scenario_directory_with_a_bad_file_lists_it_with_its_error(tmp_path, monkeypatch):

@@ -1,18 +1,36 @@
-"""A run's history as frozen, named arrays; export to CSV and JSON."""
+"""A run's history as frozen, named arrays; export to CSV, JSON and Parquet.
+
+The writers stream: a file is written a block of rows (CSV, Parquet) or of one column's values (JSON) at a
+time, so an export needs memory for one block beside the trace, whatever its length. CSV and JSON hold each
+float as the shortest text that reads back to the same bits, written by orjson (the Ryu algorithm, ~15x faster
+than Python's ``repr``, which finds the same digits: ``1e-7`` where ``repr`` writes ``1e-07``). Parquet (with
+pyarrow: ``pip install "smr-viz[parquet]"``) holds the float64 columns themselves, with each column's unit
+and description in its field's metadata and the run's description (``meta``) in the file's.
+"""
 
 from __future__ import annotations
 
-import csv
-import io
 import json
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+import orjson
 
 from .arrays import copy_ring, searchsorted
 
-__all__ = ["TRACE_FIELDS", "UNITS", "DESCRIPTIONS", "Trace", "History"]
+__all__ = ["TRACE_FIELDS", "UNITS", "DESCRIPTIONS", "FORMATS", "Trace", "History", "ExportError", "check_format"]
+
+FORMATS: tuple[str, ...] = (".csv", ".json", ".parquet")  # what Trace.write writes, by the file's suffix
+BLOCK_ROWS = 8192  # rows per block of a streamed CSV or Parquet file (~1 MB of CSV text)
+BLOCK_VALUES = 65536  # values per block of a JSON column
+
+
+class ExportError(ValueError):
+    """A trace that cannot be written as asked (the format, or pyarrow missing); the message says why."""
+
 
 TRACE_FIELDS: tuple[str, ...] = (
     "t", "x", "y", "psi", "varphi", "theta", "psi_dot", "varphi_dot", "theta_dot",
@@ -93,29 +111,88 @@ class Trace:
         return {n: self[n].tolist() for n in TRACE_FIELDS}
 
     def to_csv(self) -> str:
-        buf = io.StringIO()
-        w = csv.writer(buf, lineterminator="\n")
-        w.writerow(TRACE_FIELDS)
-        for row in self.data:
-            w.writerow([repr(float(v)) for v in row])
-        return buf.getvalue()
+        """The trace as CSV text (header, then one line per row); :meth:`write` streams the same text to a file."""
+        return b"".join(self._csv_blocks()).decode()
 
     def to_json(self, meta: dict[str, object] | None = None) -> str:
-        doc: dict[str, object] = {"units": UNITS, "descriptions": DESCRIPTIONS, "columns": self.as_dict()}
-        if meta:
-            doc = {**meta, **doc}
-        return json.dumps(doc, allow_nan=False, indent=None)
+        """The trace as JSON: ``meta``'s entries, then units, descriptions and the columns (lists of numbers)."""
+        return b"".join(self._json_blocks(meta)).decode()
+
+    def _csv_blocks(self) -> Iterator[bytes]:
+        yield (",".join(TRACE_FIELDS) + "\n").encode()
+        for i in range(0, len(self), BLOCK_ROWS):
+            block = self.data[i : i + BLOCK_ROWS]  # C-contiguous rows
+            if np.isfinite(block).all():
+                # "[[a,b],[c,d]]": every float as the shortest text that reads back to its bits (orjson: Ryu)
+                yield orjson.dumps(block, option=orjson.OPT_SERIALIZE_NUMPY)[2:-2].replace(b"],[", b"\n") + b"\n"
+            else:  # orjson writes null for inf and NaN; Python's repr writes inf, nan (which csv readers take)
+                yield "".join(",".join(map(repr, row)) + "\n" for row in block.tolist()).encode()
+
+    def _json_blocks(self, meta: dict[str, object] | None) -> Iterator[bytes]:
+        if not np.isfinite(self.data).all():  # what json.dumps(..., allow_nan=False) refuses
+            raise ValueError("Out of range float values are not JSON compliant")
+        head = {k: v for k, v in (meta or {}).items() if k not in ("units", "descriptions", "columns")}
+        text = json.dumps({**head, "units": UNITS, "descriptions": DESCRIPTIONS}, allow_nan=False)
+        yield (text[:-1] + ', "columns": {').encode()
+        for j, name in enumerate(TRACE_FIELDS):
+            yield ("" if j == 0 else ", ").encode() + json.dumps(name).encode() + b": ["
+            for i in range(0, len(self), BLOCK_VALUES):
+                values = np.ascontiguousarray(self.data[i : i + BLOCK_VALUES, j])
+                yield (b"" if i == 0 else b",") + orjson.dumps(values, option=orjson.OPT_SERIALIZE_NUMPY)[1:-1]
+            yield b"]"
+        yield b"}}"
 
     def write(self, path: str | Path, meta: dict[str, object] | None = None) -> None:
-        """Write CSV (``.csv``) or JSON (``.json``), chosen by the file's suffix."""
+        """Write CSV (``.csv``), JSON (``.json``) or Parquet (``.parquet``), chosen by the file's suffix, streamed.
+
+        ``meta`` (JSON-ready: the scenario, the status, the summary) goes into a JSON file's top level and a
+        Parquet file's metadata (key ``smr_viz``); CSV has the columns only. ExportError for another suffix, or
+        for Parquet without pyarrow."""
         path = Path(path)
+        check_format(path)
         suffix = path.suffix.lower()
-        if suffix == ".csv":
-            path.write_text(self.to_csv())
-        elif suffix == ".json":
-            path.write_text(self.to_json(meta))
-        else:
-            raise ValueError(f"cannot write {path.name!r}: the output file must end in .csv or .json")
+        if suffix == ".parquet":
+            self._write_parquet(path, meta)
+            return
+        blocks = self._csv_blocks() if suffix == ".csv" else self._json_blocks(meta)
+        first = next(blocks)  # a trace JSON refuses fails here, before the file is touched
+        with path.open("wb") as f:
+            f.write(first)
+            for block in blocks:
+                f.write(block)
+
+    def _write_parquet(self, path: Path, meta: dict[str, object] | None) -> None:
+        pa, pq = _pyarrow()
+        fields = [
+            pa.field(n, pa.float64(), nullable=False, metadata={"unit": UNITS[n], "description": DESCRIPTIONS[n]})
+            for n in TRACE_FIELDS
+        ]
+        info = json.dumps({**(meta or {}), "units": UNITS}, allow_nan=True)
+        schema = pa.schema(fields, metadata={"smr_viz": info})
+        with pq.ParquetWriter(path, schema) as writer:
+            for i in range(0, max(len(self), 1), BLOCK_ROWS):
+                block = self.data[i : i + BLOCK_ROWS]
+                writer.write_table(pa.table([block[:, j] for j in range(len(TRACE_FIELDS))], schema=schema))
+
+
+def check_format(path: str | Path) -> None:
+    """ExportError unless :meth:`Trace.write` can write ``path``'s format here (its suffix; pyarrow for Parquet)."""
+    suffix = Path(path).suffix.lower()
+    if suffix not in FORMATS:
+        raise ExportError(f"cannot write {Path(path).name!r}: the output file must end in .csv, .json or .parquet")
+    if suffix == ".parquet":
+        _pyarrow()
+
+
+def _pyarrow() -> tuple[Any, Any]:
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:
+        raise ExportError(
+            'writing Parquet needs pyarrow, which is not installed: pip install "smr-viz[parquet]" (or write .csv, .json)'
+        ) from None
+    return pa, pq
 
 
 class History:

@@ -4,6 +4,7 @@ when a release breaks them): a fallback would keep the app working, slower or un
 from __future__ import annotations
 
 from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -138,10 +139,45 @@ def test_every_dependency_is_bounded_to_the_releases_the_suite_runs_on() -> None
     from packaging.requirements import Requirement
 
     project = tomllib.loads((Path(__file__).resolve().parent.parent / "pyproject.toml").read_text())["project"]
-    requirements = [Requirement(r) for r in [*project["dependencies"], *project["optional-dependencies"]["test"]]]
-    assert {"viser", "numba", "numpy", "scipy", "trimesh", "websockets"} <= {r.name for r in requirements}
+    extras = project["optional-dependencies"]
+    requirements = [Requirement(r) for r in [*project["dependencies"], *extras["test"], *extras["parquet"]]]
+    names = {r.name for r in requirements}
+    assert {"viser", "numba", "numpy", "scipy", "trimesh", "websockets", "orjson", "tqdm", "pyarrow"} <= names
     for req in requirements:
         operators = {spec.operator for spec in req.specifier}
         assert ">=" in operators and "<" in operators, f"{req}: needs a lower and an upper bound"
         installed = version(req.name)
         assert req.specifier.contains(installed, prereleases=True), f"{req.name} {installed} is outside {req}"
+
+
+_CACHE_WHERE = r"""
+import json, sys
+from smr_viz.kernels import _jit, trig
+trig.atan(0.5)  # compiled (or loaded) and cached
+print(json.dumps({"dir": _jit.kernel_cache_dir(), "path": trig.atan._cache._impl._locator.get_cache_path()}))
+"""
+
+
+@pytest.mark.parametrize("numba_dir", [False, True])
+def test_the_kernel_cache_is_per_machine_in_the_users_cache_directory(tmp_path: Path, numba_dir: bool) -> None:
+    """The compiled kernels are cached in the user's cache directory (XDG_CACHE_HOME/smr-viz/<stamp>), or under
+    NUMBA_CACHE_DIR when the user set it, never in the source tree (numba's default is __pycache__ beside the source)."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    from helpers import ROOT
+
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    env["XDG_CACHE_HOME"] = str(tmp_path / "xdg")
+    if numba_dir:
+        env["NUMBA_CACHE_DIR"] = str(tmp_path / "numba")
+    out = subprocess.run([sys.executable, "-c", _CACHE_WHERE], capture_output=True, text=True, env=env, cwd=ROOT)
+    assert out.returncode == 0, out.stderr[-2000:]
+    where = json.loads(out.stdout.strip().splitlines()[-1])
+    base = tmp_path / ("numba" if numba_dir else "xdg/smr-viz")
+    assert Path(where["dir"]).parent == base and len(Path(where["dir"]).name.split("-")[-1]) == 16
+    assert Path(where["path"]).is_relative_to(base)
+    assert list(Path(where["path"]).glob("trig.atan-*.nbi")), sorted(Path(where["path"]).iterdir())
+    assert not Path(where["path"]).is_relative_to(ROOT)

@@ -129,7 +129,7 @@ def test_trace_export_round_trip(tmp_path):
     assert np.array_equal(back, tr.data)  # repr() of floats round-trips exactly
     doc = json.loads(json_path.read_text())
     assert doc["status"] == "ok" and doc["columns"]["y"][0] == 1.0
-    with pytest.raises(ValueError, match="must end in .csv or .json"):
+    with pytest.raises(ValueError, match="must end in .csv, .json or .parquet"):
         tr.write(tmp_path / "a.txt")
     with pytest.raises(KeyError, match="no trace field 'zeta'"):
         tr["zeta"]

@@ -1,12 +1,17 @@
-"""Shared helpers of the benchmarks: machine description, timers, the interpreted kernels."""
+"""Shared helpers of the benchmarks: machine description, timers, the interpreted kernels, the baseline's tree."""
 
 from __future__ import annotations
 
+import contextlib
 import datetime
 import os
 import platform
+import shutil
+import subprocess
+import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from pathlib import Path
 
 from smr_viz.kernels.interpreted import interpreted_kernels as interpreted_kernels
 
@@ -50,3 +55,32 @@ def best_of(fn: Callable[[], object], repeats: int) -> tuple[float, float]:
         wall = min(wall, w1 - w0)
         cpu = min(cpu, c1 - c0)
     return wall, cpu
+
+
+# ---- the code before a change, in the same run ------------------------------------------------------------
+ROOT = Path(__file__).resolve().parent.parent
+BASE_COMMIT = "ac438ff"  # main before the fast-start work (issue 13): the baseline of every "before" figure
+
+
+@contextlib.contextmanager
+def baseline_tree(rev: str = BASE_COMMIT) -> Iterator[Path]:
+    """A git worktree of ``rev`` in a temporary directory (removed afterwards), to run the old code beside the new."""
+    where = Path(tempfile.mkdtemp(prefix="smr-viz-baseline-"))
+    subprocess.run(["git", "worktree", "add", "--detach", str(where), rev], cwd=ROOT, check=True, capture_output=True)
+    try:
+        yield where
+    finally:
+        subprocess.run(["git", "worktree", "remove", "--force", str(where)], cwd=ROOT, capture_output=True)
+        shutil.rmtree(where, ignore_errors=True)
+
+
+def tree_env(tree: Path, **extra: str) -> dict[str, str]:
+    """The environment that makes ``import smr_viz`` (and ``python -m smr_viz``) the code of ``tree``."""
+    return {**os.environ, "PYTHONPATH": str(tree), "PYTHONUNBUFFERED": "1", **extra}
+
+
+def describe(tree: Path) -> str:
+    """``tree``'s commit, and '+ changes' if its work tree differs from it."""
+    rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=tree, capture_output=True, text=True).stdout
+    dirty = subprocess.run(["git", "status", "--porcelain"], cwd=tree, capture_output=True, text=True).stdout.strip()
+    return rev.strip() + (" + changes" if dirty else "")

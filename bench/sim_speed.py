@@ -1,6 +1,12 @@
 """One robot, full closed loop, dt = 1 ms: how much faster than real time, and than the baselines.
 
     python bench/sim_speed.py [--scenarios parallel-parking switching] [--repeats 5] [--quick]
+    python bench/sim_speed.py --paired [REV ...] [--pairs 5]
+
+--paired: only the fast path (Simulator.run_until, a trace row every 10 ms, and run_steps alone), in fresh processes
+from this tree and from git worktrees of the given commits (default: main before the fast-start work, and the
+commit before the metrics and substeps work), run alternately (paired), best of --repeats runs in each process;
+prints x real time and us per step per run, the medians, and each baseline's median ratio to this tree.
 
 For each scenario (the paper's full loop: CL balance + SE(2) posture + backstepping) it times,
 side by side in this process:
@@ -23,10 +29,15 @@ beside it because the machine may be shared. Exit status 0 always (figures, not 
 from __future__ import annotations
 
 import argparse
+import json
+import statistics
+import subprocess
+import sys
 import time
+from contextlib import ExitStack
 
 import numpy as np
-from _common import best_of, interpreted_kernels, machine_header
+from _common import BASE_COMMIT, ROOT, baseline_tree, best_of, describe, interpreted_kernels, machine_header, tree_env
 from scipy.integrate import solve_ivp
 
 from smr_viz import dynamics
@@ -37,6 +48,54 @@ K = compiled_kernels()
 
 GOAL_REALTIME = 1000.0
 GOAL_VS_IVP = 20.0
+BEFORE_METRICS = "5fb438c"  # main before the metrics and substeps work (issue 9's numbers work)
+
+PAIRED = r"""
+import json, sys, time
+import numpy as np
+from smr_viz.scenarios import load_scenario
+name, repeats = sys.argv[1], int(sys.argv[2])
+sc = load_scenario(name)
+steps = round(sc.duration / sc.config.dt)
+def run():
+    sim = sc.simulator(record_every=10)
+    w0, c0 = time.perf_counter(), time.thread_time()
+    sim.run_until(sc.duration)
+    return time.perf_counter() - w0, time.thread_time() - c0
+run()
+best = min(run() for _ in range(repeats))
+print(json.dumps({"wall": best[0], "cpu": best[1], "steps": steps, "sim_s": sc.duration}))
+"""
+
+
+def paired(revs: list[str], names: list[str], pairs: int, repeats: int) -> None:
+    print(machine_header("sim_speed --paired: one robot, Simulator.run_until, this tree vs baselines"))
+    with ExitStack() as stack:
+        trees = {"new": ROOT, **{rev: stack.enter_context(baseline_tree(rev)) for rev in revs}}
+        print("; ".join(f"{k}: {describe(t)}" for k, t in trees.items()))
+        for name in names:
+            runs: dict[str, list[dict[str, float]]] = {k: [] for k in trees}
+            for _ in range(pairs + 1):  # the first round fills each tree's numba cache; not counted
+                for key, tree in trees.items():
+                    out = subprocess.run(
+                        [sys.executable, "-c", PAIRED, name, str(repeats)], cwd=tree, env=tree_env(tree),
+                        capture_output=True, text=True,
+                    )  # fmt: skip
+                    runs[key].append(json.loads(out.stdout.strip().splitlines()[-1]))
+            print(f"\n-- {name}: x real time (wall) per round; CPU us per step (thread time) per round")
+            med = {}
+            for key, rs in runs.items():
+                rs = rs[1:]
+                xrt = [r["sim_s"] / r["wall"] for r in rs]
+                us = [r["cpu"] / r["steps"] * 1e6 for r in rs]
+                med[key] = statistics.median(us)
+                print(
+                    f"{key:<9} {' '.join(f'{v:7.0f}' for v in xrt)}   median {statistics.median(xrt):6.0f}x; "
+                    f"CPU {' '.join(f'{v:.3f}' for v in us)} us/step, median {med[key]:.3f}"
+                )
+            for key in revs:
+                print(f"{key} / new, median CPU per step: {med[key] / med['new']:.2f}")
+    print(f"load average after: {' '.join(f'{v:.2f}' for v in __import__('os').getloadavg())}")
 
 
 def time_fast(name: str, repeats: int) -> dict[str, float]:
@@ -134,7 +193,12 @@ def main() -> None:
     ap.add_argument("--scenarios", nargs="+", default=["parallel-parking", "switching"])
     ap.add_argument("--repeats", type=int, default=5, help="best of this many runs of the fast path")
     ap.add_argument("--quick", action="store_true", help="shorter interpreted baselines (0.1 s instead of 1 s)")
+    ap.add_argument("--paired", nargs="*", metavar="REV", default=None, help="this tree against these commits")
+    ap.add_argument("--pairs", type=int, default=5)
     args = ap.parse_args()
+    if args.paired is not None:
+        paired(args.paired or [BASE_COMMIT, BEFORE_METRICS], args.scenarios, args.pairs, args.repeats)
+        return
     horizon = 0.1 if args.quick else 1.0
 
     print(machine_header("sim_speed: one robot, full closed loop, RK4 at dt = 1 ms"))

@@ -1,25 +1,27 @@
-"""Startup: ``python server.py`` until its first frame is served, cold and warm.
+"""Startup: ``python server.py`` until its first frame is served, cold and warm, this tree against the baseline's.
 
-    python bench/startup.py [--repeats 3]
+    python bench/startup.py [--repeats 2] [--baseline REV]
 
-Starts ``python server.py --port P --cheap-lighting`` as a subprocess, connects a raw websocket
-client (bench/_viser_client.py; it sends the camera message a browser sends) and waits for the
-first message that poses a scene node, i.e. the first frame of the simulation. Measured from the
-spawn of the process:
+Starts ``python server.py --port P --cheap-lighting`` as a subprocess (from this tree, and from a git worktree of the
+baseline commit, default main before the fast-start work), connects a raw websocket client (bench/_viser_client.py;
+it sends the camera message a browser sends) and waits for the first message that poses a scene node, i.e. the first
+frame of the simulation. Measured from the spawn of the process:
 
-  listening   the server printed its URL (kernels compiled or loaded, viser listening);
-  first frame the client received the first robot pose.
+  listening   the server printed its URL;
+  first frame the client received the first robot pose;
+  compiled    (this tree) the status line stopped saying the robot runs on the interpreted kernels: the compiled ones
+              are built (cold: in the background process) and loaded, and the robot switched to them.
 
-cold: numba's cache directory is empty (NUMBA_CACHE_DIR set to a new temporary directory), so the
-kernels are compiled; warm: the same directory again, so they are loaded from the on-disk cache.
-The normal cache (__pycache__ next to the sources in smr_viz/kernels/, or NUMBA_CACHE_DIR if you set it) is
-not touched. Loopback only; each server is stopped with SIGTERM. Exit status 0 always.
+cold: the kernel cache is empty (NUMBA_CACHE_DIR set to a new temporary directory, which both versions respect), so
+the kernels are compiled; warm: the same directory again. The normal caches are not touched. Loopback only; each
+server is stopped with SIGTERM. Exit status 0 always.
 """
 
 from __future__ import annotations
 
 import argparse
 import asyncio
+import math
 import os
 import shutil
 import signal
@@ -31,10 +33,9 @@ import time
 from pathlib import Path
 
 import _viser_client as vc
-from _common import machine_header
+from _common import BASE_COMMIT, ROOT, baseline_tree, describe, machine_header, tree_env
 
-ROOT = Path(__file__).resolve().parent.parent
-GOAL_WARM = 3.0
+GOAL_COLD = 5.0  # s to the first frame on an empty kernel cache
 
 
 def free_port() -> int:
@@ -43,15 +44,14 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
-async def one_start(cache_dir: str, timeout: float = 120.0) -> tuple[float, float, float]:
-    """(s to 'listening', s to first frame, server CPU s until then) for one server start."""
+async def one_start(tree: Path, cache_dir: str, timeout: float = 300.0) -> dict[str, float]:
+    """s to 'listening', to the first frame, to the compiled kernels (nan if not seen), server CPU s by the first frame."""
     port = free_port()
-    env = {**os.environ, "NUMBA_CACHE_DIR": cache_dir}
     t0 = time.perf_counter()
     proc = subprocess.Popen(
         [sys.executable, "server.py", "--port", str(port), "--cheap-lighting"],
-        cwd=ROOT,
-        env=env,
+        cwd=tree,
+        env=tree_env(tree, NUMBA_CACHE_DIR=cache_dir),
         stdout=subprocess.PIPE,
         stderr=subprocess.DEVNULL,
         text=True,
@@ -67,9 +67,16 @@ async def one_start(cache_dir: str, timeout: float = 120.0) -> tuple[float, floa
             raise RuntimeError("no frame within the timeout")
         t_frame = client.first_pose_at - t0
         cpu = cpu_seconds(proc.pid)
+        t_compiled = math.nan
+        while time.perf_counter() < deadline:  # the status line says so while the robot runs interpreted
+            status = client.status()
+            if status and "interpreted kernels" not in status:
+                t_compiled = time.perf_counter() - t0
+                break
+            await asyncio.sleep(0.05)
         await client.ws.close()
         reader.cancel()
-        return t_listen, t_frame, cpu
+        return {"listen": t_listen, "frame": t_frame, "cpu": cpu, "compiled": t_compiled}
     finally:
         stop_server(proc, 10)
 
@@ -100,38 +107,51 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-async def main_async(repeats: int) -> None:
-    print(machine_header("startup: python server.py --cheap-lighting to its first frame"))
-    results: dict[str, list[tuple[float, float, float]]] = {"cold": [], "warm": []}
-    for _ in range(repeats):
-        cache = tempfile.mkdtemp(prefix="smr-viz-numba-")
-        try:
-            results["cold"].append(await one_start(cache))
-            results["warm"].append(await one_start(cache))
-            n_files = sum(1 for _ in Path(cache).rglob("*.nbc"))
-        finally:
-            shutil.rmtree(cache, ignore_errors=True)
-    print(f"(numba wrote {n_files} compiled-function files into the fresh cache directory)")
-    print(
-        f"\n{'start':<8} {'listening s':>12} {'first frame s':>14} {'server CPU s':>13}   (best of {repeats}; all runs)"
-    )
-    for kind, rows in results.items():
-        best = min(rows, key=lambda r: r[1])
-        runs = ", ".join(f"{r[1]:.2f}" for r in rows)
-        print(f"{kind:<8} {best[0]:>12.2f} {best[1]:>14.2f} {best[2]:>13.2f}   [{runs}]")
-    warm = min(r[1] for r in results["warm"])
-    cold = min(r[1] for r in results["cold"])
-    print(
-        f"\ngoal 3: warm start to first frame {warm:.2f} s (goal < {GOAL_WARM:g} s: "
-        f"{'met' if warm < GOAL_WARM else 'NOT met'}); cold (compiling the kernels) {cold:.2f} s"
-    )
+async def main_async(repeats: int, baseline: str) -> None:
+    print(machine_header("startup: python server.py --cheap-lighting to its first frame, this tree vs the baseline"))
+    with baseline_tree(baseline) as base:
+        trees = {"new": ROOT, "baseline": base}
+        print(f"new: {describe(ROOT)}; baseline: {describe(base)}")
+        results: dict[tuple[str, str], list[dict[str, float]]] = {}
+        for _ in range(repeats):
+            for name, tree in trees.items():  # paired: new and baseline alternately, each cold then warm
+                cache = tempfile.mkdtemp(prefix="smr-viz-numba-")
+                try:
+                    results.setdefault((name, "cold"), []).append(await one_start(tree, cache))
+                    results.setdefault((name, "warm"), []).append(await one_start(tree, cache))
+                finally:
+                    shutil.rmtree(cache, ignore_errors=True)
+        print(
+            f"\n{'code':<9} {'start':<5} {'listening s':>12} {'first frame s':>14} {'compiled s':>11} {'CPU s':>7}"
+            f"   (best of {repeats}; first frames of all runs)"
+        )
+        for (name, kind), rows in results.items():
+            best = min(rows, key=lambda r: r["frame"])
+            runs = ", ".join(f"{r['frame']:.2f}" for r in rows)
+            compiled = min(r["compiled"] for r in rows) if name == "new" else best["listen"]
+            print(
+                f"{name:<9} {kind:<5} {best['listen']:>12.2f} {best['frame']:>14.2f} {compiled:>11.2f} "
+                f"{best['cpu']:>7.2f}   [{runs}]"
+            )
+        cold = min(r["frame"] for r in results[("new", "cold")])
+        cold_old = min(r["frame"] for r in results[("baseline", "cold")])
+        warm = min(r["frame"] for r in results[("new", "warm")])
+        warm_old = min(r["frame"] for r in results[("baseline", "warm")])
+        print(
+            f"\ngoal 1: cold start to the first frame {cold:.2f} s (goal <= {GOAL_COLD:g} s: "
+            f"{'met' if cold <= GOAL_COLD else 'NOT met'}; baseline {cold_old:.2f} s); warm {warm:.2f} s "
+            f"(baseline {warm_old:.2f} s: {'not slower' if warm <= warm_old * 1.05 else 'SLOWER'})"
+        )
+        print("('compiled' of the baseline is when it listened: it compiled or loaded everything before serving)")
+    print(f"load average after: {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--repeats", type=int, default=2)
+    ap.add_argument("--baseline", default=BASE_COMMIT)
     args = ap.parse_args()
-    asyncio.run(main_async(args.repeats))
+    asyncio.run(main_async(args.repeats, args.baseline))
 
 
 if __name__ == "__main__":

@@ -51,7 +51,11 @@ def test_the_columns_and_units_are_the_documented_ones() -> None:
     text = README.read_text()
     assert "`" + " ".join(TRACE_FIELDS) + "`" in text
     table = {}
-    for line in text.splitlines():
+    lines = text.splitlines()
+    start = lines.index("| column | unit | what |") + 2
+    for line in lines[start:]:
+        if not line.startswith("|"):
+            break
         cells = [c.strip() for c in line.strip().strip("|").split("|")]
         if len(cells) == 3 and cells[0].startswith("`"):
             names = [n.strip(" `") for n in cells[0].split(",")]

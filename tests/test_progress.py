@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import fcntl
 import os
 import pty
 import re
 import select
+import struct
 import subprocess
 import sys
+import termios
 import time
 
 import pytest
@@ -29,6 +32,7 @@ _BAR = re.compile(rb"\d+%\|")  # tqdm's "  40%|####      | ..."
 def _in_a_pty(args: list[str], timeout: float = 300.0) -> tuple[int, bytes]:
     """Run the CLI with stderr (and stdout) on a pseudo-terminal; returns (exit status, what the terminal got)."""
     leader, follower = pty.openpty()
+    fcntl.ioctl(follower, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 100, 0, 0))  # a terminal 100 columns wide
     proc = subprocess.Popen(
         [sys.executable, "-c", _IN_A_TERMINAL, *args], stdin=subprocess.DEVNULL, stdout=follower, stderr=follower,
         cwd=ROOT, env={**os.environ, "COLUMNS": "100"},

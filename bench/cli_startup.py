@@ -12,6 +12,7 @@ the new code imports (``python -X importtime``: the largest imports of each comm
 from __future__ import annotations
 
 import argparse
+import resource
 import statistics
 import subprocess
 import sys
@@ -24,10 +25,18 @@ COMMANDS = {"--help": ["--help"], "scenarios": ["scenarios"], "simulate switchin
 GOALS = {"--help": 0.3, "scenarios": 0.3, "simulate switching": 1.0}
 
 
+CPU: dict[str, list[float]] = {}  # (tree, command) -> CPU s (user + system) of each measured run
+
+
 def run(tree: Path, args: list[str]) -> float:
+    """Wall s of one run (its CPU s is kept in CPU: the steadier figure on a shared machine)."""
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     subprocess.run([sys.executable, "-m", "smr_viz", *args], cwd=tree, env=tree_env(tree), capture_output=True)
-    return time.perf_counter() - t0
+    wall = time.perf_counter() - t0
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    CPU.setdefault(f"{tree} {args}", []).append(r1.ru_utime - r0.ru_utime + r1.ru_stime - r0.ru_stime)
+    return wall
 
 
 def top_imports(tree: Path, args: list[str], n: int = 6) -> str:
@@ -66,9 +75,12 @@ def main() -> None:
             new, old = times["new"], times["baseline"]
             goal = GOALS[label]
             verdict = "met" if min(new) <= goal else "NOT met"
+            cpu_new = statistics.median(CPU[f"{ROOT} {cmd}"][-args.repeats :])
+            cpu_old = statistics.median(CPU[f"{base} {cmd}"][-args.repeats :])
             print(
                 f"{label:<20} {min(new):>8.3f} / {statistics.median(new):<8.3f} {min(old):>10.3f} / {statistics.median(old):<10.3f}"
-                f" {statistics.median(old) / statistics.median(new):>5.1f}x   <= {goal:g} s: {verdict}"
+                f" {statistics.median(old) / statistics.median(new):>5.1f}x   <= {goal:g} s: {verdict}; "
+                f"median CPU s {cpu_new:.3f} vs {cpu_old:.3f}"
             )
         print("\nlargest imports (python -X importtime, cumulative):")
         for label, cmd in COMMANDS.items():

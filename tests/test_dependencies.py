@@ -126,7 +126,9 @@ def test_numbas_cache_carries_the_package_stamp() -> None:
     for d in dispatchers.values():
         source_stamp = d._cache._impl._locator.get_source_stamp()
         assert isinstance(source_stamp, tuple) and source_stamp[1] == stamp, d.py_func.__qualname__
-    assert smr_viz.arrays.COMPILED.argmin_argmax.py_func.__qualname__ in {d.py_func.__qualname__ for d in dispatchers.values()}
+    assert smr_viz.arrays.COMPILED.argmin_argmax.py_func.__qualname__ in {
+        d.py_func.__qualname__ for d in dispatchers.values()
+    }
 
 
 def test_every_dependency_is_bounded_to_the_releases_the_suite_runs_on() -> None:

@@ -16,6 +16,8 @@ from smr_viz.app.frames import (
     TRAIL_WINDOW,
 )
 from smr_viz.app.loop import (
+    MAILBOX_SIZE,
+    RTF_WINDOW,
     Change,
     Frame,
     Kick,
@@ -204,6 +206,102 @@ def test_a_change_applies_to_the_values_in_force_and_a_refused_one_changes_nothi
     assert [type(c).__name__ for c in frame.refused] == ["Change", "Change"]
     assert [t for t, _ in frame.events] == ["Value not accepted"] * 2
     assert "sigma = nan" in frame.events[0][1] and "goal.x" in frame.events[1][1]
+
+
+class _Clock:
+    """Stands in for the time module in smr_viz.app.loop: a wall clock that moves only when told."""
+
+    def __init__(self) -> None:
+        self.now = 1000.0
+
+    def perf_counter(self) -> float:
+        return self.now
+
+
+def _iterate_at(loop: SimLoop, clock: _Clock, walls: list[float]) -> list[tuple[float, float]]:
+    """Run one iteration of ``loop`` after each wall time in ``walls`` (as the stepping thread would, late or on time);
+    returns (wall clock, simulated time) after each."""
+    loop._last = loop._next_tick = clock.now  # what start() sets, without joining the shared stepping thread
+    seen = []
+    for w in walls:
+        clock.now += w
+        loop._iterate()
+        seen.append((clock.now, loop.sim.t))
+    return seen
+
+
+def test_the_real_time_factor_shown_is_the_simulated_time_achieved_over_the_wall_time(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """On a loaded machine the stepping thread runs late: here every other iteration comes 600 ms after the one
+    before (it makes up only for a bounded part of that), the others 1 ms after. The factor shown must be the
+    simulated time over the wall time of the last second, not the mean of the per-iteration ratios (about 1 and
+    0.1 here: the old moving average showed 0.47 where the robot achieved 0.11)."""
+    import smr_viz.app.loop as loop_module
+
+    clock = _Clock()
+    monkeypatch.setattr(loop_module, "time", clock)
+    loop = SimLoop(load_scenario("parallel-parking"))
+    seen = _iterate_at(loop, clock, [0.001, 0.6] * 10)
+    frame = loop.frame()
+    (w0, t0), (w1, t1) = next(p for p in seen if p[0] >= seen[-1][0] - RTF_WINDOW), seen[-1]
+    achieved = (t1 - t0) / (w1 - w0)
+    ratios = [(b[1] - a[1]) / (b[0] - a[0]) for a, b in zip(seen[-5:], seen[-4:], strict=False)]
+    assert achieved < 0.6 and sum(ratios) / len(ratios) > achieved + 0.2  # the two measures differ here
+    assert frame.rtf == pytest.approx(achieved, rel=0.03)
+    assert frame.rtf == pytest.approx((t1 - seen[0][1]) / (w1 - seen[0][0]), rel=0.03)  # the same over the whole run
+    # on time again: the factor comes back to 1 within a window; paused it is 0, and it starts afresh after
+    _iterate_at(loop, clock, [1 / 60] * 70)
+    assert loop.frame().rtf == pytest.approx(1.0, abs=0.02)
+    loop.post(SetPaused(True))
+    assert _iterate_at(loop, clock, [1 / 60]) and loop.frame().rtf == 0.0
+    loop.post(SetPaused(False))
+    _iterate_at(loop, clock, [1 / 60] * 3)
+    assert loop.frame().rtf == pytest.approx(1.0, abs=0.02)
+
+
+def test_the_mailbox_is_bounded_and_the_commands_that_do_not_fit_are_refused() -> None:
+    """A client posting faster than its robot applies commands (a flood, or a loop starved of CPU) cannot make the
+    mailbox grow without bound: at most MAILBOX_SIZE wait, the rest are refused at the next step boundary (the views
+    show the values in force again) with one notice per flood, and the loop takes commands again afterwards."""
+    loop = SimLoop(load_scenario("parallel-parking"))
+    speeds = [round(0.1 + 0.01 * i, 2) for i in range(MAILBOX_SIZE + 40)]
+    for v in speeds:
+        loop.post(SetSpeed(v))
+    frame = loop.run_ticks(1)
+    assert frame.speed == speeds[MAILBOX_SIZE - 1]  # the ones that fit, in order
+    assert list(frame.refused) == [SetSpeed(v) for v in speeds[MAILBOX_SIZE:]]
+    assert [t for t, _ in frame.events] == ["Too many commands"]
+    assert "40 commands came while 256 were waiting" in frame.events[0][1]
+    for v in speeds:  # the flood goes on: refused again, noticed once
+        loop.post(SetSpeed(v))
+    frame = loop.run_ticks(1)
+    assert len(frame.refused) == 40 and not frame.events
+    loop.post(SetSpeed(2.0))
+    frame = loop.run_ticks(1)
+    assert frame.speed == 2.0 and not frame.refused and not frame.events
+
+
+def test_a_drain_applies_only_the_commands_there_when_it_began(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Commands that keep coming while the loop applies them (each one applied posts the next, as a client faster
+    than its robot would) wait for the next iteration: the old drain took commands until none was left, so one
+    robot's iteration, and with it the shared stepping thread, never ended (capped here at 500 commands)."""
+    loop = SimLoop(load_scenario("parallel-parking"))
+    applied: list[int] = []
+    real_apply = loop._apply
+
+    def apply_and_post(cmd: Any) -> None:
+        real_apply(cmd)
+        applied.append(1)
+        if len(applied) < 500:
+            loop.post(Kick(0.0))
+
+    monkeypatch.setattr(loop, "_apply", apply_and_post)
+    loop.post(Kick(0.0))
+    loop.run_ticks(1)
+    assert len(applied) == 1
+    loop.run_ticks(3)
+    assert len(applied) == 4
 
 
 @pytest.mark.parametrize("speed", [float("nan"), float("inf"), 0.0, 100.0, -1.0, "2", None, True, 2**64])

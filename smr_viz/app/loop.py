@@ -7,7 +7,10 @@ chosen speed) and hands an immutable :class:`Frame` to its ``render`` callback. 
 iterations of all running loops are run in turn by one shared stepping thread
 (:class:`_Ticker`), each loop at its own pace. If the
 machine cannot keep up, the loop drops the backlog (the simulation slows down and
-the achieved real-time factor in the frame says so); it never blocks the server.
+the achieved real-time factor in the frame says so: simulated time over wall time of
+the last :data:`RTF_WINDOW` s); it never blocks the server. Nothing waits without
+bound: a loop's mailbox holds at most :data:`MAILBOX_SIZE` commands (the rest are
+refused, and the views show the values in force again).
 
 This module does not import viser: the loop can be driven and tested headless.
 """
@@ -18,9 +21,9 @@ import math
 import threading
 import time
 import traceback
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from queue import Empty, SimpleQueue
 from typing import Any, Generic, Literal, TypeVar
 
 import numpy as np
@@ -53,9 +56,13 @@ __all__ = [
     "LoadScenario",
     "SetView",
     "SPEED_RANGE",
+    "MAILBOX_SIZE",
+    "RTF_WINDOW",
 ]
 
 SPEED_RANGE = (0.1, 10.0)  # simulated seconds per wall-clock second
+MAILBOX_SIZE = 256  # commands waiting for one loop; more are refused until it has drained them
+RTF_WINDOW = 1.0  # s of wall time the real-time factor of a frame is measured over
 
 
 # ---- commands (the mailbox's vocabulary) ------------------------------------------------
@@ -432,6 +439,71 @@ class _Ticker:
 _TICKER = _Ticker()
 
 
+class _Mailbox:
+    """The commands posted to one loop: first in, first out, at most ``size`` waiting, all taken at once.
+
+    A loop drains its mailbox at every iteration. A client posting faster than the loop applies commands
+    (a flood, or a loop starved of CPU on a busy machine) grew the old unbounded queue without end, and
+    a drain that took commands until the queue was empty never ended while they kept coming: every
+    robot of the shared stepping thread stalled. Now a post beyond ``size`` is not queued but kept to be
+    reported refused (the newest ``size`` of them), and a drain takes only what was there when it began.
+    """
+
+    def __init__(self, size: int = MAILBOX_SIZE) -> None:
+        self._size = size
+        self._lock = threading.Lock()
+        self._queue: deque[Command] = deque()
+        self._dropped: deque[Command] = deque(maxlen=size)
+        self._n_dropped = 0
+
+    def put(self, command: Command) -> None:
+        with self._lock:
+            if len(self._queue) < self._size:
+                self._queue.append(command)
+            else:
+                self._dropped.append(command)
+                self._n_dropped += 1
+
+    def take(self) -> tuple[list[Command], list[Command], int]:
+        """(the commands to apply, in order; the newest refused ones; how many were refused) since the last take."""
+        with self._lock:
+            commands, dropped, n = list(self._queue), list(self._dropped), self._n_dropped
+            self._queue.clear()
+            self._dropped.clear()
+            self._n_dropped = 0
+        return commands, dropped, n
+
+
+class _Achieved:
+    """The real-time factor achieved: simulated time advanced over wall time, both summed over the last ``window`` s.
+
+    The old factor was a moving average of per-iteration ratios, which counts an iteration that came 600 ms
+    late (a loaded machine; it makes up for at most 4 frame periods) as much as one that came after 1 ms, and
+    so showed 0.47 where the robot achieved 0.11 (tests/test_loop.py).
+    """
+
+    def __init__(self, window: float = RTF_WINDOW) -> None:
+        self._window = window
+        self._parts: deque[tuple[float, float]] = deque()  # (wall s, simulated s) of each iteration
+        self._wall = self._sim = 0.0
+
+    def add(self, wall: float, advanced: float) -> float:
+        """Count one iteration; returns the factor over the window."""
+        parts = self._parts
+        parts.append((wall, advanced))
+        self._wall += wall
+        self._sim += advanced
+        while len(parts) > 1 and (self._wall - parts[0][0] >= self._window or len(parts) > 4096):
+            w, a = parts.popleft()
+            self._wall -= w
+            self._sim -= a
+        return self._sim / self._wall if self._wall > 0 else 0.0
+
+    def clear(self) -> None:
+        self._parts.clear()
+        self._wall = self._sim = 0.0
+
+
 class SimLoop:
     """The loop of one robot. Start it with :meth:`start`, stop it with :meth:`stop`.
 
@@ -451,7 +523,7 @@ class SimLoop:
         compute_share: float = 0.6,
         name: str = "sim-loop",
     ) -> None:
-        self._mailbox: SimpleQueue[Command] = SimpleQueue()
+        self._mailbox = _Mailbox()
         self._render = render
         self._fps = float(fps)
         self._plot_every = max(1, round(fps / plot_hz))
@@ -469,6 +541,8 @@ class SimLoop:
         self._epoch = 0
         self._tick = 0
         self._rtf = 0.0
+        self._achieved = _Achieved()
+        self._overflowing = False
         self._events: list[tuple[str, str]] = []
         self._refused: list[Command] = []
         self._error: str | None = None
@@ -479,7 +553,8 @@ class SimLoop:
 
     # ---- public API (any thread) ----------------------------------------------------------
     def post(self, command: Command) -> None:
-        """Hand a command to the loop; it takes effect at the next step boundary."""
+        """Hand a command to the loop; it takes effect at the next step boundary (with :data:`MAILBOX_SIZE` already
+        waiting it is refused there instead: the frame lists it in ``refused``)."""
         self._mailbox.put(command)
 
     @property
@@ -562,11 +637,11 @@ class SimLoop:
                 advanced, self._carry = self._advance(wall, self._carry, period)
             else:
                 self._carry = 0.0
-            if wall > 0:
-                inst = advanced / wall
-                self._rtf = inst if self._rtf == 0.0 else 0.9 * self._rtf + 0.1 * inst
             if self._paused:
+                self._achieved.clear()
                 self._rtf = 0.0
+            elif wall > 0:
+                self._rtf = self._achieved.add(wall, advanced)
             self._check_stopped()
             self._publish()
         except Exception as e:  # never let the loop die: report and pause
@@ -603,12 +678,19 @@ class SimLoop:
         return sim.t - t0, carry
 
     def _drain(self) -> None:
-        while True:
-            try:
-                cmd = self._mailbox.get_nowait()
-            except Empty:
-                break
+        commands, dropped, n = self._mailbox.take()
+        for cmd in commands:
             self._apply(cmd)
+        self._refused.extend(dropped)
+        if n and not self._overflowing:  # once per flood, not once per frame
+            self._events.append(
+                (
+                    "Too many commands",
+                    f"{n} commands came while {MAILBOX_SIZE} were waiting for this robot and were not applied; "
+                    "the values in force are kept.",
+                )
+            )
+        self._overflowing = n > 0
 
     def _refuse(self, cmd: Command, what: str, e: Exception) -> None:
         """The simulator did not take ``cmd``: the values in force stay, the view is told (no error state)."""

@@ -2,7 +2,23 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 import numpy as np
+import pytest
+
+
+@pytest.fixture(autouse=True)
+def _compiled_and_free_to_compile() -> Iterator[None]:
+    """Each test starts from what a process that is not a live server runs: the compiled loops, free to compile a new
+    argument layout. A live app that reached its compiled kernels earlier in this process (another test's) leaves them
+    refusing any layout its warm-up did not load (use_compiled(True, loaded_only=True)), and COMPILED called directly
+    with one then raises TypeError."""
+    from smr_viz import arrays as A
+
+    A.use_compiled(True)
+    yield
+    A.use_compiled(True)
 
 
 def test_compiled_plot_plumbing_equals_numpy() -> None:

@@ -143,7 +143,7 @@ def main(argv: list[str] | None = None) -> int:
         if LIVE.state == "compiling":
             print(
                 "smr-viz: the first start of this version on this machine: the kernels are compiled in the background "
-                "(~30 s); until then the robots run on the interpreted kernels (the status line says so)",
+                "(a few minutes on a busy machine); until then the robots run on the interpreted kernels (the status line says so)",
                 flush=True,
             )
         while not done.wait(0.5):

@@ -124,7 +124,7 @@ class LiveKernels:
         if state == "failed":
             return f"interpreted kernels (slower): the compiled ones could not be built ({self._error})"
         if state == "compiling":
-            return "interpreted kernels while the compiled ones are built (the first start of this version on this machine, ~30 s)"
+            return "interpreted kernels while the compiled ones are built (the first start of this version on this machine)"
         return "interpreted kernels while the compiled ones are loaded"
 
     def start(self) -> None:

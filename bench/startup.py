@@ -81,6 +81,17 @@ async def one_start(tree: Path, cache_dir: str, timeout: float = 300.0) -> dict[
         stop_server(proc, 10)
 
 
+FILL = (
+    "import os, sys; from smr_viz.kernels._jit import kernel_cache_dir; from smr_viz.app.backends import ENTRY_FILE; "
+    "from smr_viz.app.warm import main; sys.exit(main([os.path.join(kernel_cache_dir(), ENTRY_FILE)]))"
+)
+
+
+def fill_cache(tree: Path, cache_dir: str) -> None:
+    """Compile the app's kernels into ``cache_dir`` as the server's background process does (this tree only)."""
+    subprocess.run([sys.executable, "-c", FILL], cwd=tree, env=tree_env(tree, NUMBA_CACHE_DIR=cache_dir), check=True)
+
+
 def stop_server(proc: subprocess.Popen[str], timeout: float) -> None:
     """SIGTERM (server.py's clean shutdown), then SIGKILL if it has not exited after ``timeout`` s."""
     proc.send_signal(signal.SIGTERM)
@@ -117,7 +128,15 @@ async def main_async(repeats: int, baseline: str) -> None:
             for name, tree in trees.items():  # paired: new and baseline alternately, each cold then warm
                 cache = tempfile.mkdtemp(prefix="smr-viz-numba-")
                 try:
-                    results.setdefault((name, "cold"), []).append(await one_start(tree, cache))
+                    cold = await one_start(tree, cache)
+                    results.setdefault((name, "cold"), []).append(cold)
+                    if name == "new" and math.isnan(cold["compiled"]):
+                        # the background compile did not finish within the timeout (a busy machine): finish it, so
+                        # that the warm start below is one
+                        print(
+                            "(new, cold: not compiled within the timeout; compiling into the cache before the warm start)"
+                        )
+                        fill_cache(tree, cache)
                     results.setdefault((name, "warm"), []).append(await one_start(tree, cache))
                 finally:
                     shutil.rmtree(cache, ignore_errors=True)

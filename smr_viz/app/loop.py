@@ -7,7 +7,10 @@ chosen speed) and hands an immutable :class:`Frame` to its ``render`` callback. 
 iterations of all running loops are run in turn by one shared stepping thread
 (:class:`_Ticker`), each loop at its own pace. If the
 machine cannot keep up, the loop drops the backlog (the simulation slows down and
-the achieved real-time factor in the frame says so); it never blocks the server.
+the achieved real-time factor in the frame says so: simulated time over wall time of
+the last :data:`RTF_WINDOW` s); it never blocks the server. Nothing waits without
+bound: a loop's mailbox holds at most :data:`MAILBOX_SIZE` commands (the rest are
+refused, and the views show the values in force again).
 
 This module does not import viser: the loop can be driven and tested headless.
 """
@@ -18,20 +21,22 @@ import math
 import threading
 import time
 import traceback
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from queue import Empty, SimpleQueue
 from typing import Any, Generic, Literal, TypeVar
 
 import numpy as np
 
 from ..analysis import stable_sigma_interval
+from ..kernels.backend import Backend
 from ..kernels.record import KernelParams
 from ..model import Posture, State
 from ..params import Gains, RobotParams, SimConfig, sigma_interval_eq17
 from ..scenarios import Scenario
 from ..simulator import Simulator, inputs_at, posture_error
 from ..trace import Trace
+from .backends import LIVE
 from .frames import TRAIL_WINDOW, ViewData, ViewPreparer, ViewSettings
 
 __all__ = [
@@ -51,9 +56,13 @@ __all__ = [
     "LoadScenario",
     "SetView",
     "SPEED_RANGE",
+    "MAILBOX_SIZE",
+    "RTF_WINDOW",
 ]
 
 SPEED_RANGE = (0.1, 10.0)  # simulated seconds per wall-clock second
+MAILBOX_SIZE = 256  # commands waiting for one loop; more are refused until it has drained them
+RTF_WINDOW = 1.0  # s of wall time the real-time factor of a frame is measured over
 
 
 # ---- commands (the mailbox's vocabulary) ------------------------------------------------
@@ -236,7 +245,9 @@ class Frame:
     (``stable_error`` says why). ``substep_note`` says how many RK4 substeps a step takes and why
     when the closed loop is stiff for dt ('' otherwise); ``layer_note`` why the saturation-aware layer, when it
     runs, is outside the region where its reaching the goal holds and was measured ('' inside it;
-    :attr:`smr_viz.simulator.Simulator.layer_note`).
+    :attr:`smr_viz.simulator.Simulator.layer_note`). ``backend`` is the kernels the simulator ran
+    on (the readouts use them too); ``kernels_note`` says why when they are not the compiled ones
+    ('' otherwise; :mod:`smr_viz.app.backends`).
     """
 
     t: float
@@ -265,6 +276,8 @@ class Frame:
     views: ViewData | None = None
     events: tuple[tuple[str, str], ...] = field(default=())
     refused: tuple[Command, ...] = field(default=())
+    backend: Backend | None = None
+    kernels_note: str = ""
 
     @_lazy
     def finite(self) -> bool:
@@ -272,7 +285,7 @@ class Frame:
 
     @_lazy
     def _inputs(self) -> tuple[float, float, float]:
-        return inputs_at(self.state, self.params) if self.finite else (math.nan, math.nan, math.nan)
+        return inputs_at(self.state, self.params, self.backend) if self.finite else (math.nan, math.nan, math.nan)
 
     @property
     def inputs(self) -> tuple[float, float]:
@@ -429,6 +442,71 @@ class _Ticker:
 _TICKER = _Ticker()
 
 
+class _Mailbox:
+    """The commands posted to one loop: first in, first out, at most ``size`` waiting, all taken at once.
+
+    A loop drains its mailbox at every iteration. A client posting faster than the loop applies commands
+    (a flood, or a loop starved of CPU on a busy machine) grew the old unbounded queue without end, and
+    a drain that took commands until the queue was empty never ended while they kept coming: every
+    robot of the shared stepping thread stalled. Now a post beyond ``size`` is not queued but kept to be
+    reported refused (the newest ``size`` of them), and a drain takes only what was there when it began.
+    """
+
+    def __init__(self, size: int = MAILBOX_SIZE) -> None:
+        self._size = size
+        self._lock = threading.Lock()
+        self._queue: deque[Command] = deque()
+        self._dropped: deque[Command] = deque(maxlen=size)
+        self._n_dropped = 0
+
+    def put(self, command: Command) -> None:
+        with self._lock:
+            if len(self._queue) < self._size:
+                self._queue.append(command)
+            else:
+                self._dropped.append(command)
+                self._n_dropped += 1
+
+    def take(self) -> tuple[list[Command], list[Command], int]:
+        """(the commands to apply, in order; the newest refused ones; how many were refused) since the last take."""
+        with self._lock:
+            commands, dropped, n = list(self._queue), list(self._dropped), self._n_dropped
+            self._queue.clear()
+            self._dropped.clear()
+            self._n_dropped = 0
+        return commands, dropped, n
+
+
+class _Achieved:
+    """The real-time factor achieved: simulated time advanced over wall time, both summed over the last ``window`` s.
+
+    The old factor was a moving average of per-iteration ratios, which counts an iteration that came 600 ms
+    late (a loaded machine; it makes up for at most 4 frame periods) as much as one that came after 1 ms, and
+    so showed 0.47 where the robot achieved 0.11 (tests/test_loop.py).
+    """
+
+    def __init__(self, window: float = RTF_WINDOW) -> None:
+        self._window = window
+        self._parts: deque[tuple[float, float]] = deque()  # (wall s, simulated s) of each iteration
+        self._wall = self._sim = 0.0
+
+    def add(self, wall: float, advanced: float) -> float:
+        """Count one iteration; returns the factor over the window."""
+        parts = self._parts
+        parts.append((wall, advanced))
+        self._wall += wall
+        self._sim += advanced
+        while len(parts) > 1 and (self._wall - parts[0][0] >= self._window or len(parts) > 4096):
+            w, a = parts.popleft()
+            self._wall -= w
+            self._sim -= a
+        return self._sim / self._wall if self._wall > 0 else 0.0
+
+    def clear(self) -> None:
+        self._parts.clear()
+        self._wall = self._sim = 0.0
+
+
 class SimLoop:
     """The loop of one robot. Start it with :meth:`start`, stop it with :meth:`stop`.
 
@@ -448,7 +526,7 @@ class SimLoop:
         compute_share: float = 0.6,
         name: str = "sim-loop",
     ) -> None:
-        self._mailbox: SimpleQueue[Command] = SimpleQueue()
+        self._mailbox = _Mailbox()
         self._render = render
         self._fps = float(fps)
         self._plot_every = max(1, round(fps / plot_hz))
@@ -466,6 +544,8 @@ class SimLoop:
         self._epoch = 0
         self._tick = 0
         self._rtf = 0.0
+        self._achieved = _Achieved()
+        self._overflowing = False
         self._events: list[tuple[str, str]] = []
         self._refused: list[Command] = []
         self._error: str | None = None
@@ -476,7 +556,8 @@ class SimLoop:
 
     # ---- public API (any thread) ----------------------------------------------------------
     def post(self, command: Command) -> None:
-        """Hand a command to the loop; it takes effect at the next step boundary."""
+        """Hand a command to the loop; it takes effect at the next step boundary (with :data:`MAILBOX_SIZE` already
+        waiting it is refused there instead: the frame lists it in ``refused``)."""
         self._mailbox.put(command)
 
     @property
@@ -535,7 +616,8 @@ class SimLoop:
 
     # ---- the loop -------------------------------------------------------------------------
     def _load(self, scenario: Scenario) -> None:
-        sim = scenario.simulator(record_every=10, capacity=int(TRAIL_WINDOW / (10 * scenario.config.dt)) + 8)
+        capacity = int(TRAIL_WINDOW / (10 * scenario.config.dt)) + 8
+        sim = scenario.simulator(record_every=10, capacity=capacity, backend=LIVE.backend)
         self._scenario = scenario
         self._sim = sim
         self._pending_robot: RobotParams | None = None
@@ -551,17 +633,18 @@ class SimLoop:
         wall = now - self._last
         self._last = now
         try:
+            self._follow_kernels()
             self._drain()
             advanced = 0.0
             if not self._paused and not self._sim.stopped:
                 advanced, self._carry = self._advance(wall, self._carry, period)
             else:
                 self._carry = 0.0
-            if wall > 0:
-                inst = advanced / wall
-                self._rtf = inst if self._rtf == 0.0 else 0.9 * self._rtf + 0.1 * inst
             if self._paused:
+                self._achieved.clear()
                 self._rtf = 0.0
+            elif wall > 0:
+                self._rtf = self._achieved.add(wall, advanced)
             self._check_stopped()
             self._publish()
         except Exception as e:  # never let the loop die: report and pause
@@ -570,6 +653,13 @@ class SimLoop:
         self._next_tick += period
         if self._next_tick < time.perf_counter() - period:  # far behind: do not try to catch up
             self._next_tick = time.perf_counter()
+
+    def _follow_kernels(self) -> None:
+        """Step on the kernels the app runs on now (a step boundary: the compiled ones replace the interpreted
+        ones once they are loaded, :mod:`smr_viz.app.backends`; the results are the same bits)."""
+        kernels = LIVE.backend
+        if kernels is not self._sim.backend:
+            self._sim.use_backend(kernels)
 
     def _advance(self, wall: float, carry: float, period: float) -> tuple[float, float]:
         """Step the simulator by wall * speed seconds within a compute budget; returns (advanced, carry)."""
@@ -591,12 +681,19 @@ class SimLoop:
         return sim.t - t0, carry
 
     def _drain(self) -> None:
-        while True:
-            try:
-                cmd = self._mailbox.get_nowait()
-            except Empty:
-                break
+        commands, dropped, n = self._mailbox.take()
+        for cmd in commands:
             self._apply(cmd)
+        self._refused.extend(dropped)
+        if n and not self._overflowing:  # once per flood, not once per frame
+            self._events.append(
+                (
+                    "Too many commands",
+                    f"{n} commands came while {MAILBOX_SIZE} were waiting for this robot and were not applied; "
+                    "the values in force are kept.",
+                )
+            )
+        self._overflowing = n > 0
 
     def _refuse(self, cmd: Command, what: str, e: Exception) -> None:
         """The simulator did not take ``cmd``: the values in force stay, the view is told (no error state)."""
@@ -780,6 +877,8 @@ class SimLoop:
             views=views,
             events=events,
             refused=refused,
+            backend=sim.backend,
+            kernels_note="" if sim.backend.is_compiled else (LIVE.note() or "interpreted kernels"),
         )
 
     def _publish(self) -> None:
@@ -804,6 +903,7 @@ class SimLoop:
         carry = 0.0
         for _ in range(n):
             try:
+                self._follow_kernels()
                 self._drain()
                 if not self._paused and not self._sim.stopped:
                     _, carry = self._advance(wall, carry, math.inf)

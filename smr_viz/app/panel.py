@@ -521,6 +521,8 @@ def _status_text(frame: Frame) -> str:
         lines.append(frame.substep_note)
     if frame.layer_note:
         lines.append(frame.layer_note)
+    if frame.kernels_note:
+        lines.append(frame.kernels_note)
     return "  \n".join(lines)
 
 

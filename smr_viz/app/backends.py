@@ -22,8 +22,8 @@ One process-wide instance, :data:`LIVE`: the compiled kernels are process-wide (
 
 from __future__ import annotations
 
+import json
 import os
-import pickle
 import subprocess
 import sys
 import threading
@@ -33,10 +33,11 @@ from typing import Any
 from .. import arrays
 from ..kernels import backend as _backend
 from ..kernels.backend import Backend
+from ..kernels.record import KernelParams
 
 __all__ = ["LiveKernels", "LIVE", "ENTRY_FILE", "entry_points", "save_signatures", "load_signatures"]
 
-ENTRY_FILE = "entry-points.pkl"  # in the kernel cache directory: the entry points' signatures
+ENTRY_FILE = "entry-points.json"  # in the kernel cache directory: the entry points' signatures, as plain data
 
 
 def entry_points() -> dict[str, Any]:
@@ -47,27 +48,86 @@ def entry_points() -> dict[str, Any]:
     return {name: fn for name, fn in found.items() if hasattr(fn, "signatures")}  # none without numba
 
 
+_SCALARS = ("boolean", "float64", "float32", "int64", "int32", "uint64", "uint32", "uint8", "intp")
+
+
+def _describe(t: Any) -> dict[str, Any]:
+    """A numba argument type as plain data (arrays, the scalars above, the kernels' parameter record)."""
+    from numba import types
+
+    if isinstance(t, types.Array):
+        return {"array": str(t.dtype), "ndim": t.ndim, "layout": t.layout, "readonly": not t.mutable}
+    if isinstance(t, types.BaseNamedTuple) and getattr(t, "instance_class", None) is KernelParams:
+        return {"record": "KernelParams"}
+    name = "boolean" if isinstance(t, types.Boolean) else str(t)
+    if name in _SCALARS:
+        return {"scalar": name}
+    raise TypeError(f"an argument type the entry-points file cannot describe: {t}")
+
+
+def _rebuild(d: Any) -> Any:
+    """The numba type :func:`_describe` described; ValueError for anything else (the file is then rebuilt)."""
+    import numba
+    import numpy as np
+    from numba import types
+
+    if not isinstance(d, dict):
+        raise ValueError("not a type description")
+    if set(d) == {"scalar"} and d["scalar"] in _SCALARS:
+        return getattr(types, d["scalar"])
+    if set(d) == {"record"} and d["record"] == "KernelParams":
+        return numba.typeof(_sample_params())
+    if set(d) == {"array", "ndim", "layout", "readonly"}:
+        dtype, ndim, layout, readonly = d["array"], d["ndim"], d["layout"], d["readonly"]
+        if dtype not in _SCALARS or dtype == "boolean" or layout not in ("C", "F", "A"):
+            raise ValueError("not an array type of the kernels")
+        if not (isinstance(ndim, int) and 0 < ndim <= 4 and isinstance(readonly, bool)):
+            raise ValueError("not an array type of the kernels")
+        return types.Array(numba.from_dtype(np.dtype(dtype)), ndim, layout, readonly=readonly)
+    raise ValueError("not a type description")
+
+
+def _sample_params() -> KernelParams:
+    from ..model import kernel_params
+    from ..params import Gains, RobotParams, SimConfig
+
+    # built on the interpreted kernels: reading the file compiles and loads nothing
+    return kernel_params(RobotParams(), Gains(), SimConfig(), kernels=_backend.interpreted())
+
+
 def save_signatures(path: str) -> int:
-    """Write the argument types every entry point has been called with so far to ``path`` (atomically);
+    """Write the argument types every entry point has been called with so far to ``path`` (JSON, atomically);
     returns how many there are."""
-    sigs = {name: list(fn.signatures) for name, fn in entry_points().items()}
+    sigs = {name: [[_describe(t) for t in sig] for sig in fn.signatures] for name, fn in entry_points().items()}
     os.makedirs(os.path.dirname(path), exist_ok=True)
     tmp = f"{path}.{os.getpid()}.tmp"
-    with open(tmp, "wb") as f:
-        pickle.dump(sigs, f)
+    with open(tmp, "w", encoding="utf-8") as f:
+        json.dump(sigs, f, indent=1, sort_keys=True)
     os.replace(tmp, path)
     return sum(len(v) for v in sigs.values())
 
 
 def _read_signatures(path: str) -> dict[str, list[Any]] | None:
+    """The signatures in ``path`` as numba types; None when it is missing or not what save_signatures writes
+    (then it is built again). Only entry points of this app and argument types of its kernels are read back."""
     try:
-        with open(path, "rb") as f:
-            sigs = pickle.load(f)  # written by smr_viz.app.warm into this user's cache, beside numba's own pickles
+        with open(path, encoding="utf-8") as f:
+            raw = json.load(f)
     except FileNotFoundError:
         return None
-    except Exception:  # a truncated or foreign file: build it again
+    except (OSError, ValueError):  # a truncated or foreign file: build it again
         return None
-    return sigs if isinstance(sigs, dict) else None
+    if not isinstance(raw, dict):
+        return None
+    known = entry_points()
+    try:
+        return {
+            name: [tuple(_rebuild(t) for t in sig) for sig in sigs]
+            for name, sigs in raw.items()
+            if name in known and isinstance(sigs, list) and all(isinstance(sig, list) for sig in sigs)
+        }
+    except (ValueError, TypeError):
+        return None
 
 
 def load_signatures(sigs: dict[str, list[Any]]) -> int:

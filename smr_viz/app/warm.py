@@ -5,7 +5,7 @@ priority than the server). It runs robots headless through the very views the ap
 panel and plots on stand-ins for viser) on the compiled kernels: long enough for the time plots to
 thin (> 400 rows) and slide their buckets, with a push, a gain change, a long step, a reset and the
 first frame of a run (a trace of one row, whose columns are contiguous: numba compiles a kernel once
-per argument layout). Then it writes to OUT the argument types every entry point was called with
+per argument layout). Then it writes to OUT the argument types every entry point was called with, as JSON
 (:func:`smr_viz.app.backends.save_signatures`), which the server loads from the cache. Exit status 0
 when done, 1 (with one line on stderr) if a view failed.
 """

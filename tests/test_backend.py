@@ -70,3 +70,33 @@ def test_the_substep_rule_gives_the_same_record_on_both() -> None:
     np.testing.assert_array_equal(closed_loop_jacobian(p_c, kernels=INTERPRETED), closed_loop_jacobian(p_c))
     x = sc.initial.to_array()
     np.testing.assert_array_equal(step(x, p_c, 1e-3, INTERPRETED), step(x, p_c, 1e-3))
+
+
+def test_the_entry_points_file_is_plain_data_read_back_only_into_the_kernels_types(tmp_path) -> None:
+    import json
+
+    import numba
+    from numba import types
+
+    from smr_viz.app import backends
+    from smr_viz.params import Gains, RobotParams, SimConfig
+
+    record = numba.typeof(kernel_params(RobotParams(), Gains(), SimConfig()))
+    sig = (types.Array(types.float64, 2, "F"), types.Array(types.int64, 1, "C", readonly=True), types.boolean)
+    described = [[backends._describe(t) for t in (*sig, record, types.float64, types.int64)]]
+    path = tmp_path / backends.ENTRY_FILE
+    path.write_text(json.dumps({"kernels.run_steps": described, "not.an.entry.point": described}))
+    back = backends._read_signatures(str(path))
+    assert back == {"kernels.run_steps": [(*sig, record, types.float64, types.int64)]}
+    # anything else is refused as a whole (the file is then built again), never evaluated
+    for bad in (
+        [[{"scalar": "__import__('os')"}]],
+        [[{"record": "os.system"}]],
+        [[{"array": "object", "ndim": 1, "layout": "C", "readonly": False}]],
+        [[{"array": "float64", "ndim": 1, "layout": "C", "readonly": False, "extra": 1}]],
+        [["float64"]],
+    ):
+        path.write_text(json.dumps({"kernels.run_steps": bad}))
+        assert backends._read_signatures(str(path)) is None
+    path.write_bytes(b"\x80\x04pickle")
+    assert backends._read_signatures(str(path)) is None

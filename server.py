@@ -1,6 +1,8 @@
 """Serve the live smr-viz app: ``python server.py [--host H] [--port P] [--scenario NAME|PATH ...] [--cheap-lighting] [--shared]``.
 
 ``--plot-hz HZ`` sets the refresh rate of the plots, trail and markers (default 10).
+``--workers N`` spreads the tabs' robots over N processes (default: one per core; 1 with ``--shared``);
+``--max-clients N`` is the most tabs served at once (a later one is told the server is full).
 The preset dropdown offers the bundled scenarios and the files named with ``--scenario``,
 loaded once at start; the first ``--scenario`` is the one shown first.
 Prints the URL to open and runs until interrupted (Ctrl-C stops every simulation
@@ -15,6 +17,7 @@ import signal
 import socket
 import sys
 import threading
+from collections.abc import Callable
 from typing import NoReturn
 
 
@@ -44,6 +47,20 @@ def _plot_hz(text: str) -> float:
     return hz
 
 
+def _count(what: str, top: int) -> Callable[[str], int]:
+    def parse(text: str) -> int:
+        try:
+            n = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be a whole number in 1..{top}, got {text!r}") from None
+        if not 1 <= n <= top:
+            raise argparse.ArgumentTypeError(f"must be a whole number in 1..{top}, got {n}")
+        return n
+
+    parse.__name__ = what  # argparse names the type in its messages
+    return parse
+
+
 def _origin(text: str) -> str:
     from smr_viz.app.guard import normalize_origin
 
@@ -66,6 +83,7 @@ def _check_host(host: str) -> str | None:
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     from smr_viz.app.app import DEFAULT_SCENARIO
+    from smr_viz.app.workers import MAX_WORKERS, PER_WORKER, default_workers
     from smr_viz.scenarios import bundled_scenarios
 
     p = _Parser(description="The live smr-viz app: a self-balancing robot in the browser.")
@@ -91,7 +109,23 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "--plot-hz", type=_plot_hz, default=10.0,
         help="refresh rate of the plots, the trail and the markers (default 10; 5 halves their server cost)",
     )  # fmt: skip
-    return p.parse_args(argv)
+    p.add_argument(
+        "--workers", type=_count("workers", MAX_WORKERS), default=None, metavar="N",
+        help=f"processes the tabs' robots are spread over (default: one per core, here {default_workers()}; "
+        "1 with --shared)",
+    )  # fmt: skip
+    p.add_argument(
+        "--max-clients", type=_count("max-clients", 100_000), default=None, metavar="N",
+        help=f"most tabs served at once; a later one is told the server is full (default {PER_WORKER} per worker)",
+    )  # fmt: skip
+    args = p.parse_args(argv)
+    if args.shared and args.workers not in (None, 1):
+        p.error("--shared runs one robot for everybody in one process: leave out --workers")
+    if args.workers is None:
+        args.workers = 1 if args.shared else default_workers()
+    if args.max_clients is None:
+        args.max_clients = PER_WORKER * args.workers
+    return args
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -102,6 +136,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     from smr_viz.app.app import DEFAULT_SCENARIO, App
     from smr_viz.app.guard import is_loopback
+    from smr_viz.app.workers import Supervisor, WorkerConfig
     from smr_viz.scenarios import Scenario, ScenarioError, load_scenario
 
     loaded: list[Scenario] = []
@@ -114,10 +149,19 @@ def main(argv: list[str] | None = None) -> int:
                 )
             loaded.append(scn)
         # the server reads its scenario files here, once; a client only ever picks one of them by name
-        app = App(
-            args.host, args.port, loaded[0], scenarios=loaded, allow_origins=args.allow_origin,
-            cheap_lighting=args.cheap_lighting, shared=args.shared, plot_hz=args.plot_hz,
-        )  # fmt: skip
+        app: App | Supervisor
+        if args.workers > 1:
+            config = WorkerConfig(
+                args.host, loaded[0], tuple(loaded), tuple(args.allow_origin), args.cheap_lighting, args.plot_hz,
+                args.max_clients,
+            )  # fmt: skip
+            app = Supervisor(config, args.workers, args.port)
+        else:
+            app = App(
+                args.host, args.port, loaded[0], scenarios=loaded, allow_origins=args.allow_origin,
+                cheap_lighting=args.cheap_lighting, shared=args.shared, plot_hz=args.plot_hz,
+                max_clients=args.max_clients,
+            )  # fmt: skip
     except ScenarioError as e:
         sys.stderr.write(f"server.py: error: --scenario: {e}\n")
         return 2
@@ -141,6 +185,8 @@ def main(argv: list[str] | None = None) -> int:
             sys.stderr.write(f"server.py: error: cannot listen on {args.host}:{args.port}: {e}\n")
             return 2
         mode = "one robot for all clients" if args.shared else "one robot per browser tab"
+        mode += f", {args.workers} worker processes" if args.workers > 1 else ""
+        mode += f", at most {args.max_clients} tabs"
         where = f" (or this machine's address, port {app.port})" if args.host in ("0.0.0.0", "::") else ""
         print(f"smr-viz: scenario {scenario.name!r}, {mode}. Open {app.url}{where}  (Ctrl-C to stop)", flush=True)
         while not done.wait(0.5):

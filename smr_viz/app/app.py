@@ -14,6 +14,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import math
+import socket
 import threading
 from collections.abc import Callable, Iterable, Mapping
 from typing import Any
@@ -22,12 +23,14 @@ import numpy as np
 import viser
 
 from ..scenarios import Scenario, bundled_scenarios, load_scenario, scenario_dir
+from . import tabs
+from .admission import Gate
 from .guard import GuiGuard, OriginPolicy, origin_check
 from .loop import Frame, Kick, Reset, SetSpeed, SimLoop
 from .panel import Panel
 from .scene import RobotScene, setup_world
 
-__all__ = ["App", "Session", "DEFAULT_SCENARIO", "scenario_map"]
+__all__ = ["App", "Session", "DEFAULT_SCENARIO", "scenario_map", "url_for"]
 
 DEFAULT_SCENARIO = "parallel-parking"
 STATUS_EVERY = 6  # frames per status-line refresh (10 Hz at 60 fps)
@@ -91,6 +94,15 @@ class Session:
         self.loop.stop()
 
 
+def url_for(host: str, port: int) -> str:
+    """The address to open for a server listening on ``host``:``port`` (this machine's for a wildcard host)."""
+    if host in ("0.0.0.0", "::", ""):
+        host = "127.0.0.1"
+    if ":" in host:
+        host = f"[{host}]"
+    return f"http://{host}:{port}"
+
+
 def _camera_for(scn: Scenario) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
     """A camera (position, look-at) that shows the start and the goal."""
     p0 = np.array([scn.initial.x, scn.initial.y])
@@ -120,7 +132,10 @@ class App:
     ``scenario`` is the one shown first: a name among the offered scenarios (the bundled ones and
     ``scenarios``) or a Scenario, which is offered as well. The preset dropdown offers exactly these.
     Only pages from the server's own address and from ``allow_origins`` may connect
-    (:class:`~smr_viz.app.guard.OriginPolicy`).
+    (:class:`~smr_viz.app.guard.OriginPolicy`). At most ``max_clients`` tabs are served at once (None:
+    no limit); a later one is told the server is full (:mod:`smr_viz.app.admission`). A worker process of
+    :mod:`smr_viz.app.workers` passes the listening socket it shares (``sock``) and its ``gate`` (which
+    counts the clients of all the workers) instead.
     """
 
     def __init__(
@@ -135,6 +150,9 @@ class App:
         shared: bool = False,
         fps: float = 60.0,
         plot_hz: float = 10.0,
+        max_clients: int | None = None,
+        sock: socket.socket | None = None,
+        gate: Gate | None = None,
     ) -> None:
         if not (math.isfinite(plot_hz) and 0 < plot_hz <= fps):
             raise ValueError(f"plot_hz = {plot_hz!r} is not allowed; choose a rate in (0, fps = {fps:g}] Hz")
@@ -156,7 +174,10 @@ class App:
         self.server: viser.ViserServer | None = None
         self.sessions: dict[int, Session] = {}
         self.shared_session: Session | None = None
+        self.sock = sock
+        self.gate = gate if gate is not None else Gate(max_clients)
         self._lock = threading.Lock()
+        self._tasks: set[asyncio.Future[bool]] = set()
 
     @property
     def port(self) -> int:
@@ -166,18 +187,15 @@ class App:
 
     @property
     def url(self) -> str:
-        host = self.host
-        if host in ("0.0.0.0", "::", ""):
-            host = "127.0.0.1"
-        if ":" in host:
-            host = f"[{host}]"
-        return f"http://{host}:{self.port}"
+        return url_for(self.host, self.port)
 
     def start(self) -> None:
         _warm_up(self.scenario)
-        with origin_check(self.origins) as checked:
+        self.gate.open()  # before viser serves: a place taken from here on is counted
+        with origin_check(self.origins, sock=self.sock, gate=self.gate) as checked:
             server = viser.ViserServer(host=self.host, port=self.requested_port, verbose=False)
         if not checked:  # the block wraps only this server's start: a port recorded means the check is in place
+            self.gate.close()
             server.stop()
             raise RuntimeError(
                 f"viser {viser.__version__} did not start its server through websockets.asyncio.server.serve, "
@@ -230,6 +248,9 @@ class App:
             with self._lock:
                 self.sessions[client.client_id] = session
             session.start()
+            # Was this browser's robot on a process that died? (Asked once the callback has returned:
+            # viser sends a client nothing before.)
+            asyncio.get_running_loop().call_soon(self._follow, client, notify)
 
         @server.on_client_disconnect
         async def _(client: viser.ClientHandle) -> None:
@@ -239,7 +260,14 @@ class App:
                 session.detach()  # stop drawing into the gone client now; join the loop off the event loop
                 await asyncio.to_thread(session.close)
 
+    def _follow(self, client: viser.ClientHandle, notify: Callable[[str, str], None]) -> None:
+        """Tell the client if its browser's robot was on a process that died (:mod:`smr_viz.app.tabs`)."""
+        task = asyncio.ensure_future(asyncio.to_thread(tabs.follow, client, notify))
+        self._tasks.add(task)
+        task.add_done_callback(self._tasks.discard)
+
     def stop(self) -> None:
+        self.gate.close()
         with self._lock:
             sessions = list(self.sessions.values())
             self.sessions.clear()

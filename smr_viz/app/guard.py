@@ -48,6 +48,8 @@ import viser
 import websockets.asyncio.server
 from viser import _messages as vm
 
+from .admission import Gate
+
 __all__ = ["OriginPolicy", "origin_check", "normalize_origin", "is_loopback", "GuiGuard", "Check", "NOTE_LIMIT"]
 
 _LOOPBACK_NAMES = ("127.0.0.1", "localhost", "[::1]")
@@ -170,13 +172,34 @@ def _checking(policy: OriginPolicy, port: int, inner: Callable[..., Any] | None)
     return process_request
 
 
+def _admitting(handler: Callable[..., Any], gate: Gate) -> Callable[..., Any]:
+    """A websocket handler that asks ``gate`` for a place first: a refused connection is closed before viser sees it."""
+
+    async def admitted(connection: Any) -> None:
+        refusal = gate.enter()
+        if refusal is not None:
+            await connection.close(refusal.code, refusal.reason)
+            return
+        try:
+            await handler(connection)
+        finally:
+            gate.leave()
+
+    return admitted
+
+
 @contextlib.contextmanager
-def origin_check(policy: OriginPolicy) -> Iterator[list[int]]:
+def origin_check(
+    policy: OriginPolicy, *, sock: socket.socket | None = None, gate: Gate | None = None
+) -> Iterator[list[int]]:
     """While the block runs, every ``websockets.asyncio.server.serve`` call checks Origin headers with ``policy``.
 
     Yields a list that gets the port of each server started so: empty after the block means the
     check was not applied (the caller must not serve then). Construct the ``ViserServer`` inside
-    the block; it returns once its server thread listens.
+    the block; it returns once its server thread listens. ``sock``: serve on this listening socket
+    (shared by the worker processes of :mod:`smr_viz.app.workers`) instead of binding the host and
+    port viser asks for. ``gate``: every websocket asks it for a place before viser sees it
+    (:mod:`smr_viz.app.admission`); HTTP requests (the page) are served regardless.
     """
     applied: list[int] = []
     with _SWAP_LOCK:
@@ -184,8 +207,16 @@ def origin_check(policy: OriginPolicy) -> Iterator[list[int]]:
         original = module.serve
 
         def serve(handler: Any, host: Any = None, port: Any = None, *args: Any, **kwargs: Any) -> Any:
-            kwargs["process_request"] = _checking(policy, int(port), kwargs.get("process_request"))
-            applied.append(int(port))
+            if sock is not None:
+                host = port = None
+                kwargs["sock"] = sock
+                port_number = int(sock.getsockname()[1])
+            else:
+                port_number = int(port)
+            kwargs["process_request"] = _checking(policy, port_number, kwargs.get("process_request"))
+            if gate is not None:
+                handler = _admitting(handler, gate)
+            applied.append(port_number)
             return original(handler, host, port, *args, **kwargs)
 
         module.serve = serve  # type: ignore[assignment]

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import re
 import sys
 import threading
 from pathlib import Path
@@ -38,9 +39,18 @@ async def open_websocket(port: int, *, origin: str | None = None, host: str = "1
 
 
 class RawClient:
-    """One connected tab without a browser. ``values[uuid]`` is the value this tab shows for a GUI input."""
+    """One connected tab without a browser. ``values[uuid]`` is the value this tab shows for a GUI input.
 
-    def __init__(self, port: int, *, origin: str | None = None, host: str = "127.0.0.1") -> None:
+    ``storage`` is the browser's localStorage (viser's keys, unprefixed): give the clients of one
+    simulated browser the same dict. The tab answers the server's requests for it as viser's page does.
+    """
+
+    def __init__(
+        self, port: int, *, origin: str | None = None, host: str = "127.0.0.1", storage: dict[str, str] | None = None
+    ) -> None:
+        self.storage: dict[str, str] = {} if storage is None else storage
+        self.contents: dict[str, str] = {}  # uuid -> the latest text of a markdown element
+        self._replies: set[Any] = set()  # answers being sent (kept referenced until they are)
         self.labels: dict[str, str] = {}  # uuid -> label of every GUI element announced
         self.values: dict[str, Any] = {}  # uuid -> the value this tab was last told
         self.options: dict[str, tuple[str, ...]] = {}  # uuid -> a dropdown's options
@@ -53,7 +63,8 @@ class RawClient:
         self._thread.start()
         self._ws = self._run(open_websocket(port, origin=origin, host=host))
         self._reader = asyncio.run_coroutine_threadsafe(self._read(), self._loop)
-        self.send(CAMERA)
+        with contextlib.suppress(websockets.exceptions.ConnectionClosed):  # a server may close at once (full)
+            self.send(CAMERA)
 
     def _run(self, coro: Any, timeout: float = 20.0) -> Any:
         return asyncio.run_coroutine_threadsafe(coro, self._loop).result(timeout)
@@ -84,6 +95,18 @@ class RawClient:
                 self.values[m["uuid"]] = m["updates"]["value"]
             elif t == "NotificationShowMessage":
                 self.notifications.append(props)
+            elif t == "LocalStorageSetItemMessage":
+                self.storage[m["key"]] = m["value"]
+            elif t == "LocalStorageRemoveItemMessage":
+                self.storage.pop(m["key"], None)
+            elif t == "LocalStorageGetItemRequestMessage":
+                answer = {"type": "LocalStorageGetItemResponseMessage", "value": self.storage.get(m["key"])}
+                answer |= {"error": None, "request_uuid": m["request_uuid"]}
+                self._replies.add(asyncio.ensure_future(self._ws.send(encode(answer))))  # on the reading loop
+            if t == "GuiMarkdownMessage":
+                self.contents[m["uuid"]] = props.get("_markdown", "")
+            elif t == "GuiUpdateMessage" and "_markdown" in m.get("updates", {}):
+                self.contents[m["uuid"]] = m["updates"]["_markdown"]
 
     # ---- what a test does -------------------------------------------------------------------
     def send(self, message: dict[str, Any]) -> None:
@@ -108,11 +131,23 @@ class RawClient:
         with self._lock:
             return self.values.get(uuid)
 
+    def status(self) -> str:
+        """The status line this tab shows (the markdown with the real-time factor; '' before the first)."""
+        with self._lock:
+            return next((c for c in self.contents.values() if "real-time factor" in c), "")
+
+    def sim_time(self) -> float | None:
+        """The simulated time t the status line shows."""
+        m = re.search(r"t = ([0-9.]+) s", self.status())
+        return float(m.group(1)) if m else None
+
     def notes_since(self, n: int) -> list[dict[str, Any]]:
         with self._lock:
             return list(self.notifications[n:])
 
     def close(self) -> None:
+        if self._loop.is_closed():  # closed before
+            return
         with contextlib.suppress(Exception):  # already gone
             self._run(self._ws.close(), timeout=10.0)
         self._reader.cancel()

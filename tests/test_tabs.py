@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import asyncio
 import json
 import os
 import subprocess
@@ -83,7 +84,7 @@ class FakeClient:
 def test_follow_tells_a_tab_whose_robot_was_lost_and_stores_the_new_list() -> None:
     told: list[tuple[str, str]] = []
     client = FakeClient(json.dumps([dead_pid_token()]))
-    assert tabs.follow(client, lambda title, body: told.append((title, body)))
+    assert asyncio.run(tabs.follow(client, lambda title, body: told.append((title, body))))
     assert told and told[0][0] == tabs.LOST_TITLE
     assert client.written == [(tabs.KEY, json.dumps([tabs.process_token()], separators=(",", ":")))]
 
@@ -92,5 +93,5 @@ def test_follow_tells_a_tab_whose_robot_was_lost_and_stores_the_new_list() -> No
 def test_follow_gives_up_quietly_when_the_tab_does_not_answer(fail: Exception) -> None:
     told: list[Any] = []
     client = FakeClient(None, fail)
-    assert not tabs.follow(client, lambda *a: told.append(a))
+    assert not asyncio.run(tabs.follow(client, lambda *a: told.append(a)))
     assert told == [] and client.written == []

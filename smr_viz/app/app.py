@@ -262,7 +262,7 @@ class App:
 
     def _follow(self, client: viser.ClientHandle, notify: Callable[[str, str], None]) -> None:
         """Tell the client if its browser's robot was on a process that died (:mod:`smr_viz.app.tabs`)."""
-        task = asyncio.ensure_future(asyncio.to_thread(tabs.follow, client, notify))
+        task = asyncio.ensure_future(tabs.follow(client, notify))
         self._tasks.add(task)
         task.add_done_callback(self._tasks.discard)
 

@@ -16,21 +16,32 @@ A token is ``MACHINE.PID.START``: the boot id of this machine (Linux; elsewhere 
 the process id, and the process's start time in clock ticks since boot (so a reused pid is not
 mistaken for the process that had it). The list comes from the browser, so it is parsed as
 untrusted input: at most :data:`MAX_TOKENS` tokens of a fixed form, anything else is ignored.
-This module does not import viser.
 """
 
 from __future__ import annotations
 
+import asyncio
 import functools
 import hashlib
 import json
 import os
 import re
 import socket
+import uuid
 from collections.abc import Callable
 from typing import Any
 
-__all__ = ["KEY", "MAX_TOKENS", "process_token", "token_alive", "parse_tokens", "handover", "follow", "LOST_TITLE"]
+__all__ = [
+    "KEY",
+    "MAX_TOKENS",
+    "process_token",
+    "token_alive",
+    "parse_tokens",
+    "handover",
+    "follow",
+    "read_item",
+    "LOST_TITLE",
+]
 
 KEY = "smr-viz.served-by"
 MAX_TOKENS = 8
@@ -124,15 +135,49 @@ def handover(stored: Any, own: str) -> tuple[bool, str]:
     return lost, json.dumps(kept, separators=(",", ":"))
 
 
-def follow(client: Any, notify: Callable[[str, str], None], *, timeout: float = 10.0) -> bool:
+async def read_item(client: Any, key: str, timeout: float) -> str | None:
+    """The value of ``key`` in the client's localStorage (None: absent); RuntimeError or TimeoutError if it does not say.
+
+    viser's ``local_storage.get_item`` blocks a thread while it waits (a tab that never answers, a raw
+    client, held one for the whole timeout); here the request waits on the event loop. With a viser
+    whose internals differ, the public call runs in a thread.
+    """
+    try:
+        from viser import _messages as vm
+
+        conn = client._websock_connection
+        register, unregister, queue = conn.register_handler, conn.unregister_handler, conn.queue_message
+        request, response = vm.LocalStorageGetItemRequestMessage, vm.LocalStorageGetItemResponseMessage
+    except (ImportError, AttributeError):  # pragma: no cover - another viser (or a test double)
+        return await asyncio.to_thread(client.local_storage.get_item, key, timeout=timeout)
+    loop = asyncio.get_running_loop()
+    answer: asyncio.Future[tuple[str | None, str | None]] = loop.create_future()
+    request_uuid = uuid.uuid4().hex
+
+    def got(_client_id: int, message: Any) -> None:
+        if message.request_uuid == request_uuid:
+            loop.call_soon_threadsafe(lambda: answer.done() or answer.set_result((message.value, message.error)))
+
+    register(response, got)
+    try:
+        queue(request(key=key, request_uuid=request_uuid))
+        value, error = await asyncio.wait_for(answer, timeout)
+    finally:
+        unregister(response, got)
+    if error is not None:
+        raise RuntimeError(f"the browser did not read its localStorage: {error}")
+    return value
+
+
+async def follow(client: Any, notify: Callable[[str, str], None], *, timeout: float = 120.0) -> bool:
     """Read the tab's list, tell it if its robot was lost, store the new list; returns whether it was told.
 
-    Blocks (it waits for the browser's answer): call it off the event loop, after the connect
-    callback has returned (viser sends nothing to a client before that).
+    Run it on the event loop once the connect callback has returned (viser sends nothing to a client
+    before): the request waits for the browser's answer there (a busy page may take seconds).
     """
     own = process_token()
     try:
-        stored = client.local_storage.get_item(KEY, timeout=timeout)
+        stored = await read_item(client, KEY, timeout)
     except (RuntimeError, TimeoutError):  # the tab left, or its browser keeps no storage
         return False
     lost, value = handover(stored, own)

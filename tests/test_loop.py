@@ -4,6 +4,7 @@ analyses it keeps off the stepping thread."""
 from __future__ import annotations
 
 import time
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -11,11 +12,14 @@ import pytest
 from app_fakes import FakeGui, FakeScene
 from helpers import wait_for
 
+from smr_viz.app import app as app_module
+from smr_viz.app import loop as loop_module
 from smr_viz.app.app import Session
 from smr_viz.app.frames import (
     TRAIL_WINDOW,
 )
 from smr_viz.app.loop import (
+    CATCH_UP,
     Change,
     Frame,
     Kick,
@@ -304,3 +308,68 @@ def test_a_client_dragging_sigma_does_not_slow_another_clients_robot(monkeypatch
     assert busy >= min(0.9, calm - 0.05), f"real-time factor {busy:.2f} while the other drags sigma, {calm:.2f} without"
     assert "stable for these gains" in shown
     print(f"real-time factor of the other robot: {calm:.3f} without the drag, {busy:.3f} with it")
+
+
+# ---- a busy machine ---------------------------------------------------------------------------------
+class _Clock:
+    """A wall clock for the loop that moves only when told (the loop module's ``time``)."""
+
+    def __init__(self) -> None:
+        self.now = 1000.0
+
+    def perf_counter(self) -> float:
+        return self.now
+
+
+def test_a_busy_machine_slows_the_robots_only_below_a_few_frames_per_second_and_shows_the_rate_achieved(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    clock = _Clock()
+    monkeypatch.setattr(loop_module, "time", clock)
+    loop = SimLoop(load_scenario("switching"))
+    loop._last = clock.now
+    dt = loop.sim.dt
+
+    def frames(n: int, wall: float) -> tuple[float, float]:
+        """n iterations ``wall`` s apart (the stepping thread iterated at 1 / wall frames per second):
+        (simulated seconds per wall second achieved, the real-time factor the last frame shows)."""
+        t0 = loop.sim.t
+        for _ in range(n):
+            clock.now += wall
+            loop._iterate()
+        return (loop.sim.t - t0) / (n * wall), loop.frame().rtf
+
+    achieved, shown = frames(10, 0.2)  # 5 frames per second: the robot keeps real time
+    assert achieved == pytest.approx(1.0, abs=2 * dt / 2.0)
+    assert shown == pytest.approx(achieved, abs=0.01)
+    # stalls of 2 s: each frame makes up for CATCH_UP s at most, the run slows down instead of jumping ahead
+    # (or queueing the backlog for later frames), and the status line says so
+    achieved, shown = frames(40, 2.0)
+    assert achieved == pytest.approx(CATCH_UP / 2.0, abs=2 * dt / 2.0)
+    assert shown == pytest.approx(achieved, abs=0.02)  # the shown factor settles on the achieved one
+    achieved, shown = frames(40, 1 / 60)  # the machine is free again: real time, no burst to catch up
+    assert achieved == pytest.approx(1.0, abs=2 * dt * 60 / 40)
+    assert shown == pytest.approx(1.0, abs=0.02)
+
+
+def test_at_a_few_frames_per_second_the_status_line_is_still_refreshed_a_few_times_a_second(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    session = Session(FakeScene(), FakeGui(), load_scenario("switching"), lambda t, b: None)
+    shown: list[float] = []
+    monkeypatch.setattr(session.panel, "show", lambda frame: shown.append(frame.t))
+    clock = SimpleNamespace(now=0.0)
+    monkeypatch.setattr(app_module, "time", SimpleNamespace(monotonic=lambda: clock.now))
+
+    def frames(n: int, wall: float) -> int:
+        before = len(shown)
+        for _ in range(n):
+            clock.now += wall
+            session.loop.run_ticks(1, wall_per_tick=wall)
+        return len(shown) - before
+
+    assert frames(60, 1 / 60) == 10  # 60 frames per second: every 6th frame, 10 a second
+    assert frames(12, 0.3) == 12  # 3.3 frames per second: every frame (every 6th would be 0.56 a second)
+    # 10 frames per second: every 3rd frame, no two refreshes more than 0.25 s and a frame apart (every 6th: 0.6 s)
+    assert frames(20, 0.1) == 7
+    session.close()

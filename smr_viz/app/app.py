@@ -16,6 +16,7 @@ import contextlib
 import math
 import socket
 import threading
+import time
 from collections.abc import Callable, Iterable, Mapping
 from typing import Any
 
@@ -34,6 +35,7 @@ __all__ = ["App", "Session", "DEFAULT_SCENARIO", "scenario_map", "url_for"]
 
 DEFAULT_SCENARIO = "parallel-parking"
 STATUS_EVERY = 6  # frames per status-line refresh (10 Hz at 60 fps)
+STATUS_MAX_GAP = 0.25  # s: on a machine too busy for the full frame rate, the status line is still refreshed this often
 
 
 class Session:
@@ -54,6 +56,7 @@ class Session:
     ) -> None:
         self._notify = notify
         self._count = 0
+        self._status_at = -math.inf  # when the status line was last refreshed (time.monotonic)
         self._closed = threading.Event()
         self._atomic = atomic if atomic is not None else contextlib.nullcontext
         self.scene = RobotScene(scene, scenario.robot, atomic=atomic)
@@ -71,7 +74,9 @@ class Session:
             self.scene.update(frame)
             if frame.views is not None:
                 self.panel.plots.update(frame.views)
-            if self._count % STATUS_EVERY == 0 or frame.events:
+            now = time.monotonic()
+            if self._count % STATUS_EVERY == 0 or frame.events or now - self._status_at >= STATUS_MAX_GAP:
+                self._status_at = now
                 self.panel.show(frame)
         self._count += 1
         for title, body in frame.events:

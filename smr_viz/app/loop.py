@@ -51,9 +51,14 @@ __all__ = [
     "LoadScenario",
     "SetView",
     "SPEED_RANGE",
+    "CATCH_UP",
 ]
 
 SPEED_RANGE = (0.1, 10.0)  # simulated seconds per wall-clock second
+# s of wall time an iteration makes up for at most: a busy machine that runs the loop at 4-10 frames per
+# second still keeps its robots in real time (the steps are cheap next to drawing a frame); after a
+# longer stall the run slows down instead of jumping ahead
+CATCH_UP = 0.25
 
 
 # ---- commands (the mailbox's vocabulary) ------------------------------------------------
@@ -575,7 +580,7 @@ class SimLoop:
         """Step the simulator by wall * speed seconds within a compute budget; returns (advanced, carry)."""
         sim = self._sim
         dt = sim.dt
-        budget = min(wall, 4 * period) * self._speed + carry
+        budget = min(wall, CATCH_UP) * self._speed + carry
         n = int(budget / dt)
         carry = budget - n * dt
         deadline = time.perf_counter() + self._compute_share * period

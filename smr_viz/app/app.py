@@ -30,6 +30,7 @@ from .guard import GuiGuard, OriginPolicy, origin_check
 from .loop import Frame, Kick, Reset, SetSpeed, SimLoop
 from .panel import Panel
 from .scene import RobotScene, setup_world
+from .wakes import WakeBatch
 
 __all__ = ["App", "Session", "DEFAULT_SCENARIO", "scenario_map", "url_for"]
 
@@ -183,6 +184,7 @@ class App:
         self.gate = gate if gate is not None else Gate(max_clients)
         self._lock = threading.Lock()
         self._tasks: set[asyncio.Future[bool]] = set()
+        self._wakes = WakeBatch()  # the clients' frames of one pass of the stepping thread: one wake-up
 
     @property
     def port(self) -> int:
@@ -247,7 +249,7 @@ class App:
 
             guard = GuiGuard(client.gui, refused)
             session = Session(
-                client.scene, client.gui, self.scenario, notify, atomic=client.atomic, fps=self.fps,
+                client.scene, client.gui, self.scenario, notify, atomic=self._wakes.atomic(client), fps=self.fps,
                 plot_hz=self.plot_hz, presets=self.scenarios, guard=guard,
             )  # fmt: skip
             with self._lock:

@@ -52,6 +52,7 @@ __all__ = [
     "SetView",
     "SPEED_RANGE",
     "CATCH_UP",
+    "defer_to_pass_end",
 ]
 
 SPEED_RANGE = (0.1, 10.0)  # simulated seconds per wall-clock second
@@ -391,6 +392,36 @@ class _Ticker:
         self._loops: list[SimLoop] = []
         self._thread: threading.Thread | None = None
         self._wake = threading.Event()
+        self._deferred: list[Callable[[], None]] = []  # run at the end of the pass in progress
+        self._epoch = time.perf_counter()
+
+    def aligned(self, t: float, period: float) -> float:
+        """The first time >= ``t`` on the grid of ``period`` shared by every loop.
+
+        Loops of one rate fall due together, so one pass iterates them all: the thread wakes once per
+        frame, not once per robot, and the views can do once per pass what they would do per robot.
+        """
+        return self._epoch + math.ceil((t - self._epoch) / period - 1e-9) * period
+
+    def defer(self, fn: Callable[[], None]) -> bool:
+        """Run ``fn`` at the end of the current pass over the loops (once, however often it is deferred in
+        the pass); False outside a pass.
+
+        Only the stepping thread is ever in a pass; a caller that gets False does its work at once.
+        """
+        if threading.current_thread() is not self._thread:
+            return False
+        if fn not in self._deferred:
+            self._deferred.append(fn)
+        return True
+
+    def _end_pass(self) -> None:
+        deferred, self._deferred = self._deferred, []
+        for fn in deferred:
+            try:
+                fn()
+            except Exception:  # a view's flush failed: report it, keep stepping the robots
+                traceback.print_exc()
 
     def add(self, loop: SimLoop) -> None:
         with self._lock:
@@ -424,6 +455,7 @@ class _Ticker:
                     with loop._busy:
                         if loop._running:  # not stopped since the snapshot
                             loop._iterate()
+            self._end_pass()
             due = min(loop._next_tick for loop in loops)
             delay = due - time.perf_counter()
             if delay > 0:
@@ -432,6 +464,15 @@ class _Ticker:
 
 
 _TICKER = _Ticker()
+
+
+def defer_to_pass_end(fn: Callable[[], None]) -> bool:
+    """Have the stepping thread run ``fn`` once it has iterated every loop due now (False: not called from it).
+
+    What a view uses to do once per pass what it would otherwise do once per robot (waking viser's
+    event loop: :mod:`smr_viz.app.wakes`).
+    """
+    return _TICKER.defer(fn)
 
 
 class SimLoop:
@@ -519,7 +560,7 @@ class SimLoop:
             raise RuntimeError("the simulation loop is already running")
         now = time.perf_counter()
         self._last = now
-        self._next_tick = now
+        self._next_tick = _TICKER.aligned(now, 1.0 / self._fps)
         self._carry = 0.0
         self._running = True
         _TICKER.add(self)
@@ -574,7 +615,7 @@ class SimLoop:
         self._tick += 1
         self._next_tick += period
         if self._next_tick < time.perf_counter() - period:  # far behind: do not try to catch up
-            self._next_tick = time.perf_counter()
+            self._next_tick = _TICKER.aligned(time.perf_counter(), period)
 
     def _advance(self, wall: float, carry: float, period: float) -> tuple[float, float]:
         """Step the simulator by wall * speed seconds within a compute budget; returns (advanced, carry)."""

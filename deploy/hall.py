@@ -4,9 +4,10 @@
                           [--upstream HOST:PORT ...] [--print-config] [--run-dir DIR] [-- SERVER.PY OPTIONS]
 
 Starts ``--servers`` copies of ``server.py`` on this machine (ports PORT+1, PORT+2, ...; each with
-its own worker processes, ``-- --workers W`` to choose) and nginx (Debian's ``nginx`` or
-``nginx-light``) on HOST:PORT with deploy/nginx/smr-viz.conf filled in, prints the address to
-open and runs until Ctrl-C (or SIGTERM), which stops nginx and every server. A server that stops
+its own worker processes, ``-- --workers W`` to choose) and nginx (Debian's ``nginx``; no root
+needed: its pid, logs and temporary files are in ``--run-dir``) on HOST:PORT with
+deploy/nginx/smr-viz.conf filled in, prints the address to open and runs until Ctrl-C (or
+SIGTERM), which stops nginx and every server. A server that stops
 is started again; meanwhile nginx sends its browsers to another server, where they get a fresh
 robot and are told why. With ``--upstream`` (repeatable) the servers run elsewhere (start each with
 ``python server.py --host 0.0.0.0 --allow-origin http://PROXY:PORT``) and only nginx runs here;
@@ -197,13 +198,15 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     nginx = find_nginx(args.nginx)
     if nginx is None:
-        sys.stderr.write("hall.py: error: nginx not found; install it with apt-get install -y nginx-light\n")
+        sys.stderr.write("hall.py: error: nginx not found; install it with apt-get install -y nginx\n")
         return 2
     for sub in ("tmp/body", "tmp/proxy", "tmp/fastcgi", "tmp/uwsgi", "tmp/scgi"):
         (run_dir / sub).mkdir(parents=True, exist_ok=True)
     conf = run_dir / "nginx.conf"
     conf.write_text(nginx_config(run_dir, listen, upstreams))
-    check = subprocess.run([nginx, "-t", "-q", "-p", str(run_dir), "-c", str(conf)], capture_output=True, text=True)
+    # -p, -c and -e: every file nginx opens is in the run directory (no root, nothing in /var/log or /run)
+    command = [nginx, "-p", str(run_dir), "-c", str(conf), "-e", str(run_dir / "error.log")]
+    check = subprocess.run([*command, "-t", "-q"], capture_output=True, text=True)
     if check.returncode != 0:
         sys.stderr.write(f"hall.py: error: nginx refused the configuration: {check.stderr.strip()}\n")
         return 2
@@ -228,7 +231,7 @@ def main(argv: list[str] | None = None) -> int:
                 if done.is_set() or s.process.poll() is not None or time.monotonic() > deadline:
                     sys.stderr.write(f"hall.py: error: server {s.index} (port {s.port}) did not start serving\n")
                     return 1
-        proxy = subprocess.Popen([nginx, "-p", str(run_dir), "-c", str(conf), "-g", "daemon off;"])
+        proxy = subprocess.Popen([*command, "-g", "daemon off;"])
         if not _wait_listening(host, args.port, 30.0):
             sys.stderr.write(f"hall.py: error: nginx did not listen on {listen} (see {run_dir / 'error.log'})\n")
             return 1

@@ -3,7 +3,7 @@
 Each browser (a browser context: its own cookies and storage) is kept on one server by nginx's
 cookie, keeps its own robot, and survives the restart of the other browser's server: that browser
 reconnects by itself, gets a fresh robot and is told why; the other notices nothing. Needs Debian's
-``nginx`` (or ``nginx-light``) and ``chromium``; without them the test is skipped, unless
+``nginx`` and ``chromium``; without them the test is skipped, unless
 SMR_VIZ_REQUIRE_NGINX / SMR_VIZ_REQUIRE_BROWSER is set (as in .ci/run), which makes it fail.
 """
 
@@ -41,7 +41,7 @@ def _required(name: str) -> bool:
 def nginx() -> str:
     exe = shutil.which("nginx") or ("/usr/sbin/nginx" if Path("/usr/sbin/nginx").is_file() else None)
     if exe is None:
-        message = "Debian's nginx is needed for the proxy test: apt-get install -y nginx-light"
+        message = "Debian's nginx is needed for the proxy test: apt-get install -y nginx"
         if _required("SMR_VIZ_REQUIRE_NGINX"):
             pytest.fail(message + " (SMR_VIZ_REQUIRE_NGINX is set, as in .ci/run)")
         pytest.skip(message)

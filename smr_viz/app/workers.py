@@ -45,7 +45,7 @@ from .admission import NOT_SERVING, Gate
 __all__ = ["WorkerConfig", "Supervisor", "listening_socket", "default_workers", "MAX_WORKERS", "PER_WORKER"]
 
 MAX_WORKERS = 64
-PER_WORKER = 20  # server.py's default --max-clients per worker (docs/classroom.md: what one worker holds)
+PER_WORKER = 20  # server.py's default --max-clients per worker (README, "A classroom": what one worker holds)
 START_TIMEOUT = 600.0  # s for a worker to serve (the first start on a machine compiles the kernels)
 _BACKOFF = (0.0, 1.0, 2.0, 5.0, 10.0, 30.0)  # s before restarting a worker that died within 10 s of its start
 

@@ -37,12 +37,17 @@ CAMERA = {
 _dctx = zstandard.ZstdDecompressor()
 
 
-def decode(frame: bytes) -> list[dict[str, Any]]:
-    """The messages of one server frame."""
+def decode_frame(frame: bytes) -> tuple[list[dict[str, Any]], float]:
+    """The messages of one server frame and the server's ``time.perf_counter()`` when it sent it."""
     size = int.from_bytes(frame[0:8], "little")
     csize = int.from_bytes(frame[8:16], "little")
-    inner = _dctx.decompress(frame[16 : 16 + csize], max_output_size=size)
-    return list(msgspec.msgpack.decode(inner)["messages"])
+    inner = msgspec.msgpack.decode(_dctx.decompress(frame[16 : 16 + csize], max_output_size=size))
+    return list(inner["messages"]), float(inner.get("timestampSec", float("nan")))
+
+
+def decode(frame: bytes) -> list[dict[str, Any]]:
+    """The messages of one server frame."""
+    return decode_frame(frame)[0]
 
 
 def encode(message: dict[str, Any]) -> bytes:
@@ -64,6 +69,10 @@ class Client:
     contents: dict[str, str] = field(default_factory=dict)  # uuid -> latest markdown content
     first_pose_at: float | None = None
     log: list[tuple[float, dict[str, Any]]] | None = None  # (arrival time, message) when recording
+    pose_frames: int = 0  # server frames that moved the robot (what a tab redraws from)
+    max_delay: float = 0.0  # s from the server sending a frame to its arrival here, the largest since reset
+    close_code: int | None = None
+    close_reason: str | None = None
 
     async def read_forever(self) -> None:
         try:
@@ -71,7 +80,12 @@ class Client:
                 now = time.perf_counter()
                 self.frames += 1
                 self.bytes += len(frame)
-                for m in decode(frame):
+                messages, sent = decode_frame(frame)
+                # perf_counter is CLOCK_MONOTONIC on Linux: the server's clock and ours are one
+                self.max_delay = max(self.max_delay, now - sent)
+                if any(is_pose(m) for m in messages):
+                    self.pose_frames += 1
+                for m in messages:
                     t = m.get("type", "?")
                     self.types[t] = self.types.get(t, 0) + 1
                     if t.startswith("Gui") and "uuid" in m and "label" in m.get("props", {}):
@@ -94,6 +108,7 @@ class Client:
                         self.log.append((now, m))
         except websockets.exceptions.ConnectionClosed:
             pass
+        self.close_code, self.close_reason = self.ws.close_code, self.ws.close_reason
 
     def find_gui(self, label: str) -> str | None:
         """The uuid of the GUI element labelled ``label`` (None if not seen yet)."""
@@ -114,6 +129,11 @@ class Client:
         m = re.search(r"t = ([0-9.]+) s", self.status())
         return float(m.group(1)) if m else None
 
+    def shown_rtf(self) -> float | None:
+        """The real-time factor the status line shows (None before the first, or while paused)."""
+        m = re.search(r"real-time factor ([0-9.]+)x", self.status())
+        return float(m.group(1)) if m else None
+
     async def send(self, message: dict[str, Any]) -> None:
         await self.ws.send(encode(message))
 
@@ -124,6 +144,29 @@ def is_pose(m: dict[str, Any]) -> bool:
     if t == "SceneNodeUpdateMessage":
         return any(k in m.get("updates", {}) for k in ("position", "wxyz"))
     return t in ("SetPositionMessage", "SetOrientationMessage")
+
+
+async def connect_tab(port: int, tries: int = 50, timeout: float = 60.0) -> tuple[Client, asyncio.Task[None]]:
+    """A client reading the server, as viser's page connects: again at once when a worker passes it on (1013).
+
+    RuntimeError if the server refuses it otherwise (a full server: 1002 with the reason).
+    """
+    for _ in range(tries):
+        try:
+            client = await connect(port)
+        except websockets.exceptions.ConnectionClosed as e:
+            if e.rcvd is not None and e.rcvd.code == 1013:
+                continue
+            raise RuntimeError(f"refused: {e}") from None
+        reader = asyncio.create_task(client.read_forever())
+        deadline = time.perf_counter() + timeout
+        while client.frames == 0 and not reader.done() and time.perf_counter() < deadline:
+            await asyncio.sleep(0.01)
+        if not reader.done():
+            return client, reader
+        if client.close_code != 1013:
+            raise RuntimeError(f"refused with {client.close_code}: {client.close_reason}")
+    raise RuntimeError(f"no worker took the client in {tries} tries")
 
 
 async def connect(port: int, timeout: float = 10.0) -> Client:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import asyncio
 import re
+import threading
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -34,14 +35,24 @@ CAMERA = {
     "up_direction": (0.0, 0.0, 1.0),
 }
 
-_dctx = zstandard.ZstdDecompressor()
+_local = threading.local()
+
+
+def _decompressor() -> zstandard.ZstdDecompressor:
+    """This thread's decompressor: one shared by the threads of several clients (the tests' raw clients
+    each read on a thread of their own) crashed the process, as a ZstdDecompressor is not thread-safe
+    and releases the GIL while it works."""
+    dctx = getattr(_local, "dctx", None)
+    if dctx is None:
+        dctx = _local.dctx = zstandard.ZstdDecompressor()
+    return dctx
 
 
 def decode_frame(frame: bytes) -> tuple[list[dict[str, Any]], float]:
     """The messages of one server frame and the server's ``time.perf_counter()`` when it sent it."""
     size = int.from_bytes(frame[0:8], "little")
     csize = int.from_bytes(frame[8:16], "little")
-    inner = msgspec.msgpack.decode(_dctx.decompress(frame[16 : 16 + csize], max_output_size=size))
+    inner = msgspec.msgpack.decode(_decompressor().decompress(frame[16 : 16 + csize], max_output_size=size))
     return list(inner["messages"]), float(inner.get("timestampSec", float("nan")))
 
 
@@ -108,7 +119,10 @@ class Client:
                         self.log.append((now, m))
         except websockets.exceptions.ConnectionClosed:
             pass
-        self.close_code, self.close_reason = self.ws.close_code, self.ws.close_reason
+        # the close frame received (ws.close_code stays None until the TCP connection is closed too)
+        rcvd = self.ws.protocol.close_rcvd
+        if rcvd is not None:
+            self.close_code, self.close_reason = int(rcvd.code), str(rcvd.reason)
 
     def find_gui(self, label: str) -> str | None:
         """The uuid of the GUI element labelled ``label`` (None if not seen yet)."""

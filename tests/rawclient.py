@@ -38,6 +38,16 @@ async def open_websocket(port: int, *, origin: str | None = None, host: str = "1
     )
 
 
+def close_received(ws: Any) -> tuple[int | None, str | None]:
+    """The code and reason of the close frame the server sent (None, None: none yet).
+
+    Not ``ws.close_code``: that stays None until the TCP connection is closed too, which on a busy
+    machine can be after the reader has already seen the close.
+    """
+    rcvd = ws.protocol.close_rcvd
+    return (None, None) if rcvd is None else (int(rcvd.code), str(rcvd.reason))
+
+
 class RawClient:
     """One connected tab without a browser. ``values[uuid]`` is the value this tab shows for a GUI input.
 

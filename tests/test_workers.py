@@ -13,7 +13,7 @@ from typing import Any
 import pytest
 import websockets.exceptions
 from helpers import free_port, load_server_module, port_is_free, wait_for
-from rawclient import RawClient, open_websocket
+from rawclient import RawClient, close_received, open_websocket
 
 from smr_viz.app import tabs
 from smr_viz.app.admission import ELSEWHERE_CODE, FULL_CODE, SPREAD
@@ -44,7 +44,7 @@ def open_tab(port: int, storage: dict[str, str] | None = None, tries: int = 20) 
         got = wait_for(lambda c=client: c.closed.is_set() or c.sim_time() is not None, timeout=60, what="a robot")
         if got and not client.closed.is_set():
             return client
-        code = client._ws.close_code
+        code, _ = close_received(client._ws)
         client.close()
         assert code == ELSEWHERE_CODE, f"closed with {code}"
     raise AssertionError(f"no worker took the tab in {tries} tries")
@@ -80,7 +80,7 @@ async def close_of(port: int) -> tuple[int | None, str | None]:
     ws = await open_websocket(port)
     with contextlib.suppress(websockets.exceptions.ConnectionClosed):
         await asyncio.wait_for(ws.recv(), 20)
-    return ws.close_code, ws.close_reason
+    return close_received(ws)
 
 
 def test_tabs_are_spread_over_the_workers_and_each_has_its_own_robot(supervisor: Supervisor) -> None:

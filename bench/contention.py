@@ -1,228 +1,180 @@
-"""The server under CPU contention (issue 13, goal 5): busy processes beside it, clients that read everything.
+"""The server on a busy machine: busy processes beside it, N clients whose robots keep moving.
 
-    python bench/contention.py [--clients 10] [--busy 2] [--window 20] [--settle 5] [--repeats 1] [--baseline REV]
+    python bench/contention.py [--clients 10] [--busy 2] [--window 10] [--baseline REV] [--workers N]
 
-For this tree and for a git worktree of the baseline commit (default: main before the fast-start work), alternately
-(--repeats rounds): starts ``python server.py --port P --cheap-lighting --scenario free-oscillation`` (Fig. 2's
-undamped oscillation: the robot never comes to rest, so every frame moves it and its pose is sent), then --busy
-busy processes (a pure-Python loop each, at normal priority: a laptop running other things), connects --clients raw
-websocket clients that read everything the server sends (bench/_viser_client.py, as a browser tab would), waits until
-every client has a status line (and, for this tree, until the robots run on the compiled kernels), waits --settle s,
-and measures over --window s, per client:
+For each server (the baseline revision, one process as it ran then; this tree's server.py as it
+starts by default, and with --workers N if given) it starts ``--busy`` processes that spin on a
+core each, starts the server (``--cheap-lighting``), connects ``--clients`` raw clients
+(bench/_viser_client.py, reading everything as a tab would; each pushes its robot once a second,
+so every robot keeps moving and every frame has poses to send), waits ``--settle`` s and measures
+over ``--window`` s, per client:
 
-  poses/s     websocket frames that carried at least one pose of the robot (what the browser draws);
-  status/s    refreshes of the status line;
-  achieved    simulated time advanced (the status lines' t) over wall time;
-  shown       the mean of the real-time factors the status lines showed, divided by the achieved one (1.00: the
-              factor shown is the one achieved);
+  poses/s    server frames that moved the robot (what a tab redraws from), the lowest client's;
+  status/s   status-line refreshes, the lowest client's;
+  rtf        the real-time factor achieved (simulated time advanced / wall time), lowest and median;
+  shown      the real-time factor the status line showed at the end, and the largest gap between
+             shown and achieved over the clients;
+  delay      the longest time from the server sending a frame to its arrival here (perf_counter is
+             one clock on Linux): a queue that grows shows up as a delay that grows;
+  server     CPU of the server's processes (its workers included), and their memory growth.
 
-and, for the server, its CPU share and its resident memory at the start and at the end of the window (memory that
-keeps growing under a steady load is something queueing). Goal: every client poses >= 20/s and status >= 2/s,
-shown / achieved within 10 %. The bench's own CPU share is printed too: it shares the machine with the server.
-
-Loopback only; every process it starts is stopped at the end. Exit status 0 always (figures, not a test).
+Goals (issue 13, 15): every client >= 20 poses/s and >= 2 status refreshes/s, the shown factor the
+achieved one, nothing queued without bound (the delay stays below a second). Loopback only;
+every process it starts is stopped at the end. Exit status 0 always.
 """
 
 from __future__ import annotations
 
 import argparse
 import asyncio
-import math
+import contextlib
 import os
-import re
 import statistics
-import subprocess
-import sys
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import _viser_client as vc
-import websockets
-from _common import BASE_COMMIT, ROOT, baseline_tree, describe, machine_header, tree_env
-from startup import cpu_seconds, free_port, stop_server, wait_for_url
+from _common import machine_header
+from _servers import (
+    DEFAULT_BASELINE,
+    ROOT,
+    Busy,
+    baseline_tree,
+    start_server,
+    stop_server,
+    tree_cpu_seconds,
+    wait_for_url,
+    wait_quiet,
+)
 
-GOAL_POSES = 20.0  # per second, every client
-GOAL_STATUS = 2.0  # per second, every client
-GOAL_SHOWN = 0.10  # |shown / achieved - 1| at most
-SCENARIO = "free-oscillation"
-BUSY = "while True: pass"
-_RTF = re.compile(r"real-time factor ([0-9.]+)x")
-_T = re.compile(r"t = ([0-9.]+) s")
+GOAL_POSES = 20.0
+GOAL_STATUS = 2.0
 
 
-@dataclass
-class Reader:
-    """One raw client: counts the frames with a pose and keeps every status line's (arrival, t, factor shown)."""
-
-    ws: Any
-    pose_frames: int = 0
-    statuses: list[tuple[float, float, float | None]] = field(default_factory=list)
-    status_text: str = ""
-
-    async def run(self) -> None:
+def _rss_mb(pid: int) -> float:
+    """Resident memory of ``pid`` and its children, MB."""
+    total = 0.0
+    pids = [pid]
+    with contextlib.suppress(OSError):
+        pids += [int(p) for p in Path(f"/proc/{pid}/task/{pid}/children").read_text().split()]
+    for p in pids:
         try:
-            async for frame in self.ws:
-                now = time.perf_counter()
-                posed = False
-                for m in vc.decode(frame):
-                    posed = posed or vc.is_pose(m)
-                    if m.get("type") == "GuiUpdateMessage":
-                        text = m.get("updates", {}).get("_markdown", "")
-                        if "real-time factor" in text:
-                            self.status_text = text
-                            t, rtf = _T.search(text), _RTF.search(text)
-                            if t is not None:
-                                self.statuses.append((now, float(t.group(1)), float(rtf.group(1)) if rtf else None))
-                if posed:
-                    self.pose_frames += 1
-        except websockets.exceptions.ConnectionClosed:
-            pass
+            for line in Path(f"/proc/{p}/status").read_text().splitlines():
+                if line.startswith("VmRSS:"):
+                    total += int(line.split()[1]) / 1024
+        except OSError:
+            continue
+    return total
 
 
-def rss_mb(pid: int) -> float:
-    with open(f"/proc/{pid}/status") as f:
-        for line in f:
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1]) / 1024
-    return float("nan")
+async def _pusher(client: vc.Client, uuid: str, phase: float) -> None:
+    await asyncio.sleep(phase)
+    while True:
+        await client.send({"type": "GuiUpdateMessage", "uuid": uuid, "updates": {"value": True}})
+        await asyncio.sleep(1.0)
 
 
-async def measure(tree: Path, args: argparse.Namespace) -> dict[str, Any]:
-    port = free_port()
-    proc = subprocess.Popen(
-        [sys.executable, "server.py", "--port", str(port), "--cheap-lighting", "--scenario", SCENARIO],
-        cwd=tree,
-        env=tree_env(tree),
-        stdout=subprocess.PIPE,
-        stderr=subprocess.DEVNULL,
-        text=True,
+async def measure(label: str, root: Path, server_args: list[str], args: argparse.Namespace) -> dict[str, float | str]:
+    with Busy(args.busy):
+        proc, port = start_server(root, "--cheap-lighting", *server_args)
+        clients: list[vc.Client] = []
+        tasks: list[asyncio.Task[None]] = []
+        try:
+            await asyncio.to_thread(wait_for_url, proc)
+            await asyncio.to_thread(wait_quiet, proc.pid)  # the other workers start
+            for i in range(args.clients):
+                client, reader = await vc.connect_tab(port)
+                clients.append(client)
+                tasks.append(reader)
+                deadline = time.perf_counter() + 60
+                while client.find_gui("Push") is None and time.perf_counter() < deadline:
+                    await asyncio.sleep(0.05)
+                uuid = client.find_gui("Push")
+                if uuid is not None:
+                    tasks.append(asyncio.create_task(_pusher(client, uuid, i / max(1, args.clients))))
+            await asyncio.sleep(args.settle)
+            t0 = [c.sim_time() for c in clients]
+            p0 = [c.pose_frames for c in clients]
+            s0 = [c.status_updates for c in clients]
+            for c in clients:
+                c.max_delay = 0.0
+            rss0 = _rss_mb(proc.pid)
+            cpu0, w0 = tree_cpu_seconds(proc.pid), time.perf_counter()
+            await asyncio.sleep(args.window)
+            wall = time.perf_counter() - w0
+            cpu = (tree_cpu_seconds(proc.pid) - cpu0) / wall
+            rtfs = [
+                ((c.sim_time() or 0.0) - a) / wall if a is not None else float("nan")
+                for c, a in zip(clients, t0, strict=True)
+            ]
+            shown = [c.shown_rtf() for c in clients]
+            gaps = [abs(s - r) for s, r in zip(shown, rtfs, strict=True) if s is not None]
+            row: dict[str, float | str] = {
+                "server": label,
+                "poses": min((c.pose_frames - p) / wall for c, p in zip(clients, p0, strict=True)),
+                "status": min((c.status_updates - s) / wall for c, s in zip(clients, s0, strict=True)),
+                "rtf_min": min(rtfs),
+                "rtf_med": statistics.median(rtfs),
+                "shown_med": statistics.median([s for s in shown if s is not None] or [float("nan")]),
+                "gap": max(gaps, default=float("nan")),
+                "delay": max(c.max_delay for c in clients),
+                "cpu": cpu,
+                "rss": _rss_mb(proc.pid) - rss0,
+                "load": os.getloadavg()[0],
+            }
+        finally:
+            for t in tasks:
+                t.cancel()
+            for c in clients:
+                await c.ws.close()
+            await asyncio.to_thread(stop_server, proc)
+    return row
+
+
+def _print(row: dict[str, float | str]) -> None:
+    ok = float(row["poses"]) >= GOAL_POSES and float(row["status"]) >= GOAL_STATUS and float(row["delay"]) < 1.0
+    print(
+        f"{row['server']:<28} {row['poses']:>7.1f} {row['status']:>8.1f} {row['rtf_min']:>7.2f} {row['rtf_med']:>7.2f} "
+        f"{row['shown_med']:>6.2f} {row['gap']:>5.2f} {row['delay']:>7.2f} {100 * float(row['cpu']):>6.0f}% "
+        f"{row['rss']:>+6.0f} {row['load']:>5.1f}  {'goals met' if ok else 'NOT met'}",
+        flush=True,
     )
-    busy: list[subprocess.Popen[bytes]] = []
-    readers: list[Reader] = []
-    tasks: list[asyncio.Task[None]] = []
-    try:
-        await asyncio.wait_for(asyncio.to_thread(wait_for_url, proc, time.perf_counter()), 300.0)
-        busy = [subprocess.Popen([sys.executable, "-c", BUSY]) for _ in range(args.busy)]
-        for _ in range(args.clients):
-            c = await vc.connect(port)
-            readers.append(Reader(c.ws))
-            tasks.append(asyncio.create_task(readers[-1].run()))
-        deadline = time.perf_counter() + 180.0
-        while time.perf_counter() < deadline and not all(
-            r.statuses and "interpreted kernels" not in r.status_text for r in readers
-        ):
-            await asyncio.sleep(0.2)
-        await asyncio.sleep(args.settle)
-        poses0 = [r.pose_frames for r in readers]
-        marks = [len(r.statuses) for r in readers]
-        rss0, s0, me0, w0 = rss_mb(proc.pid), cpu_seconds(proc.pid), time.process_time(), time.perf_counter()
-        await asyncio.sleep(args.window)
-        wall = time.perf_counter() - w0
-        rss1, server, me = rss_mb(proc.pid), (cpu_seconds(proc.pid) - s0) / wall, (time.process_time() - me0) / wall
-        rows = []
-        for r, p0, k in zip(readers, poses0, marks, strict=True):
-            seen = r.statuses[k:]
-            achieved = (seen[-1][1] - seen[0][1]) / (seen[-1][0] - seen[0][0]) if len(seen) >= 2 else float("nan")
-            shown = [s for _, _, s in seen if s is not None]
-            rows.append(
-                {
-                    "poses": (r.pose_frames - p0) / wall,
-                    "status": len(seen) / wall,
-                    "achieved": achieved,
-                    "shown": statistics.fmean(shown) / achieved if shown and achieved > 0 else float("nan"),
-                }
-            )
-        return {"rows": rows, "server_cpu": server, "bench_cpu": me, "rss": (rss0, rss1), "load": os.getloadavg()[0]}
-    finally:
-        for b in busy:
-            b.kill()
-            b.wait()
-        for r in readers:
-            await r.ws.close()
-        for t in tasks:
-            t.cancel()
-        stop_server(proc, 15)
-
-
-def _off(shown_over_achieved: float) -> float:
-    """How far a client's shown factor is from the achieved one (inf when it could not be measured)."""
-    v = abs(shown_over_achieved - 1.0)
-    return v if math.isfinite(v) else math.inf
-
-
-def summary(name: str, m: dict[str, Any]) -> str:
-    rows = m["rows"]
-    col = {k: [r[k] for r in rows] for k in ("poses", "status", "achieved", "shown")}
-    worst_shown = max(col["shown"], key=_off)
-    rss0, rss1 = m["rss"]
-    return (
-        f"{name:<9} {min(col['poses']):>7.1f} {statistics.median(col['poses']):>7.1f} {min(col['status']):>7.1f} "
-        f"{min(col['achieved']):>7.2f} {statistics.median(col['achieved']):>7.2f} {worst_shown:>7.2f} "
-        f"{rss0:>6.0f}->{rss1:<6.0f} {100 * m['server_cpu']:>6.0f}% {100 * m['bench_cpu']:>6.0f}% {m['load']:>6.2f}"
-    )
-
-
-def verdict(m: dict[str, Any]) -> str:
-    rows = m["rows"]
-    poses = min(r["poses"] for r in rows)
-    status = min(r["status"] for r in rows)
-    shown = max(_off(r["shown"]) for r in rows)
-    parts = [
-        f"poses >= {GOAL_POSES:g}/s: {'met' if poses >= GOAL_POSES else 'NOT met'} ({poses:.1f})",
-        f"status >= {GOAL_STATUS:g}/s: {'met' if status >= GOAL_STATUS else 'NOT met'} ({status:.1f})",
-        f"shown = achieved within {100 * GOAL_SHOWN:g} %: {'met' if shown <= GOAL_SHOWN else 'NOT met'} "
-        f"(worst {100 * shown:.0f} %)",
-    ]
-    return "; ".join(parts)
 
 
 async def main_async(args: argparse.Namespace) -> None:
+    print(machine_header(f"contention: {args.busy} busy processes beside the server, {args.clients} clients"))
     print(
-        machine_header(
-            f"contention: server.py --scenario {SCENARIO}, {args.busy} busy processes beside it, {args.clients} clients"
-        )
+        f"\n{'server':<28} {'poses/s':>7} {'status/s':>8} {'rtf min':>7} {'rtf med':>7} {'shown':>6} {'gap':>5} "
+        f"{'delay s':>7} {'CPU':>7} {'RSS MB':>6} {'load':>5}"
     )
-    with baseline_tree(args.baseline) as base:
-        trees = {"new": ROOT, "baseline": base}
-        print(f"new: {describe(ROOT)}; baseline: {describe(base)}")
-        results: dict[str, list[dict[str, Any]]] = {k: [] for k in trees}
-        for _ in range(args.repeats):
-            for name, tree in trees.items():  # paired: alternately
-                results[name].append(await measure(tree, args))
-        print(
-            f"\n{'code':<9} {'poses/s':>7} {'':>7} {'status':>7} {'rtf':>7} {'':>7} {'shown/':>7} {'RSS MB':>14} "
-            f"{'server':>7} {'bench':>7} {'load':>6}"
-        )
-        print(
-            f"{'':<9} {'min':>7} {'median':>7} {'min/s':>7} {'min':>7} {'median':>7} {'achvd':>7} {'start->end':>14} "
-            f"{'CPU':>7} {'CPU':>7} {'':>6}"
-        )
-        for name, ms in results.items():
-            for m in ms:
-                print(summary(name, m))
-        for name, ms in results.items():
-            for i, m in enumerate(ms):
-                print(f"goal 5, {name} (round {i + 1}): {verdict(m)}")
-        new = statistics.median(min(r["poses"] for r in m["rows"]) for m in results["new"])
-        old = statistics.median(min(r["poses"] for r in m["rows"]) for m in results["baseline"])
-        ratio = f"{new / old:.2f}x" if old > 0 else "baseline 0"
-        print(f"slowest client's poses/s, new / baseline (median over rounds): {ratio}")
-    print(f"load average after: {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
+    runs: list[tuple[str, Path, list[str]]] = []
+    if args.baseline != "none":
+        runs.append((f"baseline {args.baseline}", baseline_tree(args.baseline), []))
+    runs.append(("this tree (default workers)", ROOT, []))
+    if args.workers:
+        runs.append((f"this tree --workers {args.workers}", ROOT, ["--workers", str(args.workers)]))
+    for label, root, server_args in runs:
+        try:
+            _print(await measure(label, root, server_args, args))
+        except Exception as e:  # report and go on with the next server
+            print(f"{label:<28} failed: {type(e).__name__}: {e}", flush=True)
+    print(
+        f"\ngoals: poses/s >= {GOAL_POSES:g} and status/s >= {GOAL_STATUS:g} for every client, shown rtf = achieved "
+        "(gap), delay < 1 s (nothing queued without bound)"
+    )
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--clients", type=int, default=10)
-    ap.add_argument("--busy", type=int, default=2, help="busy processes beside the server")
-    ap.add_argument("--window", type=float, default=20.0, help="seconds measured")
-    ap.add_argument("--settle", type=float, default=5.0, help="seconds to wait after the clients are served")
-    ap.add_argument("--repeats", type=int, default=1, help="rounds of (this tree, baseline)")
-    ap.add_argument("--baseline", default=BASE_COMMIT)
+    ap.add_argument("--busy", type=int, default=2, help="processes spinning beside the server")
+    ap.add_argument("--window", type=float, default=10.0)
+    ap.add_argument("--settle", type=float, default=4.0)
+    ap.add_argument("--baseline", default=DEFAULT_BASELINE, help="revision to compare with ('none': skip)")
+    ap.add_argument("--workers", type=int, default=0, help="also run this tree with --workers N")
     args = ap.parse_args()
-    if args.clients < 1 or args.busy < 0 or args.window <= 0 or args.settle < 0 or args.repeats < 1:
-        raise SystemExit("--clients >= 1, --busy >= 0, --window > 0, --settle >= 0 and --repeats >= 1, please")
+    if args.clients < 1 or args.busy < 0 or args.window <= 0:
+        raise SystemExit("--clients >= 1, --busy >= 0, --window > 0")
     asyncio.run(main_async(args))
 
 

@@ -14,7 +14,9 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import math
+import socket
 import threading
+import time
 from collections.abc import Callable, Iterable, Mapping
 from typing import Any
 
@@ -22,16 +24,20 @@ import numpy as np
 import viser
 
 from ..scenarios import Scenario, bundled_scenarios, load_scenario, scenario_dir
+from . import tabs
+from .admission import Gate
 from .backends import LIVE
 from .guard import GuiGuard, OriginPolicy, origin_check
 from .loop import Frame, SimLoop
 from .panel import Panel
 from .scene import RobotScene, setup_world
+from .wakes import WakeBatch
 
-__all__ = ["App", "Session", "DEFAULT_SCENARIO", "scenario_map"]
+__all__ = ["App", "Session", "DEFAULT_SCENARIO", "scenario_map", "url_for"]
 
 DEFAULT_SCENARIO = "parallel-parking"
 STATUS_EVERY = 6  # frames per status-line refresh (10 Hz at 60 fps)
+STATUS_MAX_GAP = 0.25  # s: on a machine too busy for the full frame rate, the status line is still refreshed this often
 
 
 class Session:
@@ -52,6 +58,7 @@ class Session:
     ) -> None:
         self._notify = notify
         self._count = 0
+        self._status_at = -math.inf  # when the status line was last refreshed (time.monotonic)
         self._closed = threading.Event()
         self._atomic = atomic if atomic is not None else contextlib.nullcontext
         self.scene = RobotScene(scene, scenario.robot, atomic=atomic)
@@ -69,7 +76,9 @@ class Session:
             self.scene.update(frame)
             if frame.views is not None:
                 self.panel.plots.update(frame.views)
-            if self._count % STATUS_EVERY == 0 or frame.events:
+            now = time.monotonic()
+            if self._count % STATUS_EVERY == 0 or frame.events or now - self._status_at >= STATUS_MAX_GAP:
+                self._status_at = now
                 self.panel.show(frame)
         self._count += 1
         for title, body in frame.events:
@@ -90,6 +99,15 @@ class Session:
     def close(self) -> None:
         self._closed.set()
         self.loop.stop()
+
+
+def url_for(host: str, port: int) -> str:
+    """The address to open for a server listening on ``host``:``port`` (this machine's for a wildcard host)."""
+    if host in ("0.0.0.0", "::", ""):
+        host = "127.0.0.1"
+    if ":" in host:
+        host = f"[{host}]"
+    return f"http://{host}:{port}"
 
 
 def _camera_for(scn: Scenario) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
@@ -121,7 +139,10 @@ class App:
     ``scenario`` is the one shown first: a name among the offered scenarios (the bundled ones and
     ``scenarios``) or a Scenario, which is offered as well. The preset dropdown offers exactly these.
     Only pages from the server's own address and from ``allow_origins`` may connect
-    (:class:`~smr_viz.app.guard.OriginPolicy`).
+    (:class:`~smr_viz.app.guard.OriginPolicy`). At most ``max_clients`` tabs are served at once (None:
+    no limit); a later one is told the server is full (:mod:`smr_viz.app.admission`). A worker process of
+    :mod:`smr_viz.app.workers` passes the listening socket it shares (``sock``) and its ``gate`` (which
+    counts the clients of all the workers) instead.
     """
 
     def __init__(
@@ -136,6 +157,9 @@ class App:
         shared: bool = False,
         fps: float = 60.0,
         plot_hz: float = 10.0,
+        max_clients: int | None = None,
+        sock: socket.socket | None = None,
+        gate: Gate | None = None,
     ) -> None:
         if not (math.isfinite(plot_hz) and 0 < plot_hz <= fps):
             raise ValueError(f"plot_hz = {plot_hz!r} is not allowed; choose a rate in (0, fps = {fps:g}] Hz")
@@ -157,7 +181,11 @@ class App:
         self.server: viser.ViserServer | None = None
         self.sessions: dict[int, Session] = {}
         self.shared_session: Session | None = None
+        self.sock = sock
+        self.gate = gate if gate is not None else Gate(max_clients)
         self._lock = threading.Lock()
+        self._tasks: set[asyncio.Future[bool]] = set()
+        self._wakes = WakeBatch()  # the clients' frames of one pass of the stepping thread: one wake-up
 
     @property
     def port(self) -> int:
@@ -167,24 +195,22 @@ class App:
 
     @property
     def url(self) -> str:
-        host = self.host
-        if host in ("0.0.0.0", "::", ""):
-            host = "127.0.0.1"
-        if ":" in host:
-            host = f"[{host}]"
-        return f"http://{host}:{self.port}"
+        return url_for(self.host, self.port)
 
     def start(self) -> None:
         # Serve at once: the robots run on the interpreted kernels until the compiled ones are loaded (compiled
         # in a background process on a cold cache); each switches at a step boundary (smr_viz.app.backends).
         LIVE.start()
+        self.gate.open()  # before viser serves: a place taken from here on is counted
         try:
-            with origin_check(self.origins) as checked:
+            with origin_check(self.origins, sock=self.sock, gate=self.gate) as checked:
                 server = viser.ViserServer(host=self.host, port=self.requested_port, verbose=False)
         except BaseException:
+            self.gate.close()
             LIVE.stop()
             raise
         if not checked:  # the block wraps only this server's start: a port recorded means the check is in place
+            self.gate.close()
             server.stop()
             LIVE.stop()
             raise RuntimeError(
@@ -232,12 +258,15 @@ class App:
 
             guard = GuiGuard(client.gui, refused)
             session = Session(
-                client.scene, client.gui, self.scenario, notify, atomic=client.atomic, fps=self.fps,
+                client.scene, client.gui, self.scenario, notify, atomic=self._wakes.atomic(client), fps=self.fps,
                 plot_hz=self.plot_hz, presets=self.scenarios, guard=guard,
             )  # fmt: skip
             with self._lock:
                 self.sessions[client.client_id] = session
             session.start()
+            # Was this browser's robot on a process that died? (Asked once the callback has returned:
+            # viser sends a client nothing before.)
+            asyncio.get_running_loop().call_soon(self._follow, client, notify)
 
         @server.on_client_disconnect
         async def _(client: viser.ClientHandle) -> None:
@@ -247,7 +276,14 @@ class App:
                 session.detach()  # stop drawing into the gone client now; join the loop off the event loop
                 await asyncio.to_thread(session.close)
 
+    def _follow(self, client: viser.ClientHandle, notify: Callable[[str, str], None]) -> None:
+        """Tell the client if its browser's robot was on a process that died (:mod:`smr_viz.app.tabs`)."""
+        task = asyncio.ensure_future(tabs.follow(client, notify))
+        self._tasks.add(task)
+        task.add_done_callback(self._tasks.discard)
+
     def stop(self) -> None:
+        self.gate.close()
         with self._lock:
             sessions = list(self.sessions.values())
             self.sessions.clear()

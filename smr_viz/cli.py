@@ -462,6 +462,9 @@ def build_parser() -> _Parser:
     p.set_defaults(func=cmd_roa)
 
     _add_saturation_sweep(sub)
+    from .designsweep.cli import add_cli as add_design_sweeps  # sweep, sweep-plot
+
+    add_design_sweeps(sub)
     return parser
 
 

@@ -47,6 +47,7 @@ __all__ = [
 ]
 
 DRIVER_MEMORY = 1_000_000_000  # bytes of rows in flight in the driving process, at most
+CONNECT_TIMEOUT = 20.0  # s to reach a scheduler
 
 OnDone = Callable[[int, pa.Table], None]
 
@@ -119,7 +120,7 @@ class DaskCluster:
     """Chunks on the workers of a dask.distributed scheduler at ``address``, or of a LocalCluster of ``workers``
     processes (one thread each) when ``address`` is None. Use as a context manager."""
 
-    def __init__(self, address: str | None, workers: int | None = None, *, timeout: float = 20.0) -> None:
+    def __init__(self, address: str | None, workers: int | None = None, *, timeout: float | None = None) -> None:
         try:
             import distributed
         except ImportError:
@@ -147,7 +148,7 @@ class DaskCluster:
             )  # fmt: skip
             self.client = d.Client(self._cluster)
         else:
-            self.client = d.Client(self.address, timeout=self.timeout)
+            self.client = d.Client(self.address, timeout=self.timeout or CONNECT_TIMEOUT)
         return self
 
     def __exit__(self, *exc: object) -> None:

@@ -368,10 +368,10 @@ def _figure(hm: HeatMap, size: tuple[float, float], dpi: int) -> tuple[Any, Any]
 
     fig = Figure(figsize=size, dpi=dpi, layout="constrained")
     ax = fig.add_subplot()
-    cmap = mpl.colormaps["viridis"].copy()
+    cmap = mpl.colormaps["viridis"]
     if hm.metric == "reached":
         cmap = ListedColormap(mpl.colormaps["RdYlGn"](np.linspace(0.1, 0.9, 256)))
-    cmap.set_bad("#d9d9d9")
+    cmap = cmap.with_extremes(bad="#d9d9d9")
     data = np.ma.masked_invalid(hm.values)
     finite = hm.values[np.isfinite(hm.values)]
     vmin, vmax = (
@@ -430,9 +430,12 @@ def render_png(hm: HeatMap, path: Path, *, size: tuple[float, float] = (6.4, 4.8
 
 def render_rgb(hm: HeatMap, *, size: tuple[float, float] = (4.6, 3.8), dpi: int = 100) -> tuple[np.ndarray, PixelMap]:
     """The map as an (H, W, 3) uint8 image and the pixel map of its cells (for :func:`mark`)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
     fig, ax = _figure(hm, size, dpi)
-    fig.canvas.draw()
-    rgba = np.asarray(fig.canvas.buffer_rgba())  # type: ignore[attr-defined]
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    rgba = np.asarray(canvas.buffer_rgba())
     h, w = rgba.shape[:2]
     (ax0, ay0), (ax1, ay1) = ax.transData.transform([(0.0, 0.0), (1.0, 1.0)])
     return np.ascontiguousarray(rgba[:, :, :3]), PixelMap(ax0, ax1 - ax0, h - ay0, -(ay1 - ay0), w, h)

@@ -222,6 +222,15 @@ def test_sweep_plot_refuses_a_file_that_is_not_a_sweep_result(result, name, need
     assert rc == 2 and needle in err, err
 
 
+def test_sweep_plot_reduces_reached_by_the_mean_and_settling_by_the_max_unless_told(result, tmp_path):
+    argv = ["sweep-plot", str(result), "--x", "sigma", "--y", "kappa", "--out", str(tmp_path / "m.png")]
+    for extra, says in ((["--metric", "reached"], "reached (mean of 25 runs a cell)"),
+                        ([], "settling_time (max of 25 runs a cell)"),
+                        (["--metric", "reached", "--reduce", "min"], "reached (min of 25 runs a cell)")):  # fmt: skip
+        rc, out, _ = check_contract([*argv, *extra])
+        assert rc == 0 and says in out, out
+
+
 # ---- the property test ----------------------------------------------------------------------------------
 names = st.one_of(st.sampled_from(sorted(settable_names())), st.sampled_from(["zeta", "initial.zeta", "", "\x1b[2J"]),
                   st.text(max_size=8))  # fmt: skip

@@ -106,6 +106,9 @@ def test_choice_axes_and_an_unbounded_u_max_are_cells(tmp_path):
     hm = heat_map(load_result(path), "saturation", "u_max", "peak_u1")
     assert hm.x.labels == ["aware", "clip"] and hm.y.labels == ["5", "none"]
     np.testing.assert_array_equal(hm.values, [[4.0, 5.0], [8.0, 9.0]])
+    # the app marks a robot's choices and an unbounded u_max on their cells; a label the axis lacks has no place
+    assert hm.x.position("clip") == 1.0 and hm.y.position("none") == 1.0 and math.isnan(hm.x.position("lqr"))
+    assert math.isnan(hm.x.position(5.0)) and hm.y.position(5.0) == 0.0
 
 
 def test_positions_of_values_between_and_beyond_the_cells(small):
@@ -128,7 +131,7 @@ def test_the_picture_and_the_marker(small, tmp_path):
     assert inside
     changed = np.argwhere(np.any(marked != rgb, axis=2))
     cx, cy = pixels.pixel(1.0, 1.0)
-    assert changed.size and np.all(np.hypot(changed[:, 1] - cx, changed[:, 0] - cy) <= 8.6)
+    assert changed.size and np.all(np.hypot(changed[:, 1] - cx, changed[:, 0] - cy) <= 12.1)
     assert (pixels.pixel(2.0, 0.0)[0] > cx) and (pixels.pixel(1.0, 0.0)[1] > cy)  # right is +x, up is +y
     _, inside = mark(rgb, pixels, hm, 100.0, 20.0)
     assert not inside

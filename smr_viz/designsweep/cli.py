@@ -160,8 +160,8 @@ def add_cli(sub: Any) -> None:
     p.add_argument("--metric", default="settling_time",
                    help="a metric column or a unique prefix of one (settling = settling_time), or 'reached': the "
                    "fraction of runs that settled (default settling_time)")  # fmt: skip
-    p.add_argument("--reduce", choices=("max", "min", "mean", "median"), default="max",
-                   help="how a cell combines the runs of the other axes (default max; a run without the metric, "
+    p.add_argument("--reduce", choices=("max", "min", "mean", "median"), default=None,
+                   help="how a cell combines the runs of the other axes (default max, for reached mean; a run without the metric, "
                    "e.g. one that never settled, is the worst case for max and left out otherwise)")  # fmt: skip
     p.add_argument("--where", action="append", metavar="NAME=VALUE",
                    help="keep only the rows with this axis value (the nearest value of the axis); repeatable")  # fmt: skip

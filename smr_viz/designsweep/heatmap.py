@@ -52,6 +52,7 @@ __all__ = [
 MAX_ROWS = 20_000_000  # rows of a result read for a map (2e7 x ~100 bytes)
 MAX_CATEGORIES = 64  # distinct values of an axis shown as cells; more are binned
 MAX_BINS = 256
+RING = (7.0, 12.0)  # px: the marker's inner and outer radius
 REDUCTIONS = ("max", "min", "mean", "median")
 METADATA_KEY = b"smr_viz.sweep"  # the key smr_viz.designsweep.store writes
 UNITS = {
@@ -173,9 +174,12 @@ class _AxisCells:
     edges: np.ndarray  # binned: the bin edges; else the sorted distinct values
     binned: bool
 
-    def position(self, value: float) -> float:
-        """Where ``value`` falls, in cell units (cell i spans i - 0.5 .. i + 0.5); NaN if not a number."""
-        if not math.isfinite(value):
+    def position(self, value: float | str) -> float:
+        """Where ``value`` falls, in cell units (cell i spans i - 0.5 .. i + 0.5); NaN if it has no place (a
+        label the axis does not have, a number on an axis of labels, NaN). ``"none"`` is u_max's unbounded cell."""
+        if isinstance(value, str):
+            return float(self.labels.index(value)) if value in self.labels and not self.binned else math.nan
+        if self.edges.dtype == object or not math.isfinite(value):
             return math.nan
         if self.binned:
             lo, hi = float(self.edges[0]), float(self.edges[-1])
@@ -441,7 +445,7 @@ def render_rgb(hm: HeatMap, *, size: tuple[float, float] = (4.6, 3.8), dpi: int 
     return np.ascontiguousarray(rgba[:, :, :3]), PixelMap(ax0, ax1 - ax0, h - ay0, -(ay1 - ay0), w, h)
 
 
-def mark(rgb: np.ndarray, pixels: PixelMap, hm: HeatMap, xv: float, yv: float) -> tuple[np.ndarray, bool]:
+def mark(rgb: np.ndarray, pixels: PixelMap, hm: HeatMap, xv: float | str, yv: float | str) -> tuple[np.ndarray, bool]:
     """A copy of the map with a ring at (xv, yv) (axis values); and whether the point lies on the map.
 
     A point beyond the map's cells is drawn at its edge, as a hollow square."""
@@ -456,10 +460,10 @@ def mark(rgb: np.ndarray, pixels: PixelMap, hm: HeatMap, xv: float, yv: float) -
     yy, xx = np.mgrid[0 : rgb.shape[0], 0 : rgb.shape[1]]
     if inside:
         d = np.hypot(xx - cx, yy - cy)
-        out[(d >= 5.0) & (d <= 8.5)] = (0, 0, 0)
-        out[(d >= 6.0) & (d <= 7.5)] = (255, 255, 255)
-        out[d <= 1.5] = (0, 0, 0)
+        out[(d >= RING[0]) & (d <= RING[1])] = (0, 0, 0)
+        out[(d >= RING[0] + 1.5) & (d <= RING[1] - 1.5)] = (255, 255, 255)
+        out[d <= 2.0] = (0, 0, 0)
     else:
         d = np.maximum(np.abs(xx - cx), np.abs(yy - cy))
-        out[(d >= 5.0) & (d <= 8.0)] = (220, 0, 0)
+        out[(d >= RING[0]) & (d <= RING[1])] = (220, 0, 0)
     return out, inside

@@ -2,7 +2,8 @@
 
 ``--plot-hz HZ`` sets the refresh rate of the plots, trail and markers (default 10).
 The preset dropdown offers the bundled scenarios and the files named with ``--scenario``,
-loaded once at start; the first ``--scenario`` is the one shown first.
+loaded once at start; the first ``--scenario`` is the one shown first. ``--sweep RESULT.parquet``
+(repeatable) offers a design-space sweep's result in the sweep map tab, read once at start.
 Prints the URL to open and runs until interrupted (Ctrl-C stops every simulation
 loop, frees the port and exits with status 0). Bad flags or a bad scenario print
 one line saying what is wrong and exit with status 2.
@@ -11,6 +12,7 @@ one line saying what is wrong and exit with status 2.
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import socket
 import sys
@@ -88,10 +90,37 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "Without it only the server's own address may (a page from anywhere else gets 403)",
     )  # fmt: skip
     p.add_argument(
+        "--sweep", action="append", default=[], metavar="RESULT.parquet",
+        help="a result of 'smr-viz sweep' to offer in the sweep map tab (read once at start); repeatable",
+    )  # fmt: skip
+    p.add_argument(
         "--plot-hz", type=_plot_hz, default=10.0,
         help="refresh rate of the plots, the trail and the markers (default 10; 5 halves their server cost)",
     )  # fmt: skip
     return p.parse_args(argv)
+
+
+def _load_sweeps(paths: list[str]) -> tuple[dict, str | None]:
+    """The sweep results named on the command line, by file name, or why one cannot be offered."""
+    if not paths:
+        return {}, None
+    from smr_viz.app.sweep_view import matplotlib_missing
+    from smr_viz.designsweep.heatmap import HeatmapError, load_result
+    from smr_viz.params import shown
+
+    missing = matplotlib_missing()
+    if missing is not None:
+        return {}, missing
+    out: dict = {}
+    for text in paths:
+        name = os.path.basename(text) or text
+        if name in out:
+            return {}, f"two results are named {shown(name)}; give each file a name of its own"
+        try:
+            out[name] = load_result(text)
+        except HeatmapError as e:
+            return {}, str(e)
+    return out, None
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -104,6 +133,10 @@ def main(argv: list[str] | None = None) -> int:
     from smr_viz.app.guard import is_loopback
     from smr_viz.scenarios import Scenario, ScenarioError, load_scenario
 
+    sweeps, problem = _load_sweeps(args.sweep)
+    if problem is not None:
+        sys.stderr.write(f"server.py: error: --sweep: {problem}\n")
+        return 2
     loaded: list[Scenario] = []
     try:
         for text in args.scenario or [DEFAULT_SCENARIO]:
@@ -115,7 +148,7 @@ def main(argv: list[str] | None = None) -> int:
             loaded.append(scn)
         # the server reads its scenario files here, once; a client only ever picks one of them by name
         app = App(
-            args.host, args.port, loaded[0], scenarios=loaded, allow_origins=args.allow_origin,
+            args.host, args.port, loaded[0], scenarios=loaded, sweeps=sweeps, allow_origins=args.allow_origin,
             cheap_lighting=args.cheap_lighting, shared=args.shared, plot_hz=args.plot_hz,
         )  # fmt: skip
     except ScenarioError as e:

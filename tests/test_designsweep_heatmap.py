@@ -163,6 +163,3 @@ def test_a_result_too_large_is_refused_before_it_is_read(small, tmp_path):
     write_result(path, {"a": np.arange(50.0), "peak_theta": np.arange(50.0)}, ["a"], ["peak_theta"])
     with pytest.raises(HeatmapError, match="has 50 rows; a map reads at most 10"):
         load_result(path, max_rows=10)
-    with pytest.raises(HeatmapError, match="is not a Parquet file"):
-        load_result(b"PAR1" + b"\0" * 64, name="junk")
-    assert load_result(path.read_bytes(), name="upload").rows == 50

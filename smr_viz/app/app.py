@@ -21,11 +21,13 @@ from typing import Any
 import numpy as np
 import viser
 
+from ..designsweep.heatmap import SweepResult
 from ..scenarios import Scenario, bundled_scenarios, load_scenario, scenario_dir
 from .guard import GuiGuard, OriginPolicy, origin_check
 from .loop import Frame, Kick, Reset, SetSpeed, SimLoop
 from .panel import Panel
 from .scene import RobotScene, setup_world
+from .sweep_view import SweepView
 
 __all__ = ["App", "Session", "DEFAULT_SCENARIO", "scenario_map"]
 
@@ -48,6 +50,7 @@ class Session:
         plot_hz: float = 10.0,
         presets: Mapping[str, Scenario] | None = None,
         guard: GuiGuard | None = None,
+        sweeps: Mapping[str, SweepResult] | None = None,
     ) -> None:
         self._notify = notify
         self._count = 0
@@ -56,6 +59,8 @@ class Session:
         self.scene = RobotScene(scene, scenario.robot, atomic=atomic)
         self.loop = SimLoop(scenario, render=self._render, fps=fps, plot_hz=plot_hz)
         self.panel = Panel(gui, self.loop.post, scenario, self.scene, presets=presets, guard=guard)
+        with self.panel.add_tab("Sweep map", "grid-dots"):
+            self.sweep_view = SweepView(gui, sweeps or {}, guard)
 
     def _render(self, frame: Frame) -> None:
         if self._closed.is_set():
@@ -70,6 +75,7 @@ class Session:
                 self.panel.plots.update(frame.views)
             if self._count % STATUS_EVERY == 0 or frame.events:
                 self.panel.show(frame)
+                self.sweep_view.show(frame)
         self._count += 1
         for title, body in frame.events:
             self._notify(title, body)
@@ -85,9 +91,11 @@ class Session:
     def detach(self) -> None:
         """Stop rendering (the client is gone); the loop thread keeps running until :meth:`close`."""
         self._closed.set()
+        self.sweep_view.close()
 
     def close(self) -> None:
         self._closed.set()
+        self.sweep_view.close()
         self.loop.stop()
 
 
@@ -119,6 +127,8 @@ class App:
 
     ``scenario`` is the one shown first: a name among the offered scenarios (the bundled ones and
     ``scenarios``) or a Scenario, which is offered as well. The preset dropdown offers exactly these.
+    ``sweeps``: design-space sweep results the sweep map offers, by name (read by the server at start,
+    smr_viz.designsweep.heatmap.load_result).
     Only pages from the server's own address and from ``allow_origins`` may connect
     (:class:`~smr_viz.app.guard.OriginPolicy`).
     """
@@ -130,6 +140,7 @@ class App:
         scenario: str | Scenario = DEFAULT_SCENARIO,
         *,
         scenarios: Iterable[Scenario] = (),
+        sweeps: Mapping[str, SweepResult] | None = None,
         allow_origins: Iterable[str] = (),
         cheap_lighting: bool = False,
         shared: bool = False,
@@ -146,6 +157,7 @@ class App:
             self.scenario = self.scenarios[scenario]
         else:
             raise ValueError(f"unknown scenario {scenario!r}; offered: {', '.join(self.scenarios)}")
+        self.sweeps = dict(sweeps or {})
         self.host = host
         self.origins = OriginPolicy(host, allow_origins)
         self.requested_port = port
@@ -213,6 +225,7 @@ class App:
                 plot_hz=self.plot_hz,
                 presets=self.scenarios,
                 guard=shared_guard,
+                sweeps=self.sweeps,
             )
             self.shared_session.start()
             return
@@ -225,7 +238,7 @@ class App:
             guard = GuiGuard(client.gui, refused)
             session = Session(
                 client.scene, client.gui, self.scenario, notify, atomic=client.atomic, fps=self.fps,
-                plot_hz=self.plot_hz, presets=self.scenarios, guard=guard,
+                plot_hz=self.plot_hz, presets=self.scenarios, guard=guard, sweeps=self.sweeps,
             )  # fmt: skip
             with self._lock:
                 self.sessions[client.client_id] = session

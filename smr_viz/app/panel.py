@@ -167,6 +167,10 @@ class Panel:
         self.gui_plot_panel.dock_left()
         self.gui_plot_panel.set_width(360)
 
+    def add_tab(self, label: str, icon: str) -> Any:
+        """A tab of its own beside the plots' (``with panel.add_tab(...):`` builds into it; the sweep map's)."""
+        return self.gui_plot_panel.add_tab(label, icon)
+
     def _build_transport(self) -> None:
         gui = self._gui
         self.gui_pause = gui.add_button("Pause", hint="pause or resume the simulation")

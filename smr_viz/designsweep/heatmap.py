@@ -4,7 +4,9 @@ for the app (smr_viz.app.sweep_view), with a point (the live robot's gains) mark
 A result is read whole into memory (its axis, status and metric columns, about 100 bytes a row) and
 checked: a Parquet file written by ``smr-viz sweep``, whose schema metadata (``smr_viz.sweep``) names its
 axes and metrics, with the columns of those names and types; at most MAX_ROWS rows. Nothing else in a
-file is used, so a file from elsewhere (an upload) is data, never code.
+file is used (its content is data, never code). Files are read by path only, as the operator names them
+(``sweep-plot``, ``server.py --sweep``): decoding Parquet can make a small file gigabytes large, so bytes
+from a stranger are never read.
 
 The map: each axis is the sorted distinct values of its column, one cell each (a grid's values, evenly
 spaced whatever their spacing, with their values as tick labels); an axis with more than MAX_CATEGORIES
@@ -90,11 +92,11 @@ class SweepResult:
         return str(s.get("name", "")) if isinstance(s, dict) else ""
 
 
-def load_result(source: str | Path | bytes, *, name: str | None = None, max_rows: int = MAX_ROWS) -> SweepResult:
-    """Read and check a sweep result from a path or from the bytes of a file (an upload)."""
-    label = shown(name if name is not None else (str(source) if not isinstance(source, bytes) else "upload"), 80)
+def load_result(source: str | Path, *, max_rows: int = MAX_ROWS) -> SweepResult:
+    """Read and check the sweep result at path ``source``."""
+    label = shown(str(source), 80)
     try:
-        f = pq.ParquetFile(pa.BufferReader(source) if isinstance(source, bytes) else str(source))
+        f = pq.ParquetFile(str(source))
     except FileNotFoundError:
         raise HeatmapError(f"sweep result {label} does not exist") from None
     except IsADirectoryError:

@@ -5,7 +5,7 @@ for a few input bounds. Here a spec (:mod:`.spec`) names axes over any parameter
 configurations are cut into chunks (:mod:`.chunks`) that local threads or a Dask cluster run
 (:mod:`.execute`); finished chunks are kept so that a rerun resumes (:mod:`.store`); the result is one
 Parquet row per configuration, which :mod:`.heatmap` draws as a heat map (``smr-viz sweep-plot``). The
-command line is :mod:`.cli`.
+command line (``smr-viz sweep``, ``smr-viz sweep-plot``) is in :mod:`smr_viz.cli`.
 
-This file imports nothing: the command line registers the subcommands without loading pyarrow or dask.
+This file imports nothing: the command line offers the subcommands without loading pyarrow or dask.
 """

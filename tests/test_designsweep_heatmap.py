@@ -163,3 +163,22 @@ def test_a_result_too_large_is_refused_before_it_is_read(small, tmp_path):
     write_result(path, {"a": np.arange(50.0), "peak_theta": np.arange(50.0)}, ["a"], ["peak_theta"])
     with pytest.raises(HeatmapError, match="has 50 rows; a map reads at most 10"):
         load_result(path, max_rows=10)
+
+
+@pytest.mark.parametrize(
+    ("reduce", "says"), [("max", "a run of the cell did not settle"), ("mean", "no run of the cell settled")]
+)
+def test_the_note_on_grey_cells_says_what_they_are_and_clears_the_x_label(small, reduce, says):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.text import Text
+
+    from smr_viz.designsweep.heatmap import _figure
+
+    for size in ((4.6, 3.8), (6.4, 4.8)):  # the app's picture and sweep-plot's
+        fig, ax = _figure(heat_map(small, "a", "b", "settling", reduce=reduce), size, 100)
+        FigureCanvasAgg(fig).draw()
+        (note,) = [t for t in fig.findobj(Text) if t.get_text().startswith("grey")]
+        assert says in note.get_text()
+        label = ax.xaxis.label.get_window_extent()
+        assert not note.get_window_extent().overlaps(label)
+        assert note.get_window_extent().y1 <= label.y0  # below it

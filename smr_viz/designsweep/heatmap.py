@@ -421,9 +421,13 @@ def _figure(hm: HeatMap, size: tuple[float, float], dpi: int) -> tuple[Any, Any]
     unit = UNITS.get(hm.metric, "")
     bar.set_label(f"{hm.reduce} of {hm.metric}" + (f" [{unit}]" if unit and unit != "fraction" else ""), fontsize=8)
     if hm.missing.any() and hm.metric != "reached":
-        why = "not settled (or fell) in a run" if hm.metric in ("settling_time", "last_outside") else "no value"
-        what = "grey / '-': " + (f"{why} of the cell" if hm.reduce == "max" else f"{why}, in every run of the cell")
-        fig.text(0.01, 0.005, what, fontsize=7, color="#555555", ha="left", va="bottom")
+        settling = hm.metric in ("settling_time", "last_outside")
+        if hm.reduce == "max":
+            why = "did not settle (fell, diverged or ended outside the band)" if settling else "has no value"
+            what = f"grey / '-': a run of the cell {why}"
+        else:
+            what = f"grey / '-': {'no run of the cell settled' if settling else 'no run of the cell has a value'}"
+        fig.supxlabel(what, x=0.01, ha="left", fontsize=7, color="#555555")  # in the layout: below the x label
     return fig, ax
 
 

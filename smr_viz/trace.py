@@ -4,7 +4,7 @@ The writers stream: a file is written a block of rows (CSV, Parquet) or of one c
 time, so an export needs memory for one block beside the trace, whatever its length. CSV and JSON hold each
 float as the shortest text that reads back to the same bits, written by orjson (the Ryu algorithm, ~15x faster
 than Python's ``repr``, which finds the same digits: ``1e-7`` where ``repr`` writes ``1e-07``). Parquet (with
-pyarrow: ``pip install "smr-viz[parquet]"``) holds the float64 columns themselves, with each column's unit
+pyarrow) holds the float64 columns themselves, with each column's unit
 and description in its field's metadata and the run's description (``meta``) in the file's.
 """
 
@@ -190,7 +190,7 @@ def _pyarrow() -> tuple[Any, Any]:
         import pyarrow.parquet as pq
     except ImportError:
         raise ExportError(
-            'writing Parquet needs pyarrow, which is not installed: pip install "smr-viz[parquet]" (or write .csv, .json)'
+            "writing Parquet needs pyarrow, which is not installed: pip install pyarrow (or write .csv, .json)"
         ) from None
     return pa, pq
 

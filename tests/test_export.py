@@ -173,5 +173,5 @@ def test_parquet_without_pyarrow_is_refused_before_the_run(tmp_path: Path, monke
     path = tmp_path / "run.parquet"
     assert main(["simulate", "switching", "--out", str(path)]) == 2
     (line,) = capsys.readouterr().err.strip().splitlines()
-    assert "writing Parquet needs pyarrow" in line and 'pip install "smr-viz[parquet]"' in line
+    assert "writing Parquet needs pyarrow" in line and "pip install pyarrow" in line
     assert not path.exists()

@@ -39,6 +39,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+from ..designsweep.heatmap import SweepResult
 from ..scenarios import Scenario
 from .admission import NOT_SERVING, Gate
 
@@ -70,6 +71,7 @@ class WorkerConfig:
     cheap_lighting: bool = False
     plot_hz: float = 10.0
     max_clients: int | None = None
+    sweeps: tuple[tuple[str, SweepResult], ...] = ()  # read and checked by server.py, by name
 
 
 def listening_socket(host: str, port: int, *, tries: int = 1000) -> socket.socket:
@@ -98,7 +100,7 @@ def _worker_main(
     app = App(
         config.host, int(sock.getsockname()[1]), config.scenario, scenarios=config.scenarios,
         allow_origins=config.allow_origins, cheap_lighting=config.cheap_lighting, plot_hz=config.plot_hz,
-        sock=sock, gate=gate,
+        sweeps=dict(config.sweeps), sock=sock, gate=gate,
     )  # fmt: skip
     try:
         app.start()

@@ -100,3 +100,58 @@ def test_the_entry_points_file_is_plain_data_read_back_only_into_the_kernels_typ
         assert backends._read_signatures(str(path)) is None
     path.write_bytes(b"\x80\x04pickle")
     assert backends._read_signatures(str(path)) is None
+
+
+def test_servers_sharing_a_cache_run_one_compiling_process_and_the_others_load_what_it_wrote(tmp_path) -> None:
+    import threading
+
+    from smr_viz import arrays
+    from smr_viz.app import backends
+
+    path = str(tmp_path / backends.ENTRY_FILE)
+    started, release = threading.Event(), threading.Event()
+    compiles: list[int] = []
+
+    class Counting(backends.LiveKernels):
+        def _compile(self, out: str) -> None:  # stands in for the compiling process
+            compiles.append(id(self))
+            started.set()
+            release.wait(10)
+            backends.save_signatures(out)
+
+    a, b = Counting(), Counting()
+    try:
+        first = threading.Thread(target=a._run, args=(path,))
+        first.start()
+        assert started.wait(10)
+        second = threading.Thread(target=b._run, args=(path,))
+        second.start()
+        second.join(0.5)
+        assert second.is_alive() and b.state != "compiled"  # it waits for the lock, it does not compile
+        release.set()
+        first.join(10)
+        second.join(10)
+        assert compiles == [id(a)]
+        assert a.state == b.state == "compiled", (a._error, b._error)
+    finally:
+        release.set()
+        arrays.use_compiled(True)
+
+
+def test_a_server_stopped_while_another_compiles_stops_waiting(tmp_path) -> None:
+    import threading
+
+    from smr_viz.app import backends
+
+    lock = str(tmp_path / "x.lock")
+    stopping = threading.Event()
+    with backends._one_at_a_time(lock, stopping) as mine:
+        assert mine
+        got: list[bool] = []
+        waiter = threading.Thread(target=lambda: got.append(backends._one_at_a_time(lock, stopping).__enter__()))
+        waiter.start()
+        waiter.join(0.5)
+        assert waiter.is_alive()
+        stopping.set()
+        waiter.join(10)
+        assert got == [False]

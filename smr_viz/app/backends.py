@@ -22,12 +22,14 @@ One process-wide instance, :data:`LIVE`: the compiled kernels are process-wide (
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import subprocess
 import sys
 import threading
 import time
+from collections.abc import Iterator
 from typing import Any
 
 from .. import arrays
@@ -236,10 +238,17 @@ class LiveKernels:
             sigs = _read_signatures(path)
             if sigs is None:
                 self._state = "compiling"
-                self._compile(path)
-                if self._stopping.is_set():
-                    return
-                sigs = _read_signatures(path)
+                # one compiling process per cache: the other servers of this machine (the workers of one
+                # server.py, or the servers of a hall) wait for it and then load what it wrote
+                with _one_at_a_time(path + ".lock", self._stopping) as mine:
+                    if not mine:  # stopped while waiting
+                        return
+                    sigs = _read_signatures(path)
+                    if sigs is None:
+                        self._compile(path)
+                        if self._stopping.is_set():
+                            return
+                        sigs = _read_signatures(path)
                 if sigs is None:
                     raise RuntimeError(f"the compiling process wrote no readable {ENTRY_FILE}")
             self._state = "loading"
@@ -271,6 +280,31 @@ class LiveKernels:
         if proc.returncode != 0 and not self._stopping.is_set():
             last = err.decode(errors="replace").strip().splitlines()[-1:] or [f"exit status {proc.returncode}"]
             raise RuntimeError(f"the compiling process failed: {last[0]}")
+
+
+@contextlib.contextmanager
+def _one_at_a_time(lock_path: str, stopping: threading.Event, poll: float = 0.2) -> Iterator[bool]:
+    """Hold an exclusive lock on ``lock_path`` (yields True), waiting while another process holds it; yields
+    False if ``stopping`` is set while waiting. Without POSIX file locks (Windows) it does not wait."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX
+        yield True
+        return
+    os.makedirs(os.path.dirname(lock_path), exist_ok=True)
+    with open(lock_path, "a+b") as f:
+        while True:
+            try:
+                fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+                break
+            except BlockingIOError:
+                if stopping.wait(poll):
+                    yield False
+                    return
+        try:
+            yield True
+        finally:
+            fcntl.flock(f.fileno(), fcntl.LOCK_UN)
 
 
 def _has_numba() -> bool:

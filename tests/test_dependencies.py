@@ -132,7 +132,7 @@ def test_numbas_cache_carries_the_package_stamp() -> None:
 
 
 def test_every_dependency_is_bounded_to_the_releases_the_suite_runs_on() -> None:
-    """Each requirement of the package and of its test extra has a lower and an upper bound, and what is installed
+    """Each requirement of the package and of its extras (the test extra installs the others) has a lower and an upper bound, and what is installed
     (what this suite runs on) lies between them."""
     import tomllib
     from importlib.metadata import version
@@ -142,7 +142,9 @@ def test_every_dependency_is_bounded_to_the_releases_the_suite_runs_on() -> None
 
     project = tomllib.loads((Path(__file__).resolve().parent.parent / "pyproject.toml").read_text())["project"]
     extras = project["optional-dependencies"]
-    requirements = [Requirement(r) for r in [*project["dependencies"], *extras["test"], *extras["parquet"]]]
+    requirements = [
+        Requirement(r) for r in [*project["dependencies"], *(r for extra in extras.values() for r in extra)]
+    ]
     names = {r.name for r in requirements}
     assert {"viser", "numba", "numpy", "scipy", "trimesh", "websockets", "orjson", "tqdm", "pyarrow"} <= names
     for req in requirements:

@@ -22,13 +22,11 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from .limits import MAX_STEPS, check_batch, check_run, check_work
-from .model import Posture, State
 from .params import (
     FALL_HORIZON,
     FALL_MARGIN,
     U_MAX_SPEC,
     FieldSpec,
-    Gains,
     RobotParams,
     SimConfig,
     field_spec,
@@ -36,11 +34,12 @@ from .params import (
     sigma_interval_eq17,
 )
 from .scenarios import Scenario, ScenarioError, bundled_scenarios, load_scenario
+from .settings import SettingError, apply_settings, settable_names
 
 # What a command computes with (numpy, scipy, the compiled kernels) is imported by that command, not here:
 # `smr-viz --help` and `smr-viz scenarios` need none of it (docs/performance.md, "Start-up").
 
-__all__ = ["main", "apply_overrides", "UsageError", "number_arg", "check_out"]
+__all__ = ["main", "apply_overrides", "settable_names", "UsageError", "number_arg", "check_out"]
 
 
 class UsageError(Exception):
@@ -71,68 +70,12 @@ def _one_line(message: str, longest: int = 2000) -> str:
     return text if len(message) <= longest else text[:longest] + "..."
 
 
-_SIM_FLOATS = ("dt", "duration", "theta_limit")
-_SIM_CHOICES = ("controller", "posture_sign", "saturation", "balance")
-
-
-def settable_names() -> list[str]:
-    names = [f.name for f in dataclasses.fields(RobotParams)] + [f.name for f in dataclasses.fields(Gains)]
-    names += [*_SIM_FLOATS, "u_max", *_SIM_CHOICES]
-    names += [f"initial.{f.name}" for f in dataclasses.fields(State)]
-    names += [f"goal.{f.name}" for f in dataclasses.fields(Posture)]
-    return names
-
-
-def _parse_float(name: str, text: str) -> float:
+def apply_overrides(scenario: Scenario, assignments: Sequence[str], flag: str = "--set") -> Scenario:
+    """Apply ``NAME=VALUE`` overrides (the grammar of :mod:`smr_viz.settings`); a refused one is a UsageError."""
     try:
-        value = float(text)
-    except ValueError:
-        raise UsageError(f"--set {shown(name)}: {shown(text)} is not a number") from None
-    if not math.isfinite(value):
-        raise UsageError(f"--set {shown(name)}: the value must be a finite number, got {shown(text)}")
-    return value
-
-
-def apply_overrides(scenario: Scenario, assignments: Sequence[str]) -> Scenario:
-    """Apply ``NAME=VALUE`` overrides (robot parameters, gains, sim options, initial.*, goal.*)."""
-    groups: dict[str, dict[str, Any]] = {"robot": {}, "gains": {}, "config": {}, "initial": {}, "goal": {}}
-    robot_names = {f.name for f in dataclasses.fields(RobotParams)}
-    gain_names = {f.name for f in dataclasses.fields(Gains)}
-    state_names = {f.name for f in dataclasses.fields(State)}
-    goal_names = {f.name for f in dataclasses.fields(Posture)}
-    for item in assignments:
-        name, sep, text = item.partition("=")
-        name, text = name.strip(), text.strip()
-        if not sep or not name:
-            raise UsageError(f"--set expects NAME=VALUE, got {shown(item)}")
-        if name in robot_names:
-            groups["robot"][name] = _parse_float(name, text)
-        elif name in gain_names:
-            groups["gains"][name] = _parse_float(name, text)
-        elif name in _SIM_FLOATS:
-            groups["config"][name] = _parse_float(name, text)
-        elif name == "u_max":
-            groups["config"][name] = None if text.lower() in ("none", "null", "inf") else _parse_float(name, text)
-        elif name in _SIM_CHOICES:
-            groups["config"][name] = text
-        elif name.startswith("initial.") and name[8:] in state_names:
-            groups["initial"][name[8:]] = _parse_float(name, text)
-        elif name.startswith("goal.") and name[5:] in goal_names:
-            groups["goal"][name[5:]] = _parse_float(name, text)
-        else:
-            raise UsageError(
-                f"--set: unknown parameter {shown(name)}; settable names are {', '.join(settable_names())}"
-            )
-    try:
-        return scenario.replace(
-            robot=dataclasses.replace(scenario.robot, **groups["robot"]),
-            gains=dataclasses.replace(scenario.gains, **groups["gains"]),
-            config=dataclasses.replace(scenario.config, **groups["config"]),
-            initial=dataclasses.replace(scenario.initial, **groups["initial"]),
-            goal=dataclasses.replace(scenario.goal, **groups["goal"]),
-        )
-    except ValueError as e:
-        raise UsageError(f"--set: {e}") from None
+        return apply_settings(scenario, assignments, flag)
+    except SettingError as e:
+        raise UsageError(str(e)) from None
 
 
 def number_arg(spec: FieldSpec) -> Callable[[str], float]:

@@ -32,13 +32,13 @@ from dataclasses import dataclass
 import numpy as np
 import pyarrow as pa
 
-from ..cli import UsageError, apply_overrides
 from ..kernels.batch import LANES, run_batch
 from ..kernels.integrate import advance
 from ..kernels.metrics import N_METRICS, fold_state
 from ..limits import check_run
 from ..metrics import RunMetrics, new_records
 from ..model import STATE_FIELDS, kernel_params
+from ..settings import apply_settings
 from ..simulator import STATUS_NAMES, posture_error
 from .spec import CHOICE_NAMES, MAX_CHUNK, SweepSpec, _as_text
 
@@ -152,11 +152,11 @@ def run_chunk(plan: SweepPlan, index: int, numba_threads: int = 1) -> pa.Table:
     work, acc = np.empty((4, 8)), np.empty((2, N_METRICS))
     for a, b in itertools.pairwise(edges):
         try:
-            scn = apply_overrides(spec.base, [f"{name}={_as_text(name, vals[name][a])}" for name in params])
+            scn = apply_settings(spec.base, [f"{name}={_as_text(name, vals[name][a])}" for name in params])
             cfg = scn.config
             p = kernel_params(scn.robot, scn.gains, cfg, scn.goal)
             check_run(cfg.duration, cfg.dt, substeps=int(p.substeps))
-        except (UsageError, ValueError) as e:
+        except ValueError as e:  # a SettingError too
             reason = _cut(str(e).removeprefix("--set: "))
             for i in range(a, b):
                 status[i], notes[i] = "refused", reason

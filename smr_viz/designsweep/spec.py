@@ -12,7 +12,7 @@ A spec is a small JSON or TOML file (by its suffix)::
     samples = 200                        # with random axes: the number of joint random samples
     seed = 1                             # with random axes: the seed (the same spec draws the same samples)
 
-    [axes]                               # every name `--set` accepts (smr_viz.cli.settable_names)
+    [axes]                               # every name `--set` accepts (smr_viz.settings.settable_names)
     sigma = { grid = [-0.5, -0.1, 9] }   # lo, hi, n: numpy.linspace
     k_d = { log = [0.1, 10, 5] }         # lo, hi, n: numpy.geomspace (lo, hi of one sign)
     kappa = { values = [3, 5, 8] }       # a list (strings for controller, saturation, balance, posture_sign;
@@ -29,7 +29,7 @@ spec's order, the samples if any random axis is a parameter, the initial-state a
 every random axis is an initial state. Random sample i is drawn from ``numpy.random.default_rng([seed,
 i // SAMPLE_BLOCK])``, so a chunk draws only its own samples and any executor draws the same ones.
 
-Every value is checked when the spec is read, as ``--set`` checks it (:func:`smr_viz.cli.apply_overrides`:
+Every value is checked when the spec is read, as ``--set`` checks it (:func:`smr_viz.settings.apply_settings`:
 the same names, ranges and messages); what only a combination can refuse (a loop too stiff for dt, no
 LQR gain) makes that configuration's row ``refused`` instead of stopping the sweep.
 
@@ -60,11 +60,11 @@ from typing import Any
 
 import numpy as np
 
-from ..cli import UsageError, apply_overrides, settable_names
 from ..limits import check_run
 from ..metrics import SETTLE_BAND, RunMetrics, check_band
 from ..params import shown
 from ..scenarios import Scenario, ScenarioError, load_scenario, parse_scenario
+from ..settings import SettingError, apply_settings, settable_names
 
 __all__ = [
     "SpecError",
@@ -372,8 +372,8 @@ def _check_values(where: str, base: Scenario, name: str, values: Sequence[Value]
         tried = [min(nums), max(nums)] if nums else []  # the ranges are intervals: the ends decide
     for v in tried:
         try:
-            apply_overrides(base, [f"{name}={_as_text(name, v)}"])
-        except UsageError as e:
+            apply_settings(base, [f"{name}={_as_text(name, v)}"])
+        except SettingError as e:
             raise SpecError(f"{where}: {str(e).removeprefix('--set: ').removeprefix('--set ')}") from None
 
 
@@ -471,8 +471,8 @@ def parse_spec(doc: object, label: str = "spec", *, folder: Path | None = None) 
         _known(f"{label}: set", name)
         items.append(f"{name}={_as_text(name, _value(f'{label}: set.{name}', name, v))}")
     try:
-        base = apply_overrides(base, items)
-    except UsageError as e:
+        base = apply_settings(base, items)
+    except SettingError as e:
         raise SpecError(f"{label}: set: {str(e).removeprefix('--set: ').removeprefix('--set ')}") from None
     axes_doc = _flatten(f"{label}: axes", doc.get("axes", {}))
     if len(axes_doc) > MAX_AXES:

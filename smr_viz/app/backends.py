@@ -138,7 +138,10 @@ def load_signatures(sigs: dict[str, list[Any]]) -> int:
     points = entry_points()
     missed = 0
     for name, fn in points.items():
+        have = set(fn.signatures)
         for sig in sigs.get(name, ()):
+            if tuple(sig) in have:  # already loaded in this process (no call to a dispatcher that may refuse it)
+                continue
             before = sum(fn.stats.cache_misses.values())
             fn.compile(sig)
             missed += sum(fn.stats.cache_misses.values()) - before

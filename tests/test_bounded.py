@@ -605,6 +605,7 @@ def test_simulator_layer_note_only_with_the_layer():
         assert bool(sim.layer_note) == noted, (saturation, controller, sim.layer_note)
 
 
+@pytest.mark.slow  # minutes: a seeded search of the app's whole range; run with bench/ (-m slow)
 def test_the_coverage_bench_runs_the_simulator():
     """bench/aware_coverage.run_point's figures are the simulator's (the same kernel parameters, substeps and
     metrics record): final state, peaks and the reach band's last exit."""
@@ -666,6 +667,7 @@ def _coverage_sample(C, n_points: int, tilt_holdable: bool, max_steps: int):
     return chosen
 
 
+@pytest.mark.slow  # minutes: a seeded search of the app's whole range; run with bench/ (-m slow)
 def test_coverage_sample_inside_the_validity_region_reaches_the_goal_within_the_bound():
     """Random robots, gains, sigma in the stable interval, kappa, u_max in [0.5, 300] N m and starts within
     7 m (tilt up to 0.1 rad, holdable): every run with the layer reaches the goal (0.05 m, 0.05 rad) with
@@ -679,6 +681,7 @@ def test_coverage_sample_inside_the_validity_region_reaches_the_goal_within_the_
     assert sum(row.outcomes["clip"].result == "fell" for row in rows) >= 6
 
 
+@pytest.mark.slow  # minutes: a seeded search of the app's whole range; run with bench/ (-m slow)
 def test_coverage_sample_with_a_start_tilt_beyond_holdable_tilt_falls():
     C = _coverage()
     rows = C.run_points(_coverage_sample(C, 3, False, 2_000_000), threads=2, modes=("aware",))

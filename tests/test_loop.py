@@ -445,8 +445,10 @@ def test_a_busy_machine_slows_the_robots_only_below_a_few_frames_per_second_and_
     achieved, shown = frames(40, 2.0)
     assert achieved == pytest.approx(CATCH_UP / 2.0, abs=2 * dt / 2.0)
     assert shown == pytest.approx(achieved, abs=0.02)  # the shown factor settles on the achieved one
-    achieved, shown = frames(40, 1 / 60)  # the machine is free again: real time, no burst to catch up
-    assert achieved == pytest.approx(1.0, abs=2 * dt * 60 / 40)
+    # the machine is free again: real time, no burst to catch up; the shown factor is the achieved one over the
+    # last RTF_WINDOW s of wall time, so it reads 1.0 once that window holds only the free frames
+    achieved, shown = frames(round(1.5 * RTF_WINDOW * 60), 1 / 60)
+    assert achieved == pytest.approx(1.0, abs=2 * dt / (1.5 * RTF_WINDOW))
     assert shown == pytest.approx(1.0, abs=0.02)
 
 

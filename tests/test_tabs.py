@@ -7,6 +7,7 @@ import json
 import os
 import subprocess
 import sys
+import time
 from typing import Any
 
 import pytest
@@ -28,6 +29,30 @@ def test_this_process_is_alive_an_ended_one_is_not_another_machines_is_unknown()
     assert tabs.token_alive(dead_pid_token()) is False
     machine, pid, ticks = tabs.process_token().split(".")
     assert tabs.token_alive(f"{'0' * 12 if machine != '0' * 12 else '1' * 12}.{pid}.{ticks}") is None
+
+
+def test_a_killed_process_not_yet_reaped_by_its_parent_is_not_alive() -> None:
+    # A server killed behind the hall (or a worker behind its supervisor) stays a zombie until its parent
+    # polls it; a browser that reconnects in that moment must still be told its robot is gone.
+    proc = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"])
+    try:
+        token = tabs.process_token(proc.pid)
+        assert tabs.token_alive(token) is True
+        proc.kill()
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and not _zombie(proc.pid):
+            time.sleep(0.01)
+        assert _zombie(proc.pid), "the killed child did not become a zombie"
+        assert tabs.token_alive(token) is False
+    finally:
+        proc.kill()
+        proc.wait()
+
+
+def _zombie(pid: int) -> bool:
+    with open(f"/proc/{pid}/stat", "rb") as f:
+        stat = f.read()
+    return stat[stat.rindex(b")") + 2 :].split()[0] == b"Z"
 
 
 def test_a_reused_pid_is_not_the_process_that_had_it() -> None:

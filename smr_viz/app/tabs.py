@@ -65,15 +65,22 @@ def machine_id() -> str:
     return hashlib.sha256(source.encode()).hexdigest()[:12]
 
 
-def _start_ticks(pid: int) -> int | None:
-    """The start time of process ``pid`` in clock ticks since boot (None: no such process, or no /proc)."""
+def _start_ticks(pid: int, *, running: bool = False) -> int | None:
+    """The start time of process ``pid`` in clock ticks since boot (None: no such process, or no /proc).
+
+    With ``running``, a process that has ended but is not yet reaped by its parent (a zombie: a server
+    killed behind the hall, a worker behind its supervisor, until the parent next polls) counts as none.
+    """
     try:
         with open(f"/proc/{pid}/stat", "rb") as f:
             stat = f.read()
     except OSError:
         return None
     try:  # the command name (field 2) may hold spaces and parentheses: split after its last ')'
-        return int(stat[stat.rindex(b")") + 2 :].split()[19])
+        fields = stat[stat.rindex(b")") + 2 :].split()
+        if running and fields[0] in (b"Z", b"X"):
+            return None
+        return int(fields[19])
     except (ValueError, IndexError):
         return None
 
@@ -90,9 +97,11 @@ def token_alive(token: str) -> bool | None:
     if machine != machine_id():
         return None
     pid, ticks = int(pid_text), int(ticks_text)
-    now = _start_ticks(pid)
+    now = _start_ticks(pid, running=True)
     if now is not None:
         return now == ticks
+    if os.path.exists(f"/proc/{pid}/stat"):
+        return False  # it has ended (a zombie its parent has not reaped yet)
     if ticks != 0 or not os.path.isdir("/proc/self"):
         return False  # /proc works here and has no such process
     try:  # no /proc: a signal 0 says whether the pid exists

@@ -275,11 +275,40 @@ class Simulator:
         if self._status == STATUS_DIVERGED:
             return (
                 f"the simulation diverged at t = {self._status_t:.3f} s: the state became non-finite or the pitch "
-                f"jumped by more than {MAX_PITCH_STEP:g} rad in one step (the control law is singular there, "
-                "e.g. sigma outside its stable range, or dt is too large)"
+                f"jumped by more than {MAX_PITCH_STEP:g} rad in one step, {self._divergence_cause()}"
             )
         dist, head = posture_error(self._x, self.goal)
         return f"t = {self.t:.2f} s, posture error {dist:.3f} m / {head:.3f} rad"
+
+    def _divergence_cause(self) -> str:
+        """Where the run was lost and what that says (the last good state: the kernels stop before the bad step)."""
+        x = self._x
+        where = (
+            f"from theta = {x[4]:.3g} rad, theta_dot = {x[7]:.3g} rad/s, turning at {x[5]:.3g} rad/s"
+            if np.all(np.isfinite(x))
+            else "from a state that was no longer finite"
+        )
+        if self.config.controller == "none" or self.config.balance != "cl":
+            return f"{where} (dt may be too large for this loop)"
+        from .control.linear import balance_eigenvalues
+
+        sigma = self.gains.sigma
+        try:
+            upright_holds = bool(np.max(np.real(balance_eigenvalues(self.robot, self.gains))) < 0.0)
+        except (ValueError, np.linalg.LinAlgError):  # sigma at an edge where u_c is singular
+            upright_holds = False
+        if upright_holds and abs(float(x[4])) > 0.1:
+            return (
+                f"{where}: sigma = {sigma:.4g} holds the upright (the linearized balance loop is asymptotically "
+                "stable there), but the robot was lost far from it, where that says nothing: the region of "
+                "attraction (`smr-viz roa`) shows which leans it holds (or dt is too large)"
+            )
+        if not upright_holds:
+            return (
+                f"{where}: sigma = {sigma:.4g} does not hold the upright for these gains (outside the stable "
+                "interval, `smr-viz stability`), or the control law is singular there, or dt is too large"
+            )
+        return f"{where} (the control law is singular there, or dt is too large)"
 
     def kick(self, theta_dot_delta: float) -> None:
         """A push: add theta_dot_delta (rad/s) to the pitch rate, now; the pushed state is recorded at the

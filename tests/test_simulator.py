@@ -112,6 +112,22 @@ def test_a_non_finite_state_is_reported_as_diverged():
     assert "diverged" in sim.message()
 
 
+def test_a_divergence_says_where_the_run_was_lost_and_what_sigma_says_there():
+    # Parallel parking's first turn (u2 = 225 N m at t = 0) loses the robot at sigma = -0.45, inside the
+    # stable interval (-0.767, 0) for its gains: the message used to blame "sigma outside its stable range".
+    base = load_scenario("parallel-parking")
+    inside = base.replace(gains=base.gains.replace(sigma=-0.45)).simulator()
+    assert inside.run_until(1.0) == "diverged"
+    msg = inside.message()
+    assert "sigma = -0.45 holds the upright" in msg and "far from it" in msg
+    theta = float(inside.state[4])
+    assert f"theta = {theta:.3g} rad" in msg and abs(theta) > 0.1
+    assert "outside" not in msg
+    outside = base.replace(gains=base.gains.replace(sigma=-0.9)).simulator()
+    assert outside.run_until(1.0) == "diverged"
+    assert "sigma = -0.9 does not hold the upright for these gains" in outside.message()
+
+
 def test_outside_the_eq17_interval_the_cl_oscillation_falls():
     res = simulate(gains=Gains(sigma=-4.0, k_c=1, k_d=0), config=SimConfig(controller="balance", duration=10),
                    initial=State(theta=0.3))  # fmt: skip

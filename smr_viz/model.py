@@ -57,6 +57,19 @@ _UI: dict[str, tuple[float, float, float]] = {
     "varphi_dot": (-10.0, 10.0, 0.01),
     "theta_dot": (-10.0, 10.0, 0.01),
 }
+_EXPLAIN = {  # one plain sentence per field, for a student (the app shows it under the control)
+    "x": ("The start position along x.", "Where the robot should end up, along x."),
+    "y": ("The start position along y.", "Where the robot should end up, along y."),
+    "psi": (
+        "The direction the robot faces at the start (0: along +x, pi/2: along +y).",
+        "The direction the robot should face at the end (0: along +x, pi/2: along +y).",
+    ),
+    "varphi": ("The mean wheel angle at the start.", "The mean wheel angle."),
+    "theta": ("The tilt of the body at the start: 0 is upright, positive leans forwards.", "The tilt of the body."),
+    "psi_dot": ("The turning rate at the start.", "The turning rate."),
+    "varphi_dot": ("The wheel speed at the start.", "The wheel speed."),
+    "theta_dot": ("The tipping rate of the body at the start.", "The tipping rate of the body."),
+}
 _WORDS = {
     "x": "x",
     "y": "y",
@@ -89,6 +102,7 @@ def field_range(cls: type, name: str) -> FieldSpec:
         ui_max=ui_max,
         step=step,
         doc=f"{'the goal' if goal else 'the initial'} {_WORDS[name]}; {what}",
+        explain=_EXPLAIN[name][1 if goal else 0],
     )
 
 

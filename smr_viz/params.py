@@ -22,6 +22,8 @@ __all__ = [
     "FieldSpec",
     "field_spec",
     "PARAM_GROUPS",
+    "OptionSpec",
+    "OPTION_SPECS",
     "sigma_interval_eq17",
     "shown",
 ]
@@ -33,7 +35,9 @@ class FieldSpec:
 
     ``lo``/``hi`` bound the physically allowed values (``lo_open``/``hi_open`` say
     whether the bound itself is excluded); ``ui_min``/``ui_max``/``step`` are a
-    sensible slider range for the GUI.
+    sensible slider range for the GUI. ``explain`` is one plain sentence for a student (what
+    the value does, no symbols beyond the paper's), shown under the control in the app and by
+    ``smr-viz params``; ``eq`` names the paper's equations the value appears in ("" if none).
     """
 
     name: str
@@ -47,6 +51,8 @@ class FieldSpec:
     ui_max: float
     step: float
     doc: str
+    explain: str = ""
+    eq: str = ""
 
     def allowed(self) -> str:
         left = "(" if self.lo_open else "["
@@ -130,6 +136,8 @@ def _f(
     hi_open: bool = False,
     ui: tuple[float, float, float],
     doc: str,
+    explain: str,
+    eq: str = "",
 ) -> Any:
     return field(
         default=default,
@@ -145,6 +153,8 @@ def _f(
                 ui_max=ui[1],
                 step=ui[2],
                 doc=doc,
+                explain=explain,
+                eq=eq,
             )
         },
     )
@@ -192,66 +202,87 @@ class RobotParams:
     """Physical parameters of the SMR (Table 1; values of sec. 5.2)."""
 
     m_w: float = _f(
-        3.5, "wheel mass m_w", "kg", *_MASS, ui=(0.1, 20, 0.1), doc="mass of one wheel, 1 g (a toy) to 10 t"
-    )
-    m_b: float = _f(15.0, "body mass m_b", "kg", *_MASS, ui=(1, 100, 0.5), doc="mass of the body, 1 g to 10 t")
+        3.5, "m_w (wheel mass)", "kg", *_MASS, ui=(0.1, 20, 0.1), doc="mass of one wheel, 1 g (a toy) to 10 t",
+        explain="The mass of one wheel.", eq="Table 1, eq. 29",
+    )  # fmt: skip
+    m_b: float = _f(
+        15.0, "m_b (body mass)", "kg", *_MASS, ui=(1, 100, 0.5), doc="mass of the body, 1 g to 10 t",
+        explain="The mass of the body that has to be kept upright.", eq="Table 1, eq. 29",
+    )  # fmt: skip
     J_w2: float = _f(
         0.15,
-        "wheel inertia J_w2 (axle)",
+        "J_w2 (wheel, axle)",
         "kg m^2",
         *_INERTIA,
         ui=(0.005, 2, 0.005),
         doc="wheel inertia about its axle, 1e-9 (a 1 g disc of 1.4 mm radius) to 1e4 kg m^2 (10 t at 1 m)",
+        explain="How hard a wheel is to spin up about its axle.",
+        eq="Table 1, eq. 29",
     )
     J_w3: float = _f(
         0.1,
-        "wheel inertia J_w3 (yaw)",
+        "J_w3 (wheel, yaw)",
         "kg m^2",
         *_INERTIA,
         ui=(0.005, 2, 0.005),
         doc="wheel inertia about the vertical, 1e-9 to 1e4 kg m^2",
+        explain="How hard a wheel is to turn about the vertical.",
+        eq="Table 1, eq. 29",
     )
     J_b2: float = _f(
         0.45,
-        "body inertia J_b2 (pitch)",
+        "J_b2 (body, pitch)",
         "kg m^2",
         *_INERTIA,
         ui=(0.01, 5, 0.01),
         doc="body inertia about the axle, 1e-9 to 1e4 kg m^2",
+        explain="How hard the body is to tip forwards or backwards (about the axle).",
+        eq="Table 1, eq. 29",
     )
     J_b3: float = _f(
         0.3,
-        "body inertia J_b3 (yaw)",
+        "J_b3 (body, yaw)",
         "kg m^2",
         *_INERTIA,
         ui=(0.01, 5, 0.01),
         doc="body inertia about the vertical, 1e-9 to 1e4 kg m^2",
+        explain="How hard the body is to turn about the vertical.",
+        eq="Table 1, eq. 29",
     )
     l: float = _f(
         0.2,
-        "wheel distance l",
+        "l (wheel distance)",
         "m",
         *_LENGTH,
         ui=(0.05, 2, 0.01),
         doc="distance between the two wheels, 1 mm to 100 m",
+        explain="The distance between the two wheels: for the same difference in wheel speed a wider robot turns more slowly.",
+        eq="Lemma 1, eq. 2",
     )
     ell: float = _f(
         0.3,
-        "CoM height ell",
+        "ell (CoM height)",
         "m",
         *_LENGTH,
         ui=(0.02, 2, 0.01),
         doc="distance from the axle to the body's centre of mass, 1 mm to 100 m",
+        explain="How high the body's centre of mass sits above the axle (the black disc).",
+        eq="Table 1, eq. 29",
     )
-    r: float = _f(0.2, "wheel radius r", "m", *_LENGTH, ui=(0.02, 1, 0.01), doc="wheel radius, 1 mm to 100 m")
+    r: float = _f(
+        0.2, "r (wheel radius)", "m", *_LENGTH, ui=(0.02, 1, 0.01), doc="wheel radius, 1 mm to 100 m",
+        explain="The wheel radius: one wheel turn moves the robot 2 pi r.", eq="eq. 5",
+    )  # fmt: skip
     g: float = _f(
         9.81,
-        "gravity g",
+        "g (gravity)",
         "m/s^2",
         0.1,
         100.0,
         ui=(1, 25, 0.01),
         doc="gravitational acceleration, 0.1 (a small moon; Pluto has 0.62) to 100 m/s^2 (Jupiter has 24.8)",
+        explain="Gravity, which pulls the body over: 9.81 on Earth, 1.62 on the Moon.",
+        eq="eq. 29",
     )
 
     def __post_init__(self) -> None:
@@ -312,6 +343,11 @@ class Gains:
             "the controlled-Lagrangian constant of eq. 10, negative (eq. 17): -1000 (the shaping all but "
             "vanishes) to -0.001 (the loop's fastest pole grows like 1/sigma, ~-3e4 /s there for the paper's robot)"
         ),
+        explain=(
+            "Shapes the energy the balance controller works with: a negative sigma turns the upright into the top "
+            "of the shaped energy E_c, and only some sigmas keep it stable for the other gains (interval below)."
+        ),
+        eq="eqs. 10, 15-17",
     )
     kappa: float = _f(
         5.0,
@@ -321,17 +357,35 @@ class Gains:
         1e3,
         ui=(0.5, 20, 0.1),
         doc="the heading gain of eq. 22, 0.001 to 1000 (the paper asks kappa > 2)",
+        explain=(
+            "How strongly the robot turns towards the direction of its goal while it drives: larger turns sooner "
+            "and straighter, at the price of more wheel torque."
+        ),
+        eq="eq. 22",
     )
     k_d: float = _f(
-        0.8, "k_d (dissipation)", "", *_GAIN, ui=(0, 10, 0.05), doc="the dissipation gain of eq. 19, 0 to 1e4"
-    )
+        0.8, "k_d (dissipation)", "", *_GAIN, ui=(0, 10, 0.05), doc="the dissipation gain of eq. 19, 0 to 1e4",
+        explain=(
+            "Damping: it drains the shaped energy so the swing of the body dies out; with 0 the body keeps "
+            "swinging for ever."
+        ),
+        eq="eqs. 18, 19",
+    )  # fmt: skip
     k_c: float = _f(
-        10.0, "k_c (CL gain)", "", *_GAIN, ui=(0, 50, 0.1), doc="the controlled-Lagrangian gain of eq. 19, 0 to 1e4"
-    )
+        10.0, "k_c (CL gain)", "", *_GAIN, ui=(0, 50, 0.1), doc="the controlled-Lagrangian gain of eq. 19, 0 to 1e4",
+        explain="How much of the energy-shaping torque u_c the balance law applies (the paper uses 10; Table 2 uses 1).",
+        eq="eqs. 15, 19",
+    )  # fmt: skip
     k_b: float = _f(
-        10.0, "k_b (backstepping)", "", *_GAIN, ui=(0, 50, 0.1), doc="the backstepping gain of eq. 28, 0 to 1e4"
-    )
-    k_F: float = _f(100.0, "k_F (Lyapunov weight)", "", 0.0, 1e5, ui=(0, 500, 1), doc="the weight of eq. 23, 0 to 1e5")
+        10.0, "k_b (backstepping)", "", *_GAIN, ui=(0, 50, 0.1), doc="the backstepping gain of eq. 28, 0 to 1e4",
+        explain="How quickly the wheels are made to follow the speeds the driving law asks for (backstepping).",
+        eq="eq. 28",
+    )  # fmt: skip
+    k_F: float = _f(
+        100.0, "k_F (Lyapunov weight)", "", 0.0, 1e5, ui=(0, 500, 1), doc="the weight of eq. 23, 0 to 1e5",
+        explain="How much pointing away from the goal counts in F, the distance to the goal that the driving law shrinks.",
+        eq="eq. 23",
+    )  # fmt: skip
 
     def __post_init__(self) -> None:
         _validate(self)
@@ -374,6 +428,7 @@ class SimConfig:
         0.1,
         ui=(1e-4, 1e-2, 1e-4),
         doc="the fixed integration step, 1 us to 0.1 s",
+        explain="The time step of the simulation (smaller is more accurate and slower).",
     )
     duration: float = _f(
         40.0,
@@ -384,6 +439,7 @@ class SimConfig:
         lo_open=True,
         ui=(1, 120, 1),
         doc="the simulated time, positive and at most 1e6 s (a run is also limited in steps, see smr_viz.limits)",
+        explain="How long a run lasts, in simulated seconds.",
     )
     theta_limit: float = _f(
         math.pi / 2,
@@ -394,6 +450,7 @@ class SimConfig:
         lo_open=True,
         ui=(0.2, 3.2, 0.01),
         doc="|theta| at which the body counts as fallen, in (0, 10] rad",
+        explain="The tilt at which the body counts as fallen (pi/2: lying flat).",
     )
     u_max: float | None = None
     controller: ControllerMode = "full"
@@ -421,12 +478,68 @@ class SimConfig:
 
 PARAM_GROUPS: dict[str, type] = {"robot": RobotParams, "gains": Gains, "sim": SimConfig}
 
+
+@dataclass(frozen=True)
+class OptionSpec:
+    """What a choice of :class:`SimConfig` means: a label, one plain sentence, and one per choice."""
+
+    name: str
+    label: str
+    explain: str
+    choices: dict[str, str]
+    eq: str = ""
+
+
+# The choices of SimConfig in words (the app's dropdowns and ``smr-viz params`` read these).
+OPTION_SPECS: dict[str, OptionSpec] = {
+    "controller": OptionSpec(
+        "controller",
+        "controller",
+        "What drives the motors.",
+        {
+            "full": "balance and drive to the goal posture",
+            "balance": "only keep the body upright (the robot may roll away)",
+            "none": "no motor torque at all: the body falls",
+        },
+        "sec. 5.2",
+    ),
+    "posture_sign": OptionSpec(
+        "posture_sign",
+        "posture sign",
+        "How the driving torque is added to the balance torque.",
+        {
+            "working": "the sign that reaches the goal",
+            "printed": "the sign printed in the paper, which makes the robot drive away and fall",
+        },
+        "sec. 5.2",
+    ),
+    "saturation": OptionSpec(
+        "saturation",
+        "saturation aware",
+        "What happens when the motors cannot give the torque asked for.",
+        {
+            "clip": "the torque is simply cut at u_max (the paper's way; the body may fall)",
+            "aware": "the robot drives more slowly so that balancing always has torque to spare",
+        },
+    ),
+    "balance": OptionSpec(
+        "balance",
+        "balance law",
+        "Which law keeps the body upright.",
+        {
+            "cl": "the paper's controlled-Lagrangian law",
+            "lqr": "a textbook linear (LQR) design, for comparison",
+        },
+        "eq. 19",
+    ),
+}
+
 # An input bound is not a property of the robot: any positive bound is meaningful (one above the
 # largest input the controller asks for is "unbounded" in effect, and the motion budget and the
 # kernels take any finite bound; tests/test_ranges.py), so only 0, negatives, inf and nan are refused.
 U_MAX_SPEC = FieldSpec(
     name="u_max",
-    label="input bound u_max",
+    label="u_max (bound)",
     unit="N m",
     lo=0.0,
     hi=math.inf,
@@ -436,6 +549,8 @@ U_MAX_SPEC = FieldSpec(
     ui_max=300.0,
     step=0.5,
     doc="the bound on |u1| and |u2|, a positive finite number (or null for unbounded inputs)",
+    explain="The largest torque the motors may give: every input is kept within -u_max and +u_max.",
+    eq="sec. 5.2",
 )
 
 

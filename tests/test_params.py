@@ -133,3 +133,46 @@ def test_dt_has_a_floor_and_the_slider_ranges_keep_their_values():
     assert (field_spec(RobotParams, "m_b").ui_min, field_spec(RobotParams, "m_b").ui_max) == (1, 100)
     assert (field_spec(Gains, "sigma").ui_min, field_spec(Gains, "sigma").ui_max) == (-5.0, -0.01)
     assert (field_spec(SimConfig, "dt").ui_min, field_spec(SimConfig, "dt").ui_max) == (1e-4, 1e-2)
+
+
+# ---- words for students ------------------------------------------------------------------------------------
+INTERNAL = ("SimConfig", "Gains", "RobotParams", "docs/", ".md", "PAPER", "smr_viz", "kernel")
+
+
+def _every_spec():
+    from smr_viz.model import Posture, State, field_range
+    from smr_viz.params import PARAM_GROUPS, U_MAX_SPEC
+
+    for cls in PARAM_GROUPS.values():
+        for f in dataclasses.fields(cls):
+            if "spec" in f.metadata:
+                yield field_spec(cls, f.name)
+    yield U_MAX_SPEC
+    for cls in (State, Posture):
+        for f in dataclasses.fields(cls):
+            yield field_range(cls, f.name)
+
+
+def test_every_parameter_has_a_plain_sentence_without_internal_names_and_the_gains_their_equations():
+    specs = list(_every_spec())
+    assert len(specs) > 25
+    for s in specs:
+        assert s.explain and s.explain[0].isupper() and s.explain.endswith("."), s.name
+        assert not any(w in s.explain for w in INTERNAL), (s.name, s.explain)
+        assert len(s.label) <= 22, s.label  # short enough not to wrap in the panel's label column
+    for name in ("sigma", "kappa", "k_d", "k_c", "k_b", "k_F"):
+        assert "eq" in field_spec(Gains, name).eq, name
+    sigma = field_spec(Gains, "sigma").explain
+    assert "energy" in sigma and "interval" in sigma  # what sigma does to the shaped energy
+    assert "price" in field_spec(Gains, "kappa").explain  # what kappa trades
+
+
+def test_every_choice_of_the_configuration_is_explained():
+    from smr_viz.params import BALANCE_LAWS, CONTROLLER_MODES, OPTION_SPECS, POSTURE_SIGNS, SATURATIONS
+
+    for name, choices in (("controller", CONTROLLER_MODES), ("posture_sign", POSTURE_SIGNS),
+                          ("saturation", SATURATIONS), ("balance", BALANCE_LAWS)):  # fmt: skip
+        spec = OPTION_SPECS[name]
+        assert tuple(spec.choices) == choices
+        assert all(words and not any(w in words for w in INTERNAL) for words in spec.choices.values())
+    assert "slowly" in OPTION_SPECS["saturation"].choices["aware"]  # what the aware layer changes

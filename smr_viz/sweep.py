@@ -45,6 +45,7 @@ __all__ = [
     "smallest_runs",
     "SMALLEST_LO",
     "SMALLEST_HI",
+    "SWEEP_COLUMNS",
 ]
 
 REACH_POSITION = 0.05  # m
@@ -179,10 +180,22 @@ def _fmt(v: float | None, spec: str) -> str:
     return "-" if v is None else format(v, spec)
 
 
+SWEEP_COLUMNS: tuple[tuple[str, str], ...] = (
+    ("u_max [N m]", "the torque bound tried: |u1| and |u2| are kept within it"),
+    ("layer", "clip: the torque is cut at the bound; aware: the saturation-aware layer slows the motion"),
+    ("goal", "whether the robot ended within 0.05 m and 0.05 rad of its goal (or when it fell)"),
+    ("settles [s]", "the last time the robot was farther than 0.05 m or 0.05 rad from its goal"),
+    ("max tilt [rad]", "the largest tilt of the body, |\u03b8|"),
+    ("max torque [N m]", "the largest torque applied, |u1| or |u2|"),
+    ("effort [N\u00b2 m\u00b2 s]", "the integral of u1\u00b2 + u2\u00b2 over the run: how hard the motors worked"),
+)
+
+
 def sweep_markdown(rows: Sequence[dict[str, Any]]) -> str:
-    """The rows of :func:`saturation_sweep` as a compact Markdown table (for the app)."""
+    """The rows of :func:`saturation_sweep` as a compact Markdown table (for the app), with the unit and the
+    meaning of every column."""
     lines = [
-        "| u_max | mode | goal | settle s | max θ rad | max u | effort |",
+        "| " + " | ".join(name for name, _ in SWEEP_COLUMNS) + " |",
         "|---:|:---|:---|---:|---:|---:|---:|",
     ]
     for r in rows:
@@ -191,12 +204,13 @@ def sweep_markdown(rows: Sequence[dict[str, Any]]) -> str:
         elif r["status"] == "ok":
             goal = "no"
         else:
-            goal = f"{'fell' if r['status'] == 'fallen' else r['status']} {r['t_end']:.2f} s"
+            goal = f"{'fell' if r['status'] == 'fallen' else r['status']} at {r['t_end']:.2f} s"
         lines.append(
             f"| {r['u_max']:g} | {r['mode']} | {goal} | {_fmt(r['settling_time'], '.1f')} "
             f"| {r['peak_theta']:.2f} | {max(r['peak_u1'], r['peak_u2']):.3g} | {r['effort']:.3g} |"
         )
-    return "\n".join(lines)
+    defs = "  \n".join(f"**{name}**: {what}." for name, what in SWEEP_COLUMNS)
+    return "\n".join(lines) + "\n\n" + defs
 
 
 SMALLEST_LO = 0.01  # N m, where a search for the smallest bound starts doubling

@@ -97,15 +97,23 @@ def test_cli_saturation_sweep_bad_input(capsys):
     assert "unknown scenario" in capsys.readouterr().err
 
 
-def test_markdown_table_has_one_line_per_row(grid):
-    from smr_viz.sweep import sweep_markdown
+def test_markdown_table_has_one_line_per_row_and_says_what_each_column_is_in_which_unit(grid):
+    from smr_viz.sweep import SWEEP_COLUMNS, sweep_markdown
 
-    lines = sweep_markdown(grid).splitlines()
+    table, _, defs = sweep_markdown(grid).partition("\n\n")
+    lines = table.splitlines()
     assert len(lines) == 2 + len(grid)
-    assert lines[0].startswith("| u_max | mode | goal")
+    assert lines[0].startswith("| u_max [N m] | layer | goal")
+    heads = [c.strip() for c in lines[0].strip("|").split("|")]
+    assert heads == [name for name, _ in SWEEP_COLUMNS]
+    # every column but the two of words has a unit, and every column is defined under the table
+    assert all("[" in h for h in heads if h not in ("layer", "goal"))
+    assert all("|" not in h for h in heads)  # a bar in a cell would split the Markdown table
+    assert all(f"**{h}**:" in defs for h in heads)
+    assert "[N\u00b2 m\u00b2 s]" in lines[0] and "u1\u00b2 + u2\u00b2" in defs
     cells = [[c.strip() for c in line.strip("|").split("|")] for line in lines[2:]]
     assert [c[:2] for c in cells] == [["3", "clip"], ["3", "aware"], ["5", "clip"], ["5", "aware"]]
-    assert cells[0][2].startswith("fell ") and cells[1][2] == "yes" and cells[0][3] == "-"
+    assert cells[0][2].startswith("fell at ") and cells[1][2] == "yes" and cells[0][3] == "-"
     assert float(cells[3][3]) == pytest.approx(grid[3]["settling_time"], abs=0.05)
 
 

@@ -126,3 +126,25 @@ def test_cl_law_alone_stays_up_but_never_settles():
 def test_roa_rejects_an_empty_grid():
     with pytest.raises(ValueError, match="at least one theta0"):
         roa_map(np.array([]), np.array([0.0]))
+
+
+def test_a_region_of_tiny_starts_for_the_paper_gains_is_all_settled():
+    m = roa_map(np.linspace(-0.01, 0.01, 5), np.linspace(-0.02, 0.02, 5), duration=5.0)
+    assert m.code.shape == (5, 5) and np.all(m.code == ROA_SETTLED)
+
+
+def test_a_region_reports_its_robot_steps_and_a_progress_that_raises_stops_it():
+    """The app's background thread shows the map's progress and drops a superseded map this way."""
+    th, td = np.linspace(-1.2, 1.2, 7), np.linspace(-5, 5, 8)
+    seen: list[int] = []
+    m = roa_map(th, td, duration=2.0, progress=seen.append)
+    assert m.code.shape == (8, 7) and sum(seen) == 7 * 8 * round(2.0 / SimConfig().dt)
+
+    class Stop(Exception):
+        pass
+
+    def stop(done: int) -> None:
+        raise Stop
+
+    with pytest.raises(Stop):
+        roa_map(th, td, duration=2.0, progress=stop)

@@ -7,7 +7,7 @@ import pytest
 
 from smr_viz.kernels.dynamics import energies
 from smr_viz.model import State, kernel_params
-from smr_viz.params import Gains, RobotParams, SimConfig
+from smr_viz.params import Gains, RobotParams, SimConfig, sigma_interval_eq17
 from smr_viz.portraits import energy_levels, level_at, momentum, sigma_locus
 from smr_viz.scenarios import load_scenario
 
@@ -114,3 +114,69 @@ def test_momentum_is_conserved_by_the_undamped_cl_law():
     assert np.ptp(J) < 1e-9
     assert momentum(State(theta=0.3, varphi_dot=1.0).to_array(), ROBOT, -0.2) == pytest.approx(ROBOT.a * 1.0, abs=1e-12)
     assert not math.isnan(J[0])
+
+
+# ---- the verdict and the phase portrait (the app's Analysis panel) -----------------------------------------
+from smr_viz.portraits import amplitude_limit, amplitude_of, balance_verdict, phase_portrait  # noqa: E402
+
+
+def test_the_verdict_tells_asymptotic_from_stable_but_not_asymptotic_from_unstable():
+    assert balance_verdict(ROBOT, Gains()).kind == "asymptotic"
+    # Fig. 2 (u_c alone, undamped): eigenvalues on the imaginary axis, a bounded swing that never dies out
+    fig2 = load_scenario("free-oscillation").gains
+    v = balance_verdict(ROBOT, fig2)
+    assert v.kind == "marginal" and abs(v.max_real) < 1e-9 * np.max(np.abs(v.eigenvalues))
+    words = v.sentence(fig2)
+    assert words.startswith("stable, but not asymptotically") and "E_c is conserved" in words
+    out = balance_verdict(ROBOT, Gains(sigma=-2.0))  # outside the stable interval (-0.767, 0)
+    assert out.kind == "unstable" and out.max_real > 0 and out.sentence(Gains(sigma=-2.0)).startswith("unstable")
+
+
+@pytest.mark.parametrize("sigma", [-0.2, -1.0, -3.0])
+@pytest.mark.parametrize("J", [0.0, 1.5])
+def test_the_phase_portraits_levels_are_levels_of_the_kernels_shaped_energy(sigma, J):
+    """Every point of every closed level, with varphi_dot chosen so that the momentum is J, has E_c = the level's
+    value (kernels.dynamics.energies, eq. 16 from M_c of eq. 10); the curves close at (+-A, 0)."""
+    p = kernel_params(ROBOT, Gains(sigma=sigma), SimConfig())
+    pp = phase_portrait(ROBOT, sigma, J_phi=J, n_levels=4)
+    assert len(pp.curves) == 4 and pp.limit > 0
+    checked = 0
+    for A, level, curve in zip(pp.amplitudes, pp.levels, pp.curves, strict=True):
+        assert np.all(np.isfinite(curve))
+        assert curve[0].tolist() == pytest.approx([-A, 0.0]) and curve[len(curve) // 2 - 1].tolist() == pytest.approx(
+            [A, 0.0]
+        )
+        for theta, theta_dot in curve[::5]:
+            x = np.zeros(8)
+            x[4], x[7] = theta, theta_dot
+            x[6] = (J - (momentum(x, ROBOT, sigma) - ROBOT.a * x[6])) / ROBOT.a
+            assert energies(x, p)[1] == pytest.approx(level, rel=1e-9, abs=1e-9)
+            checked += 1
+    assert checked > 30
+
+
+def test_the_level_through_a_state_is_drawn_and_an_undamped_run_stays_on_it():
+    scn = load_scenario("free-oscillation")  # Fig. 2: from theta0 = 1 rad at rest
+    pp = phase_portrait(scn.robot, scn.gains.sigma, through=(1.0, 0.0))
+    assert pp.through is not None and pp.amplitudes[pp.through] == pytest.approx(1.0, abs=1e-12)
+    sim = scn.simulator(record_every=1)
+    sim.run_until(3.0)
+    tr = sim.trace()
+    amps = [
+        amplitude_of(float(a), float(b), scn.robot, scn.gains.sigma)
+        for a, b in zip(tr["theta"][::97], tr["theta_dot"][::97], strict=True)
+    ]
+    assert all(a is not None for a in amps)
+    assert max(amps) - min(amps) < 1e-5  # type: ignore[operator]
+
+
+def test_sigma_outside_eq17_has_no_closed_levels_and_bad_values_are_refused():
+    lo = sigma_interval_eq17(ROBOT)[0]
+    assert amplitude_limit(ROBOT, lo * 1.1) == 0.0
+    pp = phase_portrait(ROBOT, lo * 1.1, through=(0.3, 0.0))
+    assert pp.limit == 0.0 and pp.curves == () and pp.through is None
+    assert 0 < amplitude_limit(ROBOT, -0.2) <= math.pi / 2
+    with pytest.raises(ValueError, match="negative"):
+        amplitude_limit(ROBOT, 0.1)
+    with pytest.raises(ValueError, match="n_levels"):
+        phase_portrait(ROBOT, -0.2, n_levels=0)

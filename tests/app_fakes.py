@@ -47,6 +47,8 @@ class FakeHandle:
         self.label, self.value, self.visible, self.content = label, value, True, ""
         self.min = kwargs.get("min")
         self.max = kwargs.get("max")
+        self.options = kwargs.get("options", ())
+        self.kwargs = kwargs
         self.callbacks: list[object] = []
 
     def on_update(self, fn):
@@ -67,19 +69,32 @@ class FakeHandle:
     def dock_left(self) -> None:
         return None
 
+    def dock_right(self) -> None:
+        return None
+
     def set_width(self, width: float) -> None:
         return None
 
 
 class FakeGui:
+    """viser's GUI API: every add_* gives a FakeHandle; they are kept in ``handles`` (with the method's name)."""
+
+    def __init__(self) -> None:
+        self.handles: list[tuple[str, FakeHandle]] = []
+        self.main_panel = FakeHandle()
+
     def __getattr__(self, method: str):
         def add(*args: object, **kwargs: object) -> FakeHandle:
             label = args[0] if args else None
             value = kwargs.get("initial_value", args[1] if len(args) > 1 and method != "add_uplot" else None)
-            if method == "add_markdown":
+            if method in ("add_markdown", "add_html"):
                 h = FakeHandle()
                 h.content = "" if label is None else str(label)
-                return h
-            return FakeHandle(label, value, **kwargs)
+            elif method == "add_dropdown":
+                h = FakeHandle(label, value, options=tuple(args[1]) if len(args) > 1 else kwargs.get("options", ()))
+            else:
+                h = FakeHandle(label, value, **kwargs)
+            self.handles.append((method, h))
+            return h
 
         return add

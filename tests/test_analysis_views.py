@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import pytest
 
 from smr_viz.analysis import ROA_FELL, ROA_SETTLED, ROA_UP, Table2Row, roa_map
 from smr_viz.app.analysis_views import (
@@ -36,7 +35,7 @@ def _uplot_ok(data: tuple[np.ndarray, ...], n_series: int) -> None:
     assert all(c.dtype == np.float64 and c.flags.c_contiguous for c in data)
     x = data[0]
     finite = x[np.isfinite(x)]
-    # uPlot bisects x to find what to draw: the first and last rows hold the range
+    # the x range is the data's (uPlot takes the first and the last row, and bisects x to find what to draw)
     assert x[0] == finite.min() and x[-1] == finite.max()
 
 

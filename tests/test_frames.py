@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -75,17 +76,17 @@ def _trail_reference(xs: np.ndarray, ys: np.ndarray, segments: int) -> np.ndarra
 
 
 def _markers_reference(trace, interval: float, robot: RobotParams, max_markers: int) -> np.ndarray:
-    """The markers' rows as first written (np.unique over floor(t / interval), numpy scalars)."""
+    """The markers' rows written plainly (np.unique over floor(t / interval), numpy scalars): never closer than
+    the robot's footprint and a tenth (1.1 max(2 r, l, 0.2)) to the previous one or to the robot."""
     t = trace["t"]
     k = np.floor(t / interval + 1e-9).astype(np.int64)
     _, first = np.unique(k, return_index=True)
     first = first[t[first] - k[first] * interval < 0.5 * interval]
-    gap = 0.5 * max(2 * robot.r, 0.2)
-    xs, ys, psis = trace["x"], trace["y"], trace["psi"]
+    gap = 1.1 * max(2 * robot.r, robot.l, 0.2)
+    xs, ys = trace["x"], trace["y"]
 
     def apart(i: int, j: int) -> bool:
-        turned = abs(math.remainder(float(psis[i] - psis[j]), 2 * math.pi)) > 0.35
-        return bool(math.hypot(float(xs[i] - xs[j]), float(ys[i] - ys[j])) > gap or turned)
+        return bool(math.hypot(float(xs[i] - xs[j]), float(ys[i] - ys[j])) > gap)
 
     keep: list[int] = []
     for i in first:
@@ -138,6 +139,18 @@ def test_marker_rows_equal_the_plain_version() -> None:
             np.testing.assert_array_equal(got, _markers_reference(trace, interval, robot, MAX_MARKERS))
             checked += len(got)
     assert checked > 100  # markers were actually placed (and dropped) along the way
+
+
+def test_markers_never_overlap_each_other_or_the_robot_so_they_do_not_pile_up_in_motion() -> None:
+    """Two markers (or a marker and the robot) closer than the robot's footprint draw one blur; a robot that
+    turns while it drives (parallel parking, switching) used to leave them overlapping."""
+    for trace, robot in _recorded_runs():
+        rows = marker_rows(trace, 0.25, robot)
+        xs, ys = trace["x"], trace["y"]
+        pts = [(float(xs[i]), float(ys[i])) for i in rows] + [(float(xs[-1]), float(ys[-1]))]
+        foot = max(2 * robot.r, robot.l)
+        for (x1, y1), (x2, y2) in itertools.pairwise(pts):
+            assert math.hypot(x1 - x2, y1 - y2) > foot
 
 
 def _xy_reference(trace, goal, max_points: int) -> tuple[np.ndarray, ...]:
@@ -236,3 +249,75 @@ def test_the_time_plots_thin_only_new_rows_and_keep_exactly_the_full_thinning() 
     loop.run_ticks(60 * 6)
     assert checked["updates"] > 400 and checked["thinned"] > 250 and checked["spike"] > 50, checked
     assert checked["unchanged"] >= 4  # the paused half second
+
+
+# ---- readable charts: own axes, signed ticks, live values, a chosen window ------------------------------
+def _views_until(loop: SimLoop, ticks: int) -> list:
+    """The views of every refresh over ``ticks`` loop iterations."""
+    out = []
+    for _ in range(ticks):
+        f = loop.run_ticks(1)
+        if f.views is not None:
+            out.append(f.views)
+    return out
+
+
+def test_theta_and_theta_dot_have_their_own_axes_with_signed_ticks_that_hold_their_data() -> None:
+    from smr_viz.app.charts import MINUS
+
+    loop = SimLoop(load_scenario("switching"))
+    axes: dict[str, tuple] = {}
+    for views in _views_until(loop, 60 * 6):
+        if views.axes:
+            axes.update(views.axes)
+        if views.charts:
+            theta, rate = views.charts["theta"][1], views.charts["theta"][2]
+            _t, th_ax, rate_ax = axes["theta"]
+            assert th_ax.lo <= theta.min() and theta.max() <= th_ax.hi
+            assert rate_ax.lo <= rate.min() and rate.max() <= rate_ax.hi
+    _t, th_ax, rate_ax = axes["theta"]
+    assert (th_ax.lo, th_ax.hi) != (rate_ax.lo, rate_ax.hi)  # theta is not flattened on theta_dot's range
+    for ax in (th_ax, rate_ax, *axes["inputs"][1:]):
+        for t, label in zip(ax.ticks, ax.labels, strict=True):
+            assert (t < 0) == label.startswith(MINUS)
+            assert float(label.replace(MINUS, "-")) == pytest.approx(t)
+
+
+def test_the_readouts_carry_the_current_values_and_the_window_is_chosen() -> None:
+    from smr_viz.app.frames import PLOT_WINDOWS, ViewSettings
+    from smr_viz.app.loop import SetView
+
+    loop = SimLoop(load_scenario("parallel-parking"))
+    views = _views_until(loop, 60 * 3)
+    text = next(v.readouts for v in reversed(views) if v.readouts)["theta"]
+    theta = float(loop.sim.state[4])
+    assert text.startswith("\u03b8 = ") and "rad/s" in text
+    assert (theta < 0) == text[4:].startswith("\u2212")
+    assert PLOT_WINDOWS == (10.0, 20.0, 60.0)
+    loop.run_ticks(60 * 10)
+    loop.post(SetView(ViewSettings(plot_window=10.0)))
+    views = [v for v in _views_until(loop, 30) if v.charts]
+    t = views[-1].charts["theta"][0]
+    assert 9.5 < t[-1] - t[0] <= 10.0  # the rows of the last 10 s
+    loop.post(SetView(ViewSettings(plot_window=60.0)))
+    views = [v for v in _views_until(loop, 30) if v.charts]
+    t = views[-1].charts["theta"][0]
+    assert t[0] == 0.0 and t[-1] > 13.0  # the whole young run
+    with pytest.raises(ValueError, match="not offered"):
+        ViewSettings(plot_window=30.0)
+
+
+def test_an_all_zero_signal_is_drawn_on_a_small_range_not_0_to_100() -> None:
+    """At rest upright (attitude's goal reached, or a robot that never moves) theta is 0 to rounding."""
+    from smr_viz.model import State
+
+    scn = load_scenario("parallel-parking")
+    at_goal = State(x=scn.goal.x, y=scn.goal.y, psi=scn.goal.psi)
+    loop = SimLoop(scn.replace(initial=at_goal))
+    axes: dict[str, tuple] = {}
+    for v in _views_until(loop, 60 * 2):
+        if v.axes:
+            axes.update(v.axes)
+    _t, th_ax, rate_ax = axes["theta"]
+    assert th_ax.hi - th_ax.lo <= 0.05 and rate_ax.hi - rate_ax.lo <= 0.2
+    assert len(set(th_ax.labels)) == len(th_ax.labels)

@@ -18,6 +18,7 @@ from helpers import ROOT, connect, free_port, load_server_module, wait_for
 from rawclient import RawClient
 
 from smr_viz.app.app import App, Session
+from smr_viz.app.panel import current_preset
 
 pytestmark = pytest.mark.filterwarnings("ignore:Queued a .* on a closed connection:UserWarning")
 
@@ -244,9 +245,11 @@ def controls(session: Session) -> list[Control]:
          (panel.gui_marker_interval, lambda: loop.view_settings.marker_interval, [1.0, 1.25])),
         ("view.ghosts", panel.gui_markers, lambda: loop.view_settings.markers, (panel.gui_trail, lambda: loop.view_settings.trail, [True, False])),
         ("view.trail", panel.gui_trail, lambda: loop.view_settings.trail, (panel.gui_markers, lambda: loop.view_settings.markers, [True, False])),
-        ("view.show_tau", panel.gui_show_tau, lambda: panel.plots.show_tau, (panel.gui_trail, lambda: loop.view_settings.trail, [True, False])),
+        ("view.show_tau", panel.gui_show_tau, lambda: loop.view_settings.show_tau, (panel.gui_trail, lambda: loop.view_settings.trail, [True, False])),
+        ("window", panel.gui_window, lambda: f"{loop.view_settings.plot_window:g} s", (panel.gui_trail, lambda: loop.view_settings.trail, [True, False])),
+        ("camera", panel.gui_camera, lambda: session.camera.mode, (panel.gui_trail, lambda: loop.view_settings.trail, [True, False])),
         ("view.gizmo", panel.gui_gizmo, lambda: bool(scene.goal_handle.visible), (panel.gui_trail, lambda: loop.view_settings.trail, [True, False])),
-        ("preset", panel.gui_preset, lambda: loop.scenario.name, (panel.gui_speed, lambda: loop.frame().speed, [1.0, 2.0])),
+        ("scenario", panel.gui_preset, lambda: current_preset(loop.scenario.name), (panel.gui_speed, lambda: loop.frame().speed, [1.0, 2.0])),
     ):  # fmt: skip
         out.append(Control(name, handle, in_force, sib, sib_in_force, values))
     return out

@@ -135,6 +135,9 @@ def test_server_py_prints_the_url_and_ctrl_c_exits_cleanly() -> None:
 
 
 # ---- item 7: a client chooses among the server's scenarios, never a file ----------------------------
+RUNNING = "parallel-parking (running)"  # the dropdown's entry for the scenario in force
+
+
 def test_the_preset_dropdown_only_picks_a_scenario_the_server_loaded(
     app: App, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -155,7 +158,7 @@ def test_the_preset_dropdown_only_picks_a_scenario_the_server_loaded(
 
     client, session = connect(app)
     with client:
-        preset = client.uuid("preset")
+        preset = client.uuid("scenario")
         assert "parallel-parking" in client.options[preset]
         hostile = [
             str(secret),
@@ -173,13 +176,13 @@ def test_the_preset_dropdown_only_picks_a_scenario_the_server_loaded(
             client.set_value(preset, value)
             (note,) = wait_for(lambda n=n: client.notes_since(n), what=f"a refusal of {value[:40]!r}")
             assert "TOP-SECRET" not in note["body"] and "exist" not in note["body"] and "JSON" not in note["body"]
-            assert "preset" in note["body"] and "parallel-parking" in note["body"]  # the field and what is offered
+            assert "scenario" in note["body"] and "parallel-parking" in note["body"]  # the field and what is offered
             assert len(note["body"]) < 400  # a 5000-character value is not echoed whole
-            wait_for(lambda: client.shown(preset) == "parallel-parking", what="the dropdown to be reverted")
-            assert session.panel.gui_preset.value == "parallel-parking"
+            wait_for(lambda: client.shown(preset) == RUNNING, what="the dropdown to be reverted")
+            assert session.panel.gui_preset.value == RUNNING
             assert session.loop.scenario.name == "parallel-parking"
         assert touched == []  # no client string reached a file path
-        assert set(client.options[preset]) == set(app.scenarios)
+        assert set(client.options[preset]) == set(app.scenarios) | {"parallel-parking (running)"}
         client.set_value(preset, "attitude")  # the event loop still serves a valid choice
         wait_for(lambda: session.loop.scenario.name == "attitude", what="the offered preset to load")
         assert session.loop.scenario == load_scenario("attitude")
@@ -194,7 +197,7 @@ def test_a_scenario_named_on_the_command_line_is_offered_by_name_and_only_by_nam
     try:
         client, session = connect(app)
         with client:
-            preset = client.uuid("preset")
+            preset = client.uuid("scenario")
             assert "mine" in client.options[preset]
             n = len(client.notifications)
             client.set_value(preset, str(path))

@@ -28,6 +28,7 @@ from ..scenarios import Scenario, bundled_scenarios, load_scenario, scenario_dir
 from . import tabs
 from .admission import Gate
 from .backends import LIVE
+from .camera import CameraDirector
 from .guard import GuiGuard, OriginPolicy, origin_check
 from .loop import Frame, SimLoop
 from .panel import Panel
@@ -58,6 +59,7 @@ class Session:
         presets: Mapping[str, Scenario] | None = None,
         guard: GuiGuard | None = None,
         sweeps: Mapping[str, SweepResult] | None = None,
+        clients: Callable[[], Iterable[Any]] = lambda: (),
     ) -> None:
         self._notify = notify
         self._count = 0
@@ -65,9 +67,11 @@ class Session:
         self._closed = threading.Event()
         self._atomic = atomic if atomic is not None else contextlib.nullcontext
         self.scene = RobotScene(scene, scenario.robot, atomic=atomic)
+        # the cameras of the clients that show this robot (its tab's; every client's for the shared one)
+        self.camera = CameraDirector(clients, scenario.robot)
         self.loop = SimLoop(scenario, render=self._render, fps=fps, plot_hz=plot_hz)
-        self.panel = Panel(gui, self.loop.post, scenario, self.scene, presets=presets, guard=guard)
-        with self.panel.add_tab("Sweep map", "grid-dots"):
+        self.panel = Panel(gui, self.loop.post, scenario, self.scene, presets=presets, guard=guard, camera=self.camera)
+        with self.panel.add_view_tab("Sweep map", "grid-dots"):
             self.sweep_view = SweepView(gui, sweeps or {}, guard)
 
     def _render(self, frame: Frame) -> None:
@@ -79,8 +83,10 @@ class Session:
             if frame.refused:
                 self.panel.resync(frame)
             self.scene.update(frame)
+            self.camera.update(frame)
             if frame.views is not None:
                 self.panel.plots.update(frame.views)
+                self.panel.analysis.update(frame)
             now = time.monotonic()
             if self._count % STATUS_EVERY == 0 or frame.events or now - self._status_at >= STATUS_MAX_GAP:
                 self._status_at = now
@@ -102,10 +108,12 @@ class Session:
         """Stop rendering (the client is gone); the loop thread keeps running until :meth:`close`."""
         self._closed.set()
         self.sweep_view.close()
+        self.panel.analysis.close()  # its analyses in the background are no longer wanted
 
     def close(self) -> None:
         self._closed.set()
         self.sweep_view.close()
+        self.panel.analysis.close()
         self.loop.stop()
 
 
@@ -260,6 +268,7 @@ class App:
                 presets=self.scenarios,
                 guard=shared_guard,
                 sweeps=self.sweeps,
+                clients=lambda: list(server.get_clients().values()),
             )
             self.shared_session.start()
             return
@@ -273,6 +282,7 @@ class App:
             session = Session(
                 client.scene, client.gui, self.scenario, notify, atomic=self._wakes.atomic(client), fps=self.fps,
                 plot_hz=self.plot_hz, presets=self.scenarios, guard=guard, sweeps=self.sweeps,
+                clients=lambda: (client,),
             )  # fmt: skip
             with self._lock:
                 self.sessions[client.client_id] = session

@@ -3,7 +3,8 @@
 A :class:`RecordControls` holds the inputs of one parameter record (``Gains``, ``RobotParams``,
 ``Posture``, the initial ``State``): one input per field, generated from the field's definition
 (:func:`smr_viz.params.field_spec` or :func:`smr_viz.model.field_range`: label, unit, allowed
-range, slider range), so the GUI has no table of its own. ``read()`` builds the record from the
+range, slider range, and a plain sentence with the equation it appears in, shown under the control
+so that it is read without hovering), so the GUI has no table of its own. ``read()`` builds the record from the
 inputs; ``show(record)`` writes a record into them; ``checks()`` says what each input accepts (the
 value a client sent is tried by building the core's record with it, so the client is told the
 core's own reason); ``wire(post)`` makes each input post a :class:`~smr_viz.app.loop.Change` of
@@ -16,6 +17,7 @@ scenario, a drag of the goal gizmo, a refused value put back) never posts a comm
 
 from __future__ import annotations
 
+import html
 import math
 from collections.abc import Callable, Iterable, Mapping
 from typing import Any
@@ -25,7 +27,25 @@ from ..params import FieldSpec, field_spec
 from .guard import Check
 from .loop import Change, Command, Group
 
-__all__ = ["RecordControls", "from_client", "as_number", "shown", "switch_check", "click_check", "within_check"]
+__all__ = [
+    "RecordControls",
+    "from_client",
+    "as_number",
+    "shown",
+    "switch_check",
+    "click_check",
+    "within_check",
+    "explain_html",
+]
+
+
+def explain_html(text: str, eq: str = "") -> str:
+    """One line of plain explanation under a control, in small grey type (visible without hovering)."""
+    tail = f' <span style="color:#8a8a8a">({html.escape(eq)})</span>' if eq else ""
+    return (
+        '<div style="font-size:0.78em;line-height:1.3;color:#5c5c5c;margin:-0.3em 0.75em 0.6em 0.75em">'
+        f"{html.escape(text)}{tail}</div>"
+    )
 
 
 def shown(value: Any, limit: int = 40) -> str:
@@ -108,9 +128,20 @@ class RecordControls:
         self.group: Group = group
         self._make = make
         self.gui: dict[str, Any] = {}
+        self.explained: dict[str, Any] = {}  # the explanation under each input
 
-    def add(self, gui: Any, record: Any, names: Iterable[str], *, widget: str = "slider", hint: str = "") -> None:
-        """Inputs for the fields ``names`` of ``record`` (its values), as sliders or number boxes."""
+    def add(
+        self,
+        gui: Any,
+        record: Any,
+        names: Iterable[str],
+        *,
+        widget: str = "slider",
+        hint: str = "",
+        explain: bool = True,
+    ) -> None:
+        """Inputs for the fields ``names`` of ``record`` (its values), as sliders or number boxes, each with its
+        explanation under it (``explain``)."""
         for name in names:
             s = _spec(self.cls, name)
             value = float(getattr(record, name))
@@ -126,6 +157,8 @@ class RecordControls:
                     label, value, min=s.ui_min if s.ui_min <= value else None,
                     max=s.ui_max if s.ui_max >= value else None, step=s.step, hint=help_text,
                 )  # fmt: skip
+            if explain and s.explain:
+                self.explained[name] = gui.add_html(explain_html(s.explain, s.eq))
 
     def read(self, over: Mapping[str, Any] | None = None) -> Any:
         """The record the inputs hold, with the values in ``over`` (by field) in place of theirs."""

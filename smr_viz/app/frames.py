@@ -14,6 +14,11 @@ largest value of the chart's spikiest series, so a push survives. A bucket, once
 changes: :class:`WindowThinner` keeps the buckets from one refresh to the next and thins only the
 new rows.
 
+Axes: each value axis of a chart has a range kept with hysteresis and ticks labelled here
+(:mod:`smr_viz.app.charts`), sent only when they change; each chart has a readout of its series'
+current values (a line of text, sent when it changes). The phase trajectory (theta, theta_dot of
+the chosen window) for the analysis views is prepared at PHASE_HZ.
+
 This module does not import viser.
 """
 
@@ -37,12 +42,18 @@ from ..arrays import (
 )
 from ..model import Posture
 from ..params import RobotParams
-from ..se2 import wrap_angle
 from ..trace import TRACE_FIELDS, Trace
+from .charts import Axis, RangeKeeper, axis_within, finite_extent, fmt_value, time_page
 
 __all__ = [
     "PLOT_WINDOW",
+    "PLOT_WINDOWS",
     "TRAIL_WINDOW",
+    "HISTORY_WINDOW",
+    "PHASE_POINTS",
+    "ChartAxes",
+    "CHART_AXES",
+    "readout",
     "MAX_POINTS",
     "TRAIL_SEGMENTS",
     "MAX_MARKERS",
@@ -58,6 +69,7 @@ __all__ = [
     "xy_series",
     "trail_segments",
     "marker_rows",
+    "marker_gap",
     "marker_instances",
     "quat_yaw",
     "quat_pitch",
@@ -65,9 +77,12 @@ __all__ = [
     "wheel_angles",
 ]
 
-PLOT_WINDOW = 20.0  # s of history the time charts show
-TRAIL_WINDOW = 30.0  # s of path the trail and the x-y chart show (the recent history a frame carries)
+PLOT_WINDOW = 20.0  # s of history the time charts show by default
+PLOT_WINDOWS: tuple[float, ...] = (10.0, 20.0, 60.0)  # the windows a user may choose
+HISTORY_WINDOW = max(PLOT_WINDOWS)  # s of history a robot's loop keeps
+TRAIL_WINDOW = 30.0  # s of path the trail and the x-y chart show at least (longer with a longer plot window)
 MAX_POINTS = 400  # rows of a time chart at most (about; see WindowThinner)
+PHASE_POINTS = 240  # (theta, theta_dot) points of the phase trajectory at most
 TRAIL_SEGMENTS = 600
 TRAIL_HEIGHT = 0.004  # m above the ground
 MAX_MARKERS = 60
@@ -116,8 +131,37 @@ class ChartSpec:
 TIME_CHARTS: dict[str, ChartSpec] = {
     "theta": ChartSpec(("t", "theta", "theta_dot"), "theta_dot"),
     "inputs": ChartSpec(("t", "u1", "u2", "tau1", "tau2"), "u1"),
-    "energy": ChartSpec(("t", "E_c"), "E_c"),
+    "lyapunov": ChartSpec(("t", "E_c", "F"), "E_c"),
 }
+
+
+@dataclass(frozen=True)
+class ChartAxes:
+    """The value axes of a time chart: per axis (scale key, the trace columns on it, its floor, whether its
+    range holds 0). The first axis is drawn on the left, a second on the right."""
+
+    axes: tuple[tuple[str, tuple[str, ...], float, bool], ...]
+
+
+# theta and theta_dot on their own axes (a large rate would flatten the angle on a shared one); the inputs on
+# one axis (tau1, tau2 count only while shown); E_c (eq. 16, near h g = 44 J for the paper's robot) and F
+# (eq. 23, from its start down to 0) on their own axes. Floors: the smallest half-range drawn.
+CHART_AXES: dict[str, ChartAxes] = {
+    "theta": ChartAxes((("y", ("theta",), 0.01, True), ("rate", ("theta_dot",), 0.05, True))),
+    "inputs": ChartAxes((("y", ("u1", "u2", "tau1", "tau2"), 0.5, True),)),
+    "lyapunov": ChartAxes((("y", ("E_c",), 0.05, False), ("F", ("F",), 0.01, True))),
+}
+_UNITS = {"theta": "rad", "theta_dot": "rad/s", "u1": "N m", "u2": "N m", "tau1": "N m", "tau2": "N m",
+          "E_c": "J", "F": "m\u00b2"}  # fmt: skip
+_SYMBOLS = {"theta": "\u03b8", "theta_dot": "\u03b8\u0307", "u1": "u1", "u2": "u2", "tau1": "\u03c41",
+            "tau2": "\u03c42", "E_c": "E_c", "F": "F"}  # fmt: skip
+
+
+def readout(columns: tuple[str, ...], row: np.ndarray) -> str:
+    """The current values of a chart's series, one line: "θ = +0.0123 rad · θ̇ = −0.301 rad/s"."""
+    return " \u00b7 ".join(
+        f"{_SYMBOLS[c]} = {fmt_value(float(v))} {_UNITS[c]}" for c, v in zip(columns, row.tolist(), strict=True)
+    )
 
 
 def window(trace: Trace, t_end: float, span: float = PLOT_WINDOW) -> np.ndarray:
@@ -126,14 +170,14 @@ def window(trace: Trace, t_end: float, span: float = PLOT_WINDOW) -> np.ndarray:
     return rows[searchsorted(rows[:, 0], t_end - span - 1e-9, False) :]
 
 
-def bucket_width(span: float, max_points: int = MAX_POINTS) -> float:
-    """The time bucket (s) of the thinning for a window whose rows span ``span`` s.
+def bucket_width(span: float, max_points: int = MAX_POINTS, plot_window: float = PLOT_WINDOW) -> float:
+    """The time bucket (s) of the thinning for a window of ``plot_window`` s whose rows span ``span`` s.
 
-    PLOT_WINDOW / (max_points / 2) (a full window: max_points / 2 buckets, two rows each), halved while
+    plot_window / (max_points / 2) (a full window: max_points / 2 buckets, two rows each), halved while
     the span holds fewer than max_points / 4 buckets (a young run), so a window keeps max_points / 2 to
     max_points rows. It changes only while the run is younger than the window.
     """
-    width = PLOT_WINDOW / (max_points // 2)
+    width = plot_window / (max_points // 2)
     for _ in range(40):
         if span >= width * (max_points // 4):
             break
@@ -279,10 +323,16 @@ def trail_segments(xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
     return seg
 
 
+def marker_gap(robot: RobotParams) -> float:
+    """The least distance (m) between two markers: the robot's footprint and a tenth more, so that markers
+    never overlap into a blur (a robot turning on the spot leaves none)."""
+    return 1.1 * max(2.0 * robot.r, robot.l, 0.2)
+
+
 def marker_rows(trace: Trace, interval: float, robot: RobotParams) -> np.ndarray:
     """Row indices of the robot-like markers: the first row at (or within half an interval after) each
-    multiple of ``interval`` s, without markers that would overlap the previous one or the robot itself
-    (a robot at rest leaves one), the last MAX_MARKERS of them.
+    multiple of ``interval`` s, without markers closer than :func:`marker_gap` to the previous one or to
+    the robot itself (a robot at rest leaves one), the last MAX_MARKERS of them.
 
     One pass over the change points of floor(t / interval) (a trace's times never decrease), in plain floats.
     """
@@ -293,19 +343,19 @@ def marker_rows(trace: Trace, interval: float, robot: RobotParams) -> np.ndarray
     first = np.flatnonzero(k[1:] != k[:-1]) + 1
     first = np.concatenate((np.zeros(1, dtype=first.dtype), first))
     first = first[t[first] - k[first] * interval < 0.5 * interval]
-    gap = 0.5 * max(2 * robot.r, 0.2)
-    xs, ys, psis = trace["x"], trace["y"], trace["psi"]
-    cx, cy, cp = xs[first].tolist(), ys[first].tolist(), psis[first].tolist()
+    gap = marker_gap(robot)
+    xs, ys = trace["x"], trace["y"]
+    cx, cy = xs[first].tolist(), ys[first].tolist()
 
-    def apart(x1: float, y1: float, p1: float, x2: float, y2: float, p2: float) -> bool:
-        return math.hypot(x1 - x2, y1 - y2) > gap or abs(wrap_angle(p1 - p2)) > 0.35
+    def apart(x1: float, y1: float, x2: float, y2: float) -> bool:
+        return math.hypot(x1 - x2, y1 - y2) > gap
 
     keep: list[int] = []
     for j in range(len(cx)):
-        if not keep or apart(cx[j], cy[j], cp[j], cx[keep[-1]], cy[keep[-1]], cp[keep[-1]]):
+        if not keep or apart(cx[j], cy[j], cx[keep[-1]], cy[keep[-1]]):
             keep.append(j)
-    lx, ly, lp = float(xs[-1]), float(ys[-1]), float(psis[-1])
-    while keep and not apart(cx[keep[-1]], cy[keep[-1]], cp[keep[-1]], lx, ly, lp):
+    lx, ly = float(xs[-1]), float(ys[-1])
+    while keep and not apart(cx[keep[-1]], cy[keep[-1]], lx, ly):
         keep.pop()
     return first[keep][-MAX_MARKERS:].astype(np.int64)
 
@@ -329,20 +379,40 @@ def marker_instances(trace: Trace, rows: np.ndarray, robot: RobotParams) -> tupl
 # ---- one frame's views ---------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class ViewSettings:
-    """What the user chose to see (the View folder): markers and their interval, the trail."""
+    """What the user chose to see: markers and their interval, the trail, the time charts' window (one of
+    PLOT_WINDOWS, s) and whether the input chart shows the wheel torques tau1, tau2."""
 
     markers: bool = True
     marker_interval: float = 1.0
     trail: bool = True
+    plot_window: float = PLOT_WINDOW
+    show_tau: bool = False
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.marker_interval) and self.marker_interval > 0):
             raise ValueError(f"marker interval = {self.marker_interval!r} is not allowed: it must be positive")
+        if self.plot_window not in PLOT_WINDOWS:
+            raise ValueError(
+                f"plot window = {self.plot_window!r} s is not offered; choose one of "
+                + ", ".join(f"{w:g}" for w in PLOT_WINDOWS)
+            )
+
+    @property
+    def history(self) -> float:
+        """The seconds of history the views need: the charts' window, and at least TRAIL_WINDOW of path."""
+        return max(self.plot_window, TRAIL_WINDOW)
 
 
 @dataclass(frozen=True)
 class ViewData:
-    """What the views send at a refresh; ``None`` where nothing changed since the last refresh."""
+    """What the views send at a refresh; ``None`` where nothing changed since the last refresh.
+
+    ``axes``: per time chart whose ranges changed, its :class:`~smr_viz.app.charts.Axis` of time (the
+    chart's page, :func:`~smr_viz.app.charts.time_page`) and per value axis of CHART_AXES (and "xy": the x
+    and y axes of the x-y chart); ``readouts``: per chart, the line of its
+    current values, where it changed; ``phase``: (theta, theta_dot) of the window, at most PHASE_POINTS
+    rows, at PHASE_EVERY refreshes (for the analysis views); ``epoch``: the run's.
+    """
 
     charts: dict[str, tuple[np.ndarray, ...]] | None = None
     xy: tuple[np.ndarray, ...] | None = None
@@ -350,6 +420,13 @@ class ViewData:
     trail: np.ndarray | None = None
     markers: tuple[np.ndarray, ...] | None = None
     settings: ViewSettings = field(default_factory=ViewSettings)
+    axes: dict[str, tuple[Axis, ...]] | None = None
+    readouts: dict[str, str] | None = None
+    phase: tuple[np.ndarray, np.ndarray] | None = None
+    epoch: int = 0
+
+
+PHASE_EVERY = 5  # refreshes per phase trajectory (2 Hz at the default 10 Hz of the plots)
 
 
 class ViewPreparer:
@@ -357,31 +434,46 @@ class ViewPreparer:
 
     def __init__(self) -> None:
         self._thinners = {name: WindowThinner(spec.spike, spec.columns) for name, spec in TIME_CHARTS.items()}
+        self._keepers = {
+            name: tuple(RangeKeeper(floor, zero=zero) for _key, _cols, floor, zero in spec.axes)
+            for name, spec in CHART_AXES.items()
+        }
         self._chart_key: tuple[object, ...] | None = None
         self._trail_key: tuple[object, ...] | None = None
         self._marker_key: tuple[object, ...] | None = None
         self._ranges: tuple[tuple[float, float], tuple[float, float]] | None = None
+        self._readouts: dict[str, str] = {}
+        self._refreshes = 0
+        self._phase_key: tuple[object, ...] | None = None
+        self._page: tuple[float, float] | None = None
+        self._time_axis: Axis | None = None
 
     def prepare(self, trace: Trace, goal: Posture, robot: RobotParams, epoch: int, settings: ViewSettings) -> ViewData:
+        self._refreshes += 1
         if len(trace) == 0:
-            return ViewData(settings=settings)
+            return ViewData(settings=settings, epoch=epoch)
         rows = trace.data
         t_end = float(rows[-1, 0])
-        charts = xy = ranges = trail = markers = None
-        key = (epoch, t_end, len(rows), goal)
+        charts = xy = ranges = trail = markers = axes = readouts = phase = None
+        key = (epoch, t_end, len(rows), goal, settings.plot_window, settings.show_tau)
         if key != self._chart_key:  # else paused or at rest: the charts hold what they show
             self._chart_key = key
-            recent = window(trace, t_end)
+            recent = window(trace, t_end, settings.plot_window)
             if len(recent) > MAX_POINTS:
                 t = recent[:, 0]
-                width = bucket_width(float(t[-1] - t[0]))
+                width = bucket_width(float(t[-1] - t[0]), MAX_POINTS, settings.plot_window)
                 buckets = (width, *bucket_starts(t, width))
             else:
                 buckets = (0.0, np.zeros(0, dtype=np.intp), np.zeros(0))
             charts = {name: tuple(th.update(recent, epoch, buckets)) for name, th in self._thinners.items()}
+            axes = self._axes(charts, settings, time_page(t_end, settings.plot_window))
+            readouts = self._readout(rows[-1])
             xy, new_ranges = xy_series(trace, goal)
             if new_ranges != self._ranges:
                 self._ranges = ranges = new_ranges
+                (x0, x1), (y0, y1) = new_ranges
+                axes = dict(axes or {})
+                axes["xy"] = (axis_within(x0, x1), axis_within(y0, y1))
         if settings.trail:
             xs, ys = trace["x"], trace["y"]
             # the path in the window did not change (a robot at rest, or paused): nothing to resend
@@ -395,8 +487,64 @@ class ViewPreparer:
             if mkey != self._marker_key:
                 self._marker_key = mkey
                 markers = marker_instances(trace, picked, robot)
-        return ViewData(charts, xy, ranges, trail, markers, settings)
+        pkey = (epoch, t_end, len(rows), settings.plot_window)
+        if pkey != self._phase_key and (self._refreshes % PHASE_EVERY == 1 or self._phase_key is None
+                                        or self._phase_key[0] != epoch):  # fmt: skip
+            self._phase_key = pkey
+            phase = phase_trajectory(window(trace, t_end, settings.plot_window))
+        return ViewData(charts, xy, ranges, trail, markers, settings, axes, readouts, phase, epoch)
+
+    def _axes(
+        self, charts: dict[str, tuple[np.ndarray, ...]], settings: ViewSettings, page: tuple[float, float]
+    ) -> dict[str, tuple[Axis, ...]] | None:
+        """The axes of the time charts whose ranges changed: (time, *values) of each such chart."""
+        out: dict[str, tuple[Axis, ...]] = {}
+        new_page = page != self._page or self._time_axis is None
+        if new_page:
+            self._page = page
+            self._time_axis = axis_within(*page)
+        time_axis = self._time_axis
+        assert time_axis is not None
+        for name, spec in CHART_AXES.items():
+            data = charts[name]
+            columns = TIME_CHARTS[name].columns
+            changed = new_page
+            for keeper, (_scale, cols, _floor, _zero) in zip(self._keepers[name], spec.axes, strict=True):
+                shown = [c for c in cols if settings.show_tau or c not in ("tau1", "tau2")]
+                lo, hi = finite_extent(*(data[columns.index(c)] for c in shown))
+                changed = keeper.update(lo, hi) is not None or changed
+            if changed:
+                out[name] = (time_axis, *(k.axis for k in self._keepers[name] if k.axis is not None))
+        return out or None
+
+    def _readout(self, row: np.ndarray) -> dict[str, str] | None:
+        """The charts' readouts that changed since they were last sent."""
+        out: dict[str, str] = {}
+        for name, spec in TIME_CHARTS.items():
+            cols = spec.columns[1:]
+            text = readout(cols, row[[TRACE_FIELDS.index(c) for c in cols]])
+            if self._readouts.get(name) != text:
+                self._readouts[name] = out[name] = text
+        return out or None
 
     def forget(self) -> None:
         """Send everything again at the next refresh (a view was rebuilt)."""
-        self._chart_key = self._trail_key = self._marker_key = self._ranges = None
+        self._chart_key = self._trail_key = self._marker_key = self._ranges = self._phase_key = self._page = None
+        self._time_axis = None
+        self._readouts = {}
+        for keepers in self._keepers.values():
+            for k in keepers:
+                k.reset()
+
+
+def phase_trajectory(rows: np.ndarray, max_points: int = PHASE_POINTS) -> tuple[np.ndarray, np.ndarray]:
+    """(theta, theta_dot) of ``rows`` (trace rows), at most ``max_points`` of them spread evenly, the last
+    row included (fresh C-contiguous float64 arrays)."""
+    n = len(rows)
+    idx = _evenly(n, max_points) if n > max_points else slice(None)
+    th = np.ascontiguousarray(rows[idx, TRACE_FIELDS.index("theta")], dtype=np.float64)
+    thd = np.ascontiguousarray(rows[idx, TRACE_FIELDS.index("theta_dot")], dtype=np.float64)
+    return th, thd
+
+
+__all__ += ["phase_trajectory", "PHASE_EVERY"]

@@ -33,11 +33,12 @@ from ..kernels.backend import Backend
 from ..kernels.record import KernelParams
 from ..model import Posture, State
 from ..params import Gains, RobotParams, SimConfig, sigma_interval_eq17
+from ..portraits import Verdict, balance_verdict
 from ..scenarios import Scenario
 from ..simulator import Simulator, inputs_at, posture_error
 from ..trace import Trace
 from .backends import LIVE
-from .frames import TRAIL_WINDOW, ViewData, ViewPreparer, ViewSettings
+from .frames import HISTORY_WINDOW, ViewData, ViewPreparer, ViewSettings
 
 __all__ = [
     "Frame",
@@ -240,15 +241,16 @@ class Frame:
     drop its trail and ghosts. ``next_robot`` and ``next_initial`` are what the next reset
     uses (the pending values, else those in force). ``refused`` lists the commands the
     simulator did not accept since the last frame (the values in force were kept): a view
-    shows the values in force again. ``trace`` is the recent history (the last
-    TRAIL_WINDOW s) and ``views`` what the scene and the plots send from it
+    shows the values in force again. ``trace`` is the recent history (the seconds the views
+    need: ViewSettings.history) and ``views`` what the scene and the plots send from it
     (:mod:`smr_viz.app.frames`); both are set only on frames meant to refresh the plots.
     The readouts (``inputs``, ``u_s``, ``error``, ``eq17``) are computed from the frame's
     own state and packed parameters when first read: the scene reads only the pose at
     60 Hz, the status line reads them at a few Hz. ``stable`` (the interval of sigma with
     an asymptotically stable upright) is computed off the stepping thread
     (:class:`_Analyses`): ``stable_status`` is ``ready``, ``computing`` or ``failed``
-    (``stable_error`` says why). ``substep_note`` says how many RK4 substeps a step takes and why
+    (``stable_error`` says why), and so is ``verdict``: whether the upright is asymptotically stable,
+    stable but not asymptotically, or unstable for the gains in force. ``substep_note`` says how many RK4 substeps a step takes and why
     when the closed loop is stiff for dt ('' otherwise); ``layer_note`` why the saturation-aware layer, when it
     runs, is outside the region where its reaching the goal holds and was measured ('' inside it;
     :attr:`smr_viz.simulator.Simulator.layer_note`). ``backend`` is the kernels the simulator ran
@@ -278,6 +280,7 @@ class Frame:
     stable: tuple[float, float] | None = None
     stable_status: str = "computing"
     stable_error: str = ""
+    verdict: Verdict | None = None
     trace: Trace | None = None
     views: ViewData | None = None
     events: tuple[tuple[str, str], ...] = field(default=())
@@ -321,7 +324,7 @@ class Frame:
 
 Render = Callable[[Frame], None]
 
-Stability = tuple[str, "tuple[float, float] | None", str]  # (status, interval, error)
+Stability = tuple[str, "tuple[float, float] | None", str, "Verdict | None"]  # (status, interval, error, verdict)
 
 
 class _Analyses:
@@ -358,7 +361,7 @@ class _Analyses:
                     self._thread = threading.Thread(target=self._run, name="sim-analyses", daemon=True)
                     self._thread.start()
                 self._cond.notify()
-        return ("computing", None, "")
+        return ("computing", None, "", None)
 
     def forget(self, owner: object) -> None:
         with self._cond:
@@ -376,9 +379,9 @@ class _Analyses:
                 if key in self._results:
                     continue
             try:
-                result: Stability = ("ready", stable_sigma_interval(*key), "")
+                result: Stability = ("ready", stable_sigma_interval(*key), "", balance_verdict(*key))
             except Exception as e:  # report it in the readout; the robot runs on
-                result = ("failed", None, f"{type(e).__name__}: {e}")
+                result = ("failed", None, f"{type(e).__name__}: {e}", None)
             with self._cond:
                 if len(self._results) >= self._size:
                     del self._results[next(iter(self._results))]
@@ -595,7 +598,11 @@ class SimLoop:
         self._events: list[tuple[str, str]] = []
         self._refused: list[Command] = []
         self._error: str | None = None
-        self._stability: tuple[RobotParams | None, Gains | None, Stability] = (None, None, ("computing", None, ""))
+        self._stability: tuple[RobotParams | None, Gains | None, Stability] = (
+            None,
+            None,
+            ("computing", None, "", None),
+        )
         self._views = ViewPreparer()
         self._view_settings = ViewSettings()
         self._load(scenario)
@@ -662,7 +669,7 @@ class SimLoop:
 
     # ---- the loop -------------------------------------------------------------------------
     def _load(self, scenario: Scenario) -> None:
-        capacity = int(TRAIL_WINDOW / (10 * scenario.config.dt)) + 8
+        capacity = int(HISTORY_WINDOW / (10 * scenario.config.dt)) + 8
         sim = scenario.simulator(record_every=10, capacity=capacity, backend=LIVE.backend)
         self._scenario = scenario
         self._sim = sim
@@ -892,7 +899,7 @@ class SimLoop:
         message = self._error if self._error is not None else sim.message()
         events: tuple[tuple[str, str], ...] = ()
         refused: tuple[Command, ...] = ()
-        stable_status, stable, stable_error = self._stable(sim.robot, sim.gains)
+        stable_status, stable, stable_error, verdict = self._stable(sim.robot, sim.gains)
         if take_events:
             events, self._events = tuple(self._events), []
             refused, self._refused = tuple(self._refused), []
@@ -919,6 +926,7 @@ class SimLoop:
             stable=stable,
             stable_status=stable_status,
             stable_error=stable_error,
+            verdict=verdict,
             trace=trace,
             views=views,
             events=events,
@@ -931,7 +939,7 @@ class SimLoop:
         trace = views = None
         if self._tick % self._plot_every == 0:
             sim = self._sim
-            trace = sim.trace(since_t=sim.t - TRAIL_WINDOW)
+            trace = sim.trace(since_t=sim.t - self._view_settings.history)
             views = self._views.prepare(trace, sim.goal, sim.robot, self._epoch, self._view_settings)
         frame = self._make_frame(trace, views)
         with self._lock:

@@ -26,27 +26,47 @@ from typing import Any
 
 from .. import sweep as sweeps
 from ..model import Posture, State
-from ..params import CONTROLLER_MODES, POSTURE_SIGNS, U_MAX_SPEC, Gains, RobotParams, SimConfig
+from ..params import CONTROLLER_MODES, OPTION_SPECS, POSTURE_SIGNS, U_MAX_SPEC, Gains, RobotParams, SimConfig
 from ..scenarios import Scenario
+from .analysis_panel import AnalysisPanel
+from .camera import CAMERA_MODES, MODE_WORDS, CameraDirector
 from .controls import (
     RecordControls,
     as_number,
     click_check,
+    explain_html,
     from_client,
     shown,
     switch_check,
     within_check,
 )
-from .frames import ViewSettings
+from .frames import PLOT_WINDOW, PLOT_WINDOWS, ViewSettings
 from .guard import NOTE_LIMIT, Check, GuiGuard
 from .loop import SPEED_RANGE, Change, Command, Frame, Kick, LoadScenario, Reset, SetPaused, SetSpeed, SetView, Step
 from .plots import Plots
 from .scene import RobotScene
 from .senders import markdown_sender
 
-__all__ = ["Panel", "yaw_of", "fmt_interval"]
+__all__ = ["Panel", "yaw_of", "fmt_interval", "current_preset", "MAIN_WIDTH", "SIDE_WIDTH", "START_HERE"]
 
 SWEEP_BOUNDS = (2.0, 3.0, 5.0, 10.0, 20.0)  # N m, the sweep button's u_max values
+# Docked widths (px): at 1280 px the 3D view keeps more than half the window (1280 - 330 - 290 - borders)
+MAIN_WIDTH = 330  # the controls, docked right
+SIDE_WIDTH = 290  # the plots and the analyses, docked left
+CURRENT = " (running)"  # the preset dropdown shows the scenario in force as "NAME (running)"
+START_HERE = (
+    "**First time here?** The robot balances on two wheels and drives to its goal (the green arrow). "
+    "Watch it park, then open **Balance** and change **sigma**: the plots on the left show the tilt, and "
+    "**Analysis** there shows why it stays up or falls. **Reset** starts again; **Scenario** loads another case."
+)
+_WINDOW_LABELS = {f"{w:g} s": w for w in PLOT_WINDOWS}
+
+
+def current_preset(name: str) -> str:
+    """The dropdown's entry for the scenario in force (picking a scenario's plain name, even this one, loads it)."""
+    return f"{name}{CURRENT}"
+
+
 _STATE_WORDS = {
     "running": "running",
     "paused": "paused",
@@ -83,7 +103,7 @@ def _note(client: Any, title: str, body: str) -> None:
 
 def fmt_interval(iv: tuple[float, float] | None) -> str:
     if iv is None:
-        return "none (no sigma gives an asymptotically stable upright for these gains)"
+        return "for no sigma"
     lo, hi = iv
     lo_s = "-inf" if lo == -math.inf else f"{lo:.4g}"
     return f"{lo_s} < sigma < {hi:.4g}"
@@ -101,9 +121,11 @@ class Panel:
         *,
         presets: Mapping[str, Scenario] | None = None,
         guard: GuiGuard | None = None,
+        camera: CameraDirector | None = None,
     ) -> None:
         self._gui = gui
         self._guard = guard
+        self._camera = camera
         self._post = post
         self._scene = scene
         self._scenario = scenario
@@ -133,11 +155,17 @@ class Panel:
         self.gui_status = gui.add_markdown("starting ...")
         self.gui_warning = gui.add_markdown("", visible=False)
         self._build_transport()
+        with gui.add_folder("Start here"):
+            gui.add_markdown(START_HERE)
         with gui.add_folder("Scenario"):
             self.gui_preset = gui.add_dropdown(
-                "preset", tuple(self.presets), initial_value=scn.name, hint="load a scenario (restarts the run)"
-            )
+                "scenario", self._preset_options(scn.name), initial_value=current_preset(scn.name),
+                hint="pick a scenario to start it from the beginning (the one running too)",
+            )  # fmt: skip
+            self._explain("Pick one to start it from the beginning (pick the running one to restart it).")
             self.gui_description = gui.add_markdown(scn.description or "")
+        with gui.add_folder("View"):
+            self._build_view()
         with gui.add_folder("Balance (eqs. 10-19)"):
             self.gains.add(gui, scn.gains, ("sigma",))
             self.gui_sigma_info = gui.add_markdown("")
@@ -147,29 +175,53 @@ class Panel:
             self.gui_kappa_info = gui.add_markdown("")
             self.gains.add(gui, scn.gains, ("k_b", "k_F"))
             self._build_posture_options(scn.config)
-        with gui.add_folder("Saturation"):
+        with gui.add_folder("Motor torque limit"):
             self._build_saturation(scn.config)
         with gui.add_folder("Goal posture"):
             self.goal.add(gui, scn.goal, ("psi", "x", "y"), widget="number")
             self.gui_gizmo = gui.add_checkbox(
                 "goal gizmo", True, hint="drag the goal in the scene (planar translation and yaw)"
             )
+            self._explain("Drag the arrows or the ring at the goal in the 3D view to move or turn it.")
         with gui.add_folder("Initial conditions (apply on Reset)"):
             self.initial.add(gui, scn.initial, ("psi", "x", "y", "theta"), widget="number")
         with gui.add_folder("Robot parameters (apply on Reset)", expand_by_default=False):
             gui.add_markdown("Changes take effect when you press **Reset**.")
             self.robot.add(gui, scn.robot, [f.name for f in dataclasses.fields(RobotParams)], widget="number")
-        with gui.add_folder("View"):
-            self._build_view()
         self.gui_plot_panel = gui.add_panel()
-        with self.gui_plot_panel.add_tab("Plots (last 20 s)", "chart-line"):
+        with self.gui_plot_panel.add_tab("Plots", "chart-line"):
+            self.gui_window = gui.add_dropdown(
+                "window", tuple(_WINDOW_LABELS), initial_value=f"{PLOT_WINDOW:g} s",
+                hint="how many seconds of the run the time plots show",
+            )  # fmt: skip
+            self.gui_show_tau = gui.add_checkbox(
+                "show \u03c41, \u03c42", False,
+                hint="the wheel torques: tau1 (right) = u1/2 + (r/l) u2, tau2 (left) = u1/2 - (r/l) u2",
+            )  # fmt: skip
+            self._explain(
+                "The dashed curves: the torque of the right and the left motor (u1 drives the wheels, u2 turns)."
+            )
             self.plots = Plots(gui)
+        with self.gui_plot_panel.add_tab("Analysis", "chart-dots"):
+            self.analysis = AnalysisPanel(gui, self.plots.add_lyapunov, self.run_from)
         self.gui_plot_panel.dock_left()
-        self.gui_plot_panel.set_width(360)
+        self.gui_plot_panel.set_width(SIDE_WIDTH)
+        main = getattr(gui, "main_panel", None)
+        if main is not None:
+            main.dock_right()
+            main.set_width(MAIN_WIDTH)
 
-    def add_tab(self, label: str, icon: str) -> Any:
-        """A tab of its own beside the plots' (``with panel.add_tab(...):`` builds into it; the sweep map's)."""
-        return self.gui_plot_panel.add_tab(label, icon)
+    def add_view_tab(self, title: str, icon: str | None = None) -> Any:
+        """Another tab of the docked view panel, next to Plots and Analysis: ``with panel.add_view_tab("Sweep
+        map", "grid-dots"): ...`` builds into it (the layouts keep it reachable like the others)."""
+        return self.gui_plot_panel.add_tab(title, icon)
+
+    def _explain(self, text: str, eq: str = "") -> Any:
+        """The plain explanation under the control just added."""
+        return self._gui.add_html(explain_html(text, eq))
+
+    def _preset_options(self, name: str) -> tuple[str, ...]:
+        return (current_preset(name), *self.presets)
 
     def _build_transport(self) -> None:
         gui = self._gui
@@ -178,62 +230,78 @@ class Panel:
         self.gui_reset = gui.add_button(
             "Reset", hint="back to the initial conditions (applies robot parameters and initial conditions)"
         )
+        self._explain("Step moves 10 ms on; Reset starts the run again from its initial conditions.")
         self.gui_speed = gui.add_slider(
-            "speed (x real time)", min=SPEED_RANGE[0], max=SPEED_RANGE[1], step=0.1, initial_value=1.0,
+            "speed [x]", min=SPEED_RANGE[0], max=SPEED_RANGE[1], step=0.1, initial_value=1.0,
             marks=(0.1, 1.0, 5.0, 10.0), hint="simulated seconds per wall-clock second",
         )  # fmt: skip
+        self._explain("Simulated seconds per real second: 0.1 is slow motion, 10 fast forward.")
         self.gui_push_size = gui.add_slider(
-            "push size [rad/s]", min=-5.0, max=5.0, step=0.1, initial_value=1.0,
+            "push [rad/s]", min=-5.0, max=5.0, step=0.1, initial_value=1.0,
             hint="the pitch-rate impulse theta_dot += size",
         )  # fmt: skip
         self.gui_push = gui.add_button("Push", hint="kick the body: add the push size to theta_dot, now")
+        self._explain("Kicks the body: its tipping rate jumps by this much (positive tips it forwards).")
 
     def _build_posture_options(self, cfg: SimConfig) -> None:
         gui = self._gui
+        spec = OPTION_SPECS["controller"]
         self.gui_controller = gui.add_dropdown(
-            "controller", CONTROLLER_MODES, initial_value=cfg.controller,
-            hint="full = u_s + posture; balance = u_s only; none = no input",
+            spec.label, CONTROLLER_MODES, initial_value=cfg.controller,
+            hint="; ".join(f"{k}: {v}" for k, v in spec.choices.items()),
         )  # fmt: skip
+        self._explain(f"{spec.explain} " + "; ".join(f"{k}: {v}" for k, v in spec.choices.items()) + ".", spec.eq)
+        spec = OPTION_SPECS["posture_sign"]
         self.gui_sign = gui.add_dropdown(
-            "posture torque sign", POSTURE_SIGNS, initial_value=cfg.posture_sign,
-            hint="working: u1 = u_s - u_b1; printed: u1 = u_s + u_b1 as in the paper (drives the robot away; docs/paper-notes.md)",
+            spec.label, POSTURE_SIGNS, initial_value=cfg.posture_sign,
+            hint="; ".join(f"{k}: {v}" for k, v in spec.choices.items()),
         )  # fmt: skip
+        self._explain(f"{spec.explain} " + "; ".join(f"{k}: {v}" for k, v in spec.choices.items()) + ".", spec.eq)
 
     def _build_saturation(self, cfg: SimConfig) -> None:
         gui = self._gui
         s = U_MAX_SPEC
         value = 5.0 if cfg.u_max is None else cfg.u_max
-        self.gui_bounded = gui.add_checkbox("bound the inputs", cfg.u_max is not None, hint="|u1|, |u2| <= u_max")
+        self.gui_bounded = gui.add_checkbox("bound torque", cfg.u_max is not None, hint="|u1|, |u2| <= u_max")
+        self._explain("Tick it to give the motors a limit, as real motors have.")
         self.gui_u_max = gui.add_slider(
             f"{s.label} [{s.unit}]", min=min(s.ui_min, value), max=max(s.ui_max, value), step=s.step,
             initial_value=float(value), hint=f"{s.doc}; allowed {s.allowed()}",
         )  # fmt: skip
+        self._explain(s.explain, s.eq)
+        spec = OPTION_SPECS["saturation"]
         self.gui_aware = gui.add_checkbox(
-            "saturation-aware", cfg.saturation == "aware",
-            hint="SimConfig.saturation = aware: governed velocity reference, balance in the moving frame (docs/bounded.md)",
+            spec.label, cfg.saturation == "aware",
+            hint=f"{spec.explain} Off: {spec.choices['clip']}. On: {spec.choices['aware']}.",
         )  # fmt: skip
+        self._explain(f"Off: {spec.choices['clip']}. On: {spec.choices['aware']}.")
         self.gui_budget = gui.add_markdown("")
         # why the layer, when on, is outside the region where its reaching the goal holds and was measured
         self.gui_layer_note = gui.add_markdown(" ")
         self.gui_layer_note.visible = False
         self.gui_sweep = gui.add_button(
             "sweep u_max " + " ".join(f"{u:g}" for u in SWEEP_BOUNDS),
-            hint="run this setup with clip and aware for each bound (smr_viz.sweep)",
+            hint="run this setup with and without the saturation-aware layer for each bound",
         )
+        self._explain("Runs this setup once per bound, with the torque cut (clip) and with the aware layer.")
         self.gui_sweep_table = gui.add_markdown("")
 
     def _build_view(self) -> None:
         gui = self._gui
-        self.gui_markers = gui.add_checkbox("robot-like markers", True, hint="poses left along the path at an interval")
-        self.gui_marker_interval = gui.add_slider(
-            "marker interval [s]", min=0.25, max=5.0, step=0.25, initial_value=1.0
-        )
+        self.gui_camera = gui.add_dropdown(
+            "camera", CAMERA_MODES, initial_value=self._camera.mode if self._camera is not None else "follow",
+            hint="; ".join(f"{k}: {v}" for k, v in MODE_WORDS.items()),
+        )  # fmt: skip
+        self.gui_camera_info = self._explain(self._camera_words("follow"))
+        self.gui_markers = gui.add_checkbox("markers", True, hint="poses left along the path at an interval")
+        self.gui_marker_interval = gui.add_slider("every [s]", min=0.25, max=5.0, step=0.25, initial_value=1.0)
+        self._explain("Ghost robots left along the path every few seconds (never closer than one robot).")
         self.gui_trail = gui.add_checkbox("trail", True)
-        self.gui_show_tau = gui.add_checkbox(
-            "plot tau1, tau2",
-            False,
-            hint="the wheel torques: tau1 (right) = u1/2 + (r/l) u2, tau2 (left) = u1/2 - (r/l) u2",
-        )
+        self._explain("The path of the last half minute, fading with age.")
+
+    @staticmethod
+    def _camera_words(mode: str) -> str:
+        return f"{mode}: {MODE_WORDS[mode]}."
 
     # ---- reading the GUI ------------------------------------------------------------------
     # Each read_* builds the core's object from the inputs, with the values in ``over`` (by field) in
@@ -270,10 +338,15 @@ class Panel:
             "markers": self.gui_markers.value,
             "marker_interval": self.gui_marker_interval.value,
             "trail": self.gui_trail.value,
+            "window": self.gui_window.value,
+            "show_tau": self.gui_show_tau.value,
         } | dict(over or {})
+        if v["window"] not in _WINDOW_LABELS:
+            raise ValueError(f"window {shown(v['window'])} is not offered; choose one of {', '.join(_WINDOW_LABELS)}")
         return ViewSettings(
-            markers=bool(v["markers"]), marker_interval=float(v["marker_interval"]), trail=bool(v["trail"])
-        )
+            markers=bool(v["markers"]), marker_interval=float(v["marker_interval"]), trail=bool(v["trail"]),
+            plot_window=_WINDOW_LABELS[v["window"]], show_tau=bool(v["show_tau"]),
+        )  # fmt: skip
 
     # ---- what an input accepts ---------------------------------------------------------------
     def checks(self) -> list[tuple[Any, Check]]:
@@ -290,6 +363,9 @@ class Panel:
                 within_check("marker interval", self.gui_marker_interval.min, self.gui_marker_interval.max, "s"),
             ),
             (self.gui_preset, self._offered),
+            (self.gui_window, lambda raw: self._window(raw)),
+            (self.gui_camera, self._camera_mode),
+            *self.analysis.checks(),
         ]
         switches = (
             self.gui_bounded,
@@ -311,8 +387,22 @@ class Panel:
         return u_max
 
     def _offered(self, raw: Any) -> str:
+        if isinstance(raw, str) and raw == current_preset(self._scenario.name):
+            return raw  # the entry of the scenario in force (picking it changes nothing)
         if not isinstance(raw, str) or raw not in self.presets:
-            raise ValueError(f"preset {shown(raw)} is not offered; choose one of {', '.join(self.presets)}")
+            raise ValueError(f"scenario {shown(raw)} is not offered; choose one of {', '.join(self.presets)}")
+        return raw
+
+    @staticmethod
+    def _window(raw: Any) -> str:
+        if not isinstance(raw, str) or raw not in _WINDOW_LABELS:
+            raise ValueError(f"window {shown(raw)} is not offered; choose one of {', '.join(_WINDOW_LABELS)}")
+        return raw
+
+    @staticmethod
+    def _camera_mode(raw: Any) -> str:
+        if not isinstance(raw, str) or raw not in CAMERA_MODES:
+            raise ValueError(f"camera {shown(raw)} is not offered; choose one of {', '.join(CAMERA_MODES)}")
         return raw
 
     # ---- callbacks: GUI -> mailbox ----------------------------------------------------------
@@ -354,9 +444,31 @@ class Panel:
             from_client(lambda e: self._send(lambda: Kick(float(self.gui_push_size.value)), e.client))
         )
         self.gui_preset.on_update(from_client(self._preset))
-        for h in (self.gui_markers, self.gui_trail, self.gui_marker_interval):
+        for h in (self.gui_markers, self.gui_trail, self.gui_marker_interval, self.gui_window, self.gui_show_tau):
             h.on_update(from_client(lambda e: self._send(lambda: SetView(self.read_view()), e.client)))
-        self.gui_show_tau.on_update(from_client(lambda _: self.plots.set_show_tau(bool(self.gui_show_tau.value))))
+        self.gui_camera.on_update(from_client(self._camera_changed))
+
+    def _camera_changed(self, _event: Any) -> None:
+        mode = self.gui_camera.value
+        if self._camera is not None and mode in CAMERA_MODES:
+            self._camera.set_mode(mode)
+            self.gui_camera_info.content = explain_html(self._camera_words(mode))
+
+    def run_from(self, theta0: float, theta_dot0: float) -> None:
+        """Start a run from tilt theta0 and tilt rate theta_dot0, at the goal and otherwise at rest (the state the
+        region of attraction is computed for)."""
+        goal = self.read_goal()
+        try:
+            new = self.read_initial().replace(
+                psi=goal.psi, x=goal.x, y=goal.y, varphi=0.0, theta=theta0, psi_dot=0.0, varphi_dot=0.0,
+                theta_dot=theta_dot0,
+            )  # fmt: skip
+        except ValueError:
+            return
+        self.initial.show(new)  # echo-guarded: posts nothing
+        fields = tuple((f.name, float(getattr(new, f.name))) for f in dataclasses.fields(State))
+        self._post(Change("initial", fields))
+        self._post(Reset())
 
     def _follow_goal(self) -> None:
         """A typed goal moves the gizmo (a dragged one is already there: the numbers match it, rounded)."""
@@ -420,12 +532,12 @@ class Panel:
 
     def _preset(self, event: Any) -> None:
         name = self.gui_preset.value
-        if name == self._scenario.name:
-            return
+        if name == current_preset(self._scenario.name):
+            return  # the entry of the one in force: nothing to do
         try:
             scn = self.presets[self._offered(name)]
         except ValueError as e:  # not offered (viser does not hold a dropdown to its options)
-            self.gui_preset.value = self._scenario.name
+            self.gui_preset.value = current_preset(self._scenario.name)
             _note(event.client, "Value not accepted", str(e))
             return
         self.load(scn)
@@ -447,7 +559,7 @@ class Panel:
     def load(self, scn: Scenario) -> None:
         """Show a scenario's values in the GUI and start it in the loop."""
         self._scenario = scn
-        self.gui_preset.value = scn.name
+        self._show_preset(scn.name)
         self.gui_description.content = scn.description or ""
         self.gains.show(scn.gains)
         self.goal.show(scn.goal)
@@ -457,11 +569,19 @@ class Panel:
         self._scene.set_goal_pose(scn.goal.psi, scn.goal.x, scn.goal.y)
         self._post(LoadScenario(scn))
 
+    def _show_preset(self, name: str) -> None:
+        """The dropdown shows "NAME (running)" over every scenario's plain name, so that picking NAME, even the
+        one running, restarts it (a dropdown tells nothing when its current entry is picked again)."""
+        options = self._preset_options(name)
+        if tuple(self.gui_preset.options) != options:
+            self.gui_preset.options = options
+        self.gui_preset.value = current_preset(name)
+
     def resync(self, frame: Frame) -> None:
         """Show the values in force again (the simulator refused a command the inputs had taken)."""
         if frame.scenario != self._scenario.name and frame.scenario in self.presets:
             self._scenario = self.presets[frame.scenario]
-            self.gui_preset.value = frame.scenario
+            self._show_preset(frame.scenario)
             self.gui_description.content = self._scenario.description or ""
         self.gains.show(frame.gains)
         self._show_config(frame.config)
@@ -542,18 +662,28 @@ def _sigma_text(frame: Frame) -> str:
         stable = "computing ..."
     else:
         stable = f"cannot be computed for these values ({frame.stable_error[:120]})"
+    verdict = frame.verdict
+    now = f"Now: {verdict.sentence(frame.gains)}.  \n" if verdict is not None else ""
     return (
-        f"stable for these gains (linearization): {stable}  \n"
-        f"eq. 17 bound (CL law u_c alone): {fmt_interval(frame.eq17)}"
+        f"{now}Asymptotically stable for these gains: {stable}  \n"
+        f"Eq. 17 (energy shaping alone, u_c): {fmt_interval(frame.eq17)}"
     )
 
 
 def _sigma_warning(frame: Frame) -> str:
-    if frame.sigma_stable or frame.stable_status != "ready":
+    """A warning when the upright is unstable for the gains in force (an undamped, bounded oscillation is
+    stable, not asymptotically: said in the readout, not warned about)."""
+    verdict = frame.verdict
+    if frame.stable_status != "ready" or verdict is None or verdict.kind != "unstable":
         return ""
+    where = (
+        f"outside the interval where it is ({fmt_interval(frame.stable)})"
+        if frame.stable is not None
+        else "and no sigma makes it asymptotically stable for these gains"
+    )
     return (
-        f"**Warning:** sigma = {frame.gains.sigma:.4g} is outside the stable interval "
-        f"({fmt_interval(frame.stable)}): the upright is not asymptotically stable for these gains."
+        f"**Warning:** with sigma = {frame.gains.sigma:.4g} the upright is unstable for these gains, {where}: "
+        "a small swing grows until the body falls."
     )
 
 

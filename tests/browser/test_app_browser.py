@@ -145,13 +145,13 @@ def test_gains_set_in_the_gui_reach_the_simulator_and_sigma_warns(browser: Any, 
         set_number(page, "kappa (heading gain)", 1.5)
         expect(page.get_by_text("(kappa = 1.5)")).to_be_visible()
         assert sim.config.u_max is None
-        row(page, "bound the inputs").locator("input[type=checkbox]").check()
-        set_number(page, "input bound u_max [N m]", 7)
+        row(page, "bound torque").locator("input[type=checkbox]").check()
+        set_number(page, "u_max (bound) [N m]", 7)
         wait_for(lambda: sim.config.u_max == 7.0, what="u_max = 7 in the simulator")
-        expect(row(page, "input bound u_max [N m]").locator("input.mantine-NumberInput-input")).to_have_value("7")
+        expect(row(page, "u_max (bound) [N m]").locator("input.mantine-NumberInput-input")).to_have_value("7")
         expect(page.get_by_text("budget u_max = 7 N m")).to_be_visible()
         # sigma in eq. 17's interval but outside the one of the current (damped) gains: a warning
-        warning = page.get_by_text("is outside the stable interval")
+        warning = page.get_by_text("the upright is unstable for these gains")
         expect(warning).to_be_hidden()
         set_number(page, "sigma (CL constant)", -1.0)
         wait_for(lambda: sim.gains.sigma == -1.0, what="sigma = -1 in the simulator")
@@ -170,7 +170,7 @@ def test_gains_set_in_the_gui_reach_the_simulator_and_sigma_warns(browser: Any, 
 def test_a_preset_starts_that_scenario(browser: Any, app: App) -> None:
     page, session = open_page(browser, app)
     try:
-        page.get_by_role("combobox", name="preset").click()
+        page.get_by_role("combobox", name="scenario").click()
         page.get_by_role("option", name="attitude-tilted").click()
         expected = load_scenario("attitude-tilted")
         wait_for(lambda: session.loop.scenario.name == "attitude-tilted", what="the preset to load")
@@ -191,7 +191,7 @@ def test_push_changes_theta_dot_and_the_theta_plot_shows_it(browser: Any, app: A
         page.get_by_role("button", name="Pause").click()
         wait_for(lambda: loop.frame().paused, what="the loop to pause")
         before = float(loop.sim.state[7])
-        set_number(page, "push size [rad/s]", 2.5)
+        set_number(page, "push [rad/s]", 2.5)
         wait_for(lambda: session.panel.gui_push_size.value == 2.5, what="the push size to arrive")
         page.get_by_role("button", name="Push").click()
         wait_for(lambda: abs(loop.sim.state[7] - (before + 2.5)) < 1e-9, what="theta_dot += 2.5 on the server")
@@ -201,7 +201,7 @@ def test_push_changes_theta_dot_and_the_theta_plot_shows_it(browser: Any, app: A
                 """() => {
                   const reg = (window.__viserTestpoints || {}).uplots || {};
                   for (const {chart} of Object.values(reg)) {
-                    if (chart.series[2] && chart.series[2].label === "theta_dot [rad/s]") {
+                    if (chart.series[2] && chart.series[2].label === "\u03b8\u0307 [rad/s]") {
                       return Math.max(...Array.from(chart.data[2]).map(Math.abs));
                     }
                   }

@@ -148,12 +148,14 @@ def _table2(page: Any, session: Any) -> None:
     page.get_by_role("tab", name="Table 2", exact=True).click()
     _wait(lambda: session.loop.sim.t > 1.0)
     page.get_by_role("button", name="Compute Table 2").click()
-    page.get_by_text("For this robot").wait_for(timeout=180_000)
+    page.get_by_text("undamped (k_c = 1, k_d = 0) as the paper made its table").wait_for(timeout=180_000)
 
 
 def _phone_plots(page: Any, session: Any) -> None:
     _at(3.0)(page, session)
-    page.get_by_role("tab", name="Plots").click()
+    bar = page.get_by_text("Plots \u00b7 Analysis", exact=True)  # the views' bar in the bottom sheet
+    bar.scroll_into_view_if_needed()
+    bar.click()
     page.locator(".uplot").first.scroll_into_view_if_needed()
 
 

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from ..analysis import roa_map, table2
+from ..analysis import roa_map, table2, table2_steps
 from ..limits import MAX_BATCH_STEPS
 from ..model import State, field_range, kernel_params
 from ..params import Gains, RobotParams, SimConfig, shown
@@ -79,6 +79,19 @@ def parse_theta0s(raw: Any) -> tuple[float, ...]:
             )
         out.append(v)
     return tuple(out)
+
+
+def _counted(progress: Callable[[float], None], total: int) -> Callable[[int], None]:
+    """The core's progress counter (smr_viz.progress: told the work done) as fractions of ``total`` for the
+    background thread's ``progress`` (which raises to stop a superseded job)."""
+    done = 0
+
+    def advance(amount: int) -> None:
+        nonlocal done
+        done += int(amount)
+        progress(min(1.0, done / max(1, total)))
+
+    return advance
 
 
 class AnalysisPanel:
@@ -263,7 +276,7 @@ class AnalysisPanel:
         self.gui_table2.content = "computing Table 2 ..."
 
         def run(progress: Callable[[float], None]) -> Any:
-            return table2(theta0s, robot, sigma, progress=progress)
+            return table2(theta0s, robot, sigma, progress=_counted(progress, table2_steps(len(theta0s))))
 
         def done(rows: Any) -> None:
             self.gui_table2_progress.visible = False
@@ -362,7 +375,11 @@ class AnalysisPanel:
                     f"{work:.2g} robot-steps; the app computes at most {ROA_BUDGET:.0g} (choose sigma further from 0, "
                     "or use smr-viz roa)"
                 )
-            return roa_map(ROA_THETA0, ROA_THETA_DOT0, robot, gains, config, duration=ROA_DURATION, progress=progress)
+            total = ROA_THETA0.size * ROA_THETA_DOT0.size * round(ROA_DURATION / config.dt)
+            return roa_map(
+                ROA_THETA0, ROA_THETA_DOT0, robot, gains, config, duration=ROA_DURATION,
+                progress=_counted(progress, total),
+            )  # fmt: skip
 
         def done(m: Any) -> None:
             self._roa = m

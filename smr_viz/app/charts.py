@@ -5,7 +5,13 @@ uPlot formats and places its own ticks in the browser; in a narrow panel its y a
 -0, and an all-zero series a meaningless 0-100 range. So the charts of this app fix their value
 ranges here and send uPlot the tick positions (``splits``) and their labels (``values``) as static
 arrays, with each axis as wide as its longest label: what is drawn is exactly what this module made,
-and a test reads it back. A range is chosen with hysteresis (:class:`RangeKeeper`): it grows at once
+and a test reads it back from the canvas. The charts are made without a ``padding`` of their own: viser's
+client rebuilds a chart whenever one of its options is a new object, and its default padding is a new one
+at each render, so a chart is rebuilt once its panel has its width. With a padding of ours the chart was
+only resized from the 0 x 0 it is first made at (before its panel is measured), and uPlot then never laid
+out its axes: no tick labels at all. Without a top padding the top tick sits at the canvas's edge, so a
+vertical axis's scale reaches HEADROOM of its span above the top tick (:func:`value_range`), room for that
+tick's label. A range is chosen with hysteresis (:class:`RangeKeeper`): it grows at once
 when the data leave it and shrinks only when the data use less than a quarter of it, so the axes do
 not jitter and the chart (which the browser rebuilds when its axes change) is rebuilt rarely.
 
@@ -34,6 +40,8 @@ __all__ = [
     "time_page",
     "uplot_axis",
     "fmt_value",
+    "value_range",
+    "HEADROOM",
 ]
 
 MINUS = "\u2212"  # the minus sign (as wide as a plus; a hyphen is easy to miss on a projector)
@@ -217,6 +225,14 @@ class RangeKeeper:
             return None
         self.axis = new
         return new
+
+
+HEADROOM = 0.06  # of a vertical axis's span, above its top tick: room for that tick's label (module docstring)
+
+
+def value_range(axis: Axis) -> tuple[float, float]:
+    """The range of a vertical axis's scale in uPlot: the axis's range with HEADROOM above the top tick."""
+    return axis.lo, axis.hi + HEADROOM * (axis.hi - axis.lo)
 
 
 def uplot_axis(axis: Axis, *, scale: str, side: int, label: str = "", stroke: str | None = None) -> dict[str, Any]:

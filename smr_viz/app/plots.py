@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from .charts import Axis, RangeKeeper, axis_within, time_page, uplot_axis
+from .charts import HEADROOM, Axis, RangeKeeper, axis_within, time_page, uplot_axis, value_range
 from .frames import CHART_AXES, PLOT_WINDOW, TIME_CHARTS, ViewData
 from .senders import markdown_sender, prop_sender
 
@@ -46,7 +46,6 @@ TITLES = {
     "inputs": "motor inputs u1 (wheels), u2 (turning)",
     "lyapunov": "Lyapunov functions: E_c (eq. 16, left), F (eq. 23, right)",
 }
-PADDING = (12, 8, 0, 0)  # top (room for the top tick's label), right, bottom, left
 _LEGEND = {"show": True, "live": False}  # labels only: values are in the readout under the chart
 
 
@@ -64,7 +63,7 @@ def time_axes(name: str, axes: tuple[Axis, ...]) -> tuple[dict[str, Any], dict[s
     scales: dict[str, Any] = {"x": {"time": False, "auto": False, "range": (t.lo, t.hi)}}
     out = [{**uplot_axis(t, scale="x", side=2, label="t [s]"), "size": 34}]
     for k, ((scale, cols, _floor, _zero), axis) in enumerate(zip(spec.axes, axes[1:], strict=True)):
-        scales[scale] = {"auto": False, "range": (axis.lo, axis.hi)}
+        scales[scale] = {"auto": False, "range": value_range(axis)}
         two = len(spec.axes) > 1
         out.append(
             uplot_axis(
@@ -106,7 +105,6 @@ class Plots:
             axes=self._xy_axes(axis_within(x0, x1), axis_within(y0, y1)),
             legend=_LEGEND,
             aspect=1.0,
-            padding=PADDING,
         )
         self._send["xy"] = prop_sender(self.gui_xy, "data")
 
@@ -131,10 +129,17 @@ class Plots:
         assert len(series) + 1 == len(columns)
         empty = np.zeros(1)
         scales, axes = time_axes(name, _initial_axes(name))
+        # no padding of ours: with one, viser's client never rebuilds the chart at its width and uPlot then
+        # draws no tick labels (smr_viz.app.charts)
         chart = gui.add_uplot(
-            (empty,) * len(columns), ({"label": "t [s]"}, *series), title=TITLES[name], scales=scales, axes=axes,
-            legend=_LEGEND, aspect=1.25, padding=PADDING,
-        )  # fmt: skip
+            (empty,) * len(columns),
+            ({"label": "t [s]"}, *series),
+            title=TITLES[name],
+            scales=scales,
+            axes=axes,
+            legend=_LEGEND,
+            aspect=1.25,
+        )
         self._charts[name] = chart
         # straight to viser's queue, past its generic setter's casts (smr_viz.app.senders); the data are
         # fresh C-contiguous float64 arrays, the dtype viser stores them in
@@ -164,7 +169,8 @@ class Plots:
     @staticmethod
     def _xy_scale_props(ranges: tuple[tuple[float, float], tuple[float, float]]) -> dict[str, Any]:
         (x0, x1), (y0, y1) = ranges
-        return {"x": {"time": False, "auto": False, "range": (x0, x1)}, "y": {"auto": False, "range": (y0, y1)}}
+        y = (y0, y1 + HEADROOM * (y1 - y0))  # room for the top tick's label (charts.value_range)
+        return {"x": {"time": False, "auto": False, "range": (x0, x1)}, "y": {"auto": False, "range": y}}
 
     @staticmethod
     def _xy_axes(x: Axis, y: Axis) -> tuple[dict[str, Any], ...]:

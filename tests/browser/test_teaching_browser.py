@@ -32,16 +32,42 @@ pytestmark = [
 MINUS = "\u2212"
 
 
-def open_at(browser: Any, app: App, width: int, height: int) -> tuple[Any, Session]:  # noqa: F811
-    """A tab of the given size on the app (open_page's, resized before the session is made)."""
-    import test_app_browser as tab
+# Records the text uPlot draws on each canvas (its tick labels and axis labels are drawn there, not in the DOM):
+# ``window.__drawnTexts(canvas)`` is what was drawn since the canvas was last cleared whole (uPlot clears it
+# before each redraw).
+DRAWN_TEXT_SPY = """
+(() => {
+  const texts = new WeakMap();
+  const P = CanvasRenderingContext2D.prototype;
+  const fill = P.fillText, clear = P.clearRect;
+  P.fillText = function (t, ...rest) {
+    let a = texts.get(this.canvas);
+    if (!a) texts.set(this.canvas, (a = []));
+    a.push(String(t));
+    return fill.call(this, t, ...rest);
+  };
+  P.clearRect = function (x, y, w, h) {
+    if (x <= 0 && y <= 0 && w >= this.canvas.width && h >= this.canvas.height) texts.set(this.canvas, []);
+    return clear.call(this, x, y, w, h);
+  };
+  window.__drawnTexts = (canvas) => (texts.get(canvas) || []).slice();
+})();
+"""
 
-    old = tab.VIEWPORT
-    tab.VIEWPORT = {"width": width, "height": height}
-    try:
-        return open_page(browser, app)
-    finally:
-        tab.VIEWPORT = old
+
+def open_at(browser: Any, app: App, width: int, height: int) -> tuple[Any, Session]:  # noqa: F811
+    """A tab of the given size on the app, connected, with the drawn-text spy; returns (page, its session)."""
+    assert app.server is not None
+    before = set(app.server.get_clients())
+    page = browser.new_page(viewport={"width": width, "height": height})
+    page.add_init_script(DRAWN_TEXT_SPY)
+    page.goto(f"{app.url}/?fixedDpr=1")
+    page.get_by_text("Connected", exact=True).wait_for(timeout=30_000)
+    new = wait_for(lambda: set(app.server.get_clients()) - before, what="the client to register")  # type: ignore[union-attr]
+    (client_id,) = new
+    session = wait_for(lambda: app.shared_session or app.sessions.get(client_id), what="the client's session")
+    page.locator('.mantine-Flex-root:has(> div label:text-is("sigma (CL constant)"))').wait_for(timeout=30_000)
+    return page, session
 
 
 def client_of(app: App, session: Session) -> Any:
@@ -135,50 +161,69 @@ def test_follow_keeps_the_robot_in_view_through_the_switching_run_and_after_a_go
         app.stop()
 
 
-TICKS_JS = """() => {
+TICKS_JS = """(titles) => {
   const reg = (window.__viserTestpoints || {}).uplots || {};
   const out = [];
   for (const {chart} of Object.values(reg)) {
-    const title = chart.root.querySelector('.u-title');
+    const el = chart.root.querySelector('.u-title');
+    const title = el ? el.textContent : '';
+    if (!titles.some((t) => title.startsWith(t)) || !chart.root.isConnected) continue;
+    const drawn = window.__drawnTexts(chart.ctx.canvas);
     chart.axes.forEach((ax, i) => {
       const sc = chart.scales[ax.scale];
       if (ax.show === false || !sc || sc.min == null) return;
-      // the ticks and labels this chart holds for the axis (the static arrays the server sent, as uPlot
-      // keeps them: its splits and values functions return them)
-      const splits = ax.splits(chart, i, sc.min, sc.max, 1, 50, false);
-      const values = ax.values(chart, splits, i, 50, 1);
-      out.push({title: title ? title.textContent : '', axis: i, splits: Array.from(splits || []),
-                values: Array.from(values || []).map(String), drawn: ax._splits != null});
+      // the ticks and labels the server sent for this axis (uPlot keeps the static arrays as functions
+      // returning them), those inside the axis's range, and what uPlot drew on the chart's canvas
+      const splits = Array.from(ax.splits(chart, i, sc.min, sc.max, 1, 50, false) || []);
+      const values = Array.from(ax.values(chart, splits, i, 50, 1) || []).map(String);
+      const inside = splits.map((s, k) => [s, values[k]]).filter(([s]) => s >= sc.min - 1e-9 * Math.abs(sc.max - sc.min) && s <= sc.max + 1e-9 * Math.abs(sc.max - sc.min));
+      out.push({title, axis: i, min: sc.min, max: sc.max, splits: inside.map(([s]) => s),
+                values: inside.map(([, v]) => v), drawn});
     });
   }
   return out;
 }"""
+TIME_CHARTS = ("pitch", "motor inputs", "Lyapunov")
 
 
-def test_no_negative_tick_is_drawn_without_its_sign(browser: Any, app: App) -> None:  # noqa: F811
+def drawn_ticks(page: Any, titles: tuple[str, ...], charts: int) -> list[dict[str, Any]]:
+    """Every axis of the charts titled ``titles`` (``charts`` of them) once each has drawn every tick label the
+    server sent for it on its canvas; fails with what was drawn if that does not happen."""
+    got: list[dict[str, Any]] = []
+
+    def complete() -> list[dict[str, Any]] | None:
+        got[:] = page.evaluate(TICKS_JS, list(titles))
+        if len({a["title"] for a in got}) < charts:
+            return None
+        ok = all(len(a["values"]) >= 2 and all(v in a["drawn"] for v in a["values"]) for a in got)
+        return got if ok else None
+
+    try:
+        return wait_for(complete, timeout=20, what="every tick label drawn")
+    except AssertionError:
+        missing = [(a["title"][:20], a["axis"], [v for v in a["values"] if v not in a["drawn"]]) for a in got]
+        raise AssertionError(f"tick labels not drawn (chart, axis, labels): {missing}") from None
+
+
+def test_every_time_chart_draws_its_tick_labels_with_their_signs(browser: Any, app: App) -> None:  # noqa: F811
+    """Read back from each chart's canvas: every tick label the server made for every axis of the time charts
+    (time, pitch, pitch rate, inputs, E_c, F) is drawn, and a negative tick's label with its minus sign."""
     page, session = open_at(browser, app, 1280, 720)
     try:
         wait_for(lambda: session.loop.sim.t > 4.0, what="four seconds of the run")
-
-        def ticks() -> list[dict[str, Any]]:
-            got = page.evaluate(TICKS_JS)
-            value_axes = [a for a in got if a["axis"] > 0]
-            return got if sum(1 for a in value_axes for s in a["splits"] if s < 0) >= 3 else []
-
-        axes = wait_for(ticks, what="charts with negative ticks")
+        axes = drawn_ticks(page, TIME_CHARTS[:2], 2)
+        page.get_by_role("tab", name="Analysis").click()
+        page.get_by_role("tab", name="Lyapunov").click()
+        axes += drawn_ticks(page, TIME_CHARTS[2:], 1)
+        assert len(axes) == 8, [(a["title"], a["axis"]) for a in axes]  # time and 2, 1 and 2 value axes
         negative = 0
         for a in axes:
-            if a["axis"] == 0 and a["title"].startswith(("pitch", "motor")):
-                continue  # time: uPlot's own ticks, never negative
-            assert len(a["splits"]) == len(a["values"]) >= 2, a
             for s, label in zip(a["splits"], a["values"], strict=True):
+                assert float(label.replace(MINUS, "-")) == pytest.approx(s, rel=1e-6, abs=1e-12), a
                 if s < 0:
                     negative += 1
                     assert label.startswith(MINUS), a
-                assert float(label.replace(MINUS, "-")) == pytest.approx(s, rel=1e-6, abs=1e-12), a
-        assert negative >= 3
-        drawn = sum(a["drawn"] for a in axes)
-        print(f"\n{drawn} of {len(axes)} axes laid out by uPlot when read")
+        assert negative >= 3  # the pitch, its rate and the inputs swing both ways in parallel parking
     finally:
         page.close()
 

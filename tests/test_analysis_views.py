@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import html
 import math
 
 import numpy as np
@@ -20,7 +21,7 @@ from smr_viz.app.analysis_views import (
     phase_view,
     roa_view,
     sigma_axis,
-    table2_markdown,
+    table2_html,
 )
 from smr_viz.app.charts import MINUS, axis_for
 from smr_viz.params import Gains, RobotParams
@@ -90,10 +91,45 @@ def test_the_phase_view_draws_the_levels_and_the_run_and_says_what_k_d_does() ->
     assert "no closed levels" in phase_text(none, 0.8, 10.0)
 
 
-def test_table2_says_the_unit_and_meaning_of_every_column() -> None:
+def _table_cells(text: str) -> list[list[str]]:
+    """The cells of the first HTML table in ``text``, row by row (header cells too)."""
+    from html.parser import HTMLParser
+
+    rows: list[list[str]] = []
+
+    class Cells(HTMLParser):
+        cell: list[str] | None = None
+
+        def handle_starttag(self, tag: str, attrs: object) -> None:
+            if tag == "tr":
+                rows.append([])
+            elif tag in ("td", "th"):
+                self.cell = []
+
+        def handle_endtag(self, tag: str) -> None:
+            if tag in ("td", "th") and self.cell is not None:
+                rows[-1].append("".join(self.cell).strip())
+                self.cell = None
+
+        def handle_data(self, data: str) -> None:
+            if self.cell is not None:
+                self.cell.append(data)
+
+    Cells().feed(text)
+    return rows
+
+
+def test_table2_is_a_table_of_the_papers_columns_with_units_and_the_papers_values_beside() -> None:
     rows = [Table2Row(0.5, 12.3, 11.0, 2.5, 10.9, 12.0, 11.0, 2.4), Table2Row(0.25, 6.0, math.inf, 1.0, 5.5)]
-    md = table2_markdown(rows, -0.2)
-    head = md.splitlines()[2]
-    for name, _ in TABLE2_COLUMNS:
-        assert name in head and f"**{name}**:" in md
-    assert "| 0.25 | 6 | - |" in md and "12 / 11 / 2.4" in md
+    text = table2_html(rows, -0.2)
+    head, *body = _table_cells(text)
+    names = [name for name, _ in TABLE2_COLUMNS]
+    # theta0, then each of the paper's columns with the paper's value beside it (u* is not in the paper)
+    assert head == [names[0], names[1], "paper", names[2], "paper", names[3], names[4], "paper"]
+    assert all("[" in n and "]" in n for n in names)  # every column with its unit
+    assert body == [
+        ["0.5", "12.3", "12", "11", "11", "10.9", "2.5", "2.4"],
+        ["0.25", "6", "", "\u2013", "", "5.5", "1", ""],
+    ]
+    for name, what in TABLE2_COLUMNS:  # and what each column means
+        assert f"<b>{html.escape(name)}</b>: {html.escape(what)}." in text

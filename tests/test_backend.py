@@ -3,6 +3,8 @@ bits, so the live app can start on them and switch at a step boundary without ch
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -155,3 +157,22 @@ def test_a_server_stopped_while_another_compiles_stops_waiting(tmp_path) -> None
         stopping.set()
         waiter.join(10)
         assert got == [False]
+
+
+def test_the_entry_points_file_is_named_by_the_apps_sources_and_lists_the_analyses_kernels(tmp_path) -> None:
+    """An app whose views or analyses changed calls the kernels differently: its entry-points file is another one,
+    so the warm-up runs again instead of the server compiling; and the analyses' kernels are entry points."""
+    import shutil
+
+    from smr_viz.app import backends
+
+    app_dir = tmp_path / "app"
+    shutil.copytree(Path(backends.__file__).parent, app_dir, ignore=shutil.ignore_patterns("__pycache__"))
+    assert backends.app_stamp(str(app_dir)) == backends.app_stamp()
+    assert f"entry-points-{backends.app_stamp()}.json" == backends.ENTRY_FILE
+    view = app_dir / "analysis_panel.py"
+    view.write_text(view.read_text() + "\n# another view\n")
+    assert backends.app_stamp(str(app_dir)) != backends.app_stamp()
+    points = backends.entry_points()
+    for name in backends.ANALYSIS_ENTRY_POINTS:
+        assert f"kernels.{name}" in points

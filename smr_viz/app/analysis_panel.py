@@ -12,6 +12,7 @@ portrait and the region at the rate the frame's views bring it (PHASE_HZ), only 
 
 from __future__ import annotations
 
+import html
 import math
 import threading
 import time
@@ -38,7 +39,7 @@ from .analysis_views import (
     phase_text,
     phase_view,
     roa_view,
-    table2_markdown,
+    table2_html,
 )
 from .background import WORKER, Job, Worker
 from .charts import RangeKeeper
@@ -79,6 +80,32 @@ def parse_theta0s(raw: Any) -> tuple[float, ...]:
             )
         out.append(v)
     return tuple(out)
+
+
+def compute_region(
+    robot: RobotParams, gains: Gains, config: SimConfig, progress: Callable[[float], None], *,
+    theta0: np.ndarray = ROA_THETA0, theta_dot0: np.ndarray = ROA_THETA_DOT0, duration: float = ROA_DURATION,
+) -> Any:  # fmt: skip
+    """The region of attraction the panel shows (the batched kernels; ``progress`` told fractions of the work).
+    The kernels' warm-up (:mod:`smr_viz.app.warm`) calls it on a small grid: the same kernels, the same types."""
+    p = kernel_params(robot, gains, config)
+    n_steps = round(duration / config.dt)
+    work = theta0.size * theta_dot0.size * n_steps * int(p.substeps)
+    if work > ROA_BUDGET:
+        raise ValueError(
+            f"the loop is stiff here ({int(p.substeps)} RK4 substeps per step), so the map would take "
+            f"{work:.2g} robot-steps; the app computes at most {ROA_BUDGET:.0g} (choose sigma further from 0, "
+            "or use smr-viz roa)"
+        )
+    total = theta0.size * theta_dot0.size * n_steps
+    return roa_map(theta0, theta_dot0, robot, gains, config, duration=duration, progress=_counted(progress, total))
+
+
+def compute_table2(theta0s: tuple[float, ...], robot: RobotParams, sigma: float,
+                   progress: Callable[[float], None], *, duration: float = 10.0) -> Any:  # fmt: skip
+    """Table 2 as the panel shows it (``progress`` told fractions of the work; the warm-up calls it too)."""
+    total = table2_steps(len(theta0s), duration)
+    return table2(theta0s, robot, sigma, duration=duration, progress=_counted(progress, total))
 
 
 def _counted(progress: Callable[[float], None], total: int) -> Callable[[int], None]:
@@ -124,6 +151,10 @@ class AnalysisPanel:
         self._progress_shown: dict[str, float] = {}
         self._closed = False
         self._roa_key: Any = None  # (robot, gains, config) of the region shown (None before the first)
+        self._ready = False  # the robot runs on the compiled kernels (the region and Table 2 need them)
+        self._kernels_note = ""
+        self._waiting_shown: str | None = None  # the note last shown while waiting for the compiled kernels
+        self._table2_pending: tuple[float, ...] | None = None  # asked for before the compiled kernels were in
         self._tabs = tabs = gui.add_tab_group()
         with tabs.add_tab("\u03c3 locus"):
             self._build_locus(gui)
@@ -151,11 +182,17 @@ class AnalysisPanel:
     def _chart(self, gui: Any, series: tuple[dict[str, Any], ...], title: str, *, legend: bool = True,
                aspect: float = 1.1) -> Any:  # fmt: skip
         empty = np.zeros(1)
+        # no padding of ours: with one, viser's client never rebuilds the chart at its width and uPlot then
+        # draws no tick labels (smr_viz.app.charts)
         chart = gui.add_uplot(
-            (empty,) * len(series), series, title=title, scales={"x": {"time": False, "auto": True}},
-            legend={"show": legend, "live": False}, aspect=aspect, padding=(12, 16, 0, 0),
+            (empty,) * len(series),
+            series,
+            title=title,
+            scales={"x": {"time": False, "auto": True}},
+            legend={"show": legend, "live": False},
+            aspect=aspect,
             cursor={"show": False},
-        )  # fmt: skip
+        )
         return chart
 
     def _build_locus(self, gui: Any) -> None:
@@ -223,7 +260,7 @@ class AnalysisPanel:
         self.gui_table2_theta0 = gui.add_text("\u03b80 list [rad]", TABLE2_DEFAULT)
         self.gui_table2_go = gui.add_button("Compute Table 2")
         self.gui_table2_progress = gui.add_progress_bar(0.0, visible=False)
-        self.gui_table2 = gui.add_markdown("")
+        self.gui_table2 = gui.add_html("")
         self.gui_table2_go.on_click(self._clicked_table2)
 
     # ---- what the inputs accept --------------------------------------------------------------------------------
@@ -265,8 +302,18 @@ class AnalysisPanel:
         try:
             theta0s = parse_theta0s(self.gui_table2_theta0.value)
         except ValueError as e:
-            self.gui_table2.content = f"cannot compute: {e}"
+            self.gui_table2.content = html.escape(f"cannot compute: {e}")
             return
+        with self._lock:
+            if self._robot is None or self._gains is None:
+                return
+            if not self._ready:  # started by update() once the compiled kernels are in
+                self._table2_pending = theta0s
+                self.gui_table2.content = html.escape(self._preparing("Table 2"))
+                return
+        self._submit_table2(theta0s)
+
+    def _submit_table2(self, theta0s: tuple[float, ...]) -> None:
         robot, gains = self._robot, self._gains
         if robot is None or gains is None:
             return
@@ -276,17 +323,24 @@ class AnalysisPanel:
         self.gui_table2.content = "computing Table 2 ..."
 
         def run(progress: Callable[[float], None]) -> Any:
-            return table2(theta0s, robot, sigma, progress=_counted(progress, table2_steps(len(theta0s))))
+            return compute_table2(theta0s, robot, sigma, progress)
 
         def done(rows: Any) -> None:
             self.gui_table2_progress.visible = False
-            self.gui_table2.content = table2_markdown(rows, sigma)
+            self.gui_table2.content = table2_html(rows, sigma)
 
         def failed(message: str) -> None:
             self.gui_table2_progress.visible = False
-            self.gui_table2.content = f"cannot compute Table 2 for \u03c3 = {sigma:g}: {message}"
+            self.gui_table2.content = html.escape(f"cannot compute Table 2 for \u03c3 = {sigma:g}: {message}")
 
         self._worker.submit(Job(self, "table2", (robot, sigma, theta0s), run, done, failed, self._progress("table2")))
+
+    def _preparing(self, what: str) -> str:
+        """What the region and Table 2 say while the compiled kernels they need are not in yet."""
+        note = self._kernels_note or "the compiled kernels are being prepared"
+        if "could not be built" in note:
+            return f"{what} needs the compiled kernels, which could not be built here ({note}); the command line (smr-viz) computes it."
+        return f"preparing {what}: it runs on the compiled kernels, which are not in yet ({note}); it starts by itself when they are."
 
     def _progress(self, kind: str) -> Callable[[float], None]:
         bar = self.gui_roa_progress if kind == "roa" else self.gui_table2_progress
@@ -320,7 +374,23 @@ class AnalysisPanel:
                 self._show_roa()
         robot, gains, config = frame.robot, frame.gains, frame.config
         self._ask("locus", (robot, gains), now)
-        self._ask("roa", (robot, gains, config), now)
+        # the region and Table 2 run on the compiled kernels only: interpreted, a map would take many minutes,
+        # and compiling them here would stall the server (the warm-up compiles them, smr_viz.app.warm)
+        backend = getattr(frame, "backend", None)
+        note = getattr(frame, "kernels_note", "")
+        with self._lock:
+            self._ready = backend is None or backend.is_compiled
+            self._kernels_note = note
+            pending, self._table2_pending = (
+                (self._table2_pending, None) if self._ready else (None, self._table2_pending)
+            )
+        if self._ready:
+            self._ask("roa", (robot, gains, config), now)
+            if pending is not None:
+                self._submit_table2(pending)
+        elif note != self._waiting_shown:
+            self._waiting_shown = note
+            self._send_roa_status(self._preparing("the region"))
         if self._start is not None:
             self._ask("phase", (robot, gains.sigma, self._start), now)
 
@@ -367,19 +437,7 @@ class AnalysisPanel:
         self._send_roa_status("computing the region for the values in force ...")
 
         def run(progress: Callable[[float], None]) -> Any:
-            p = kernel_params(robot, gains, config)
-            work = ROA_THETA0.size * ROA_THETA_DOT0.size * round(ROA_DURATION / config.dt) * int(p.substeps)
-            if work > ROA_BUDGET:
-                raise ValueError(
-                    f"the loop is stiff here ({int(p.substeps)} RK4 substeps per step), so the map would take "
-                    f"{work:.2g} robot-steps; the app computes at most {ROA_BUDGET:.0g} (choose sigma further from 0, "
-                    "or use smr-viz roa)"
-                )
-            total = ROA_THETA0.size * ROA_THETA_DOT0.size * round(ROA_DURATION / config.dt)
-            return roa_map(
-                ROA_THETA0, ROA_THETA_DOT0, robot, gains, config, duration=ROA_DURATION,
-                progress=_counted(progress, total),
-            )  # fmt: skip
+            return compute_region(robot, gains, config, progress)
 
         def done(m: Any) -> None:
             self._roa = m

@@ -8,7 +8,7 @@
   (theta0, theta_dot0), coloured settled / stayed up / fell, with the current run's trajectory.
 - :func:`phase_view`: the current run's (theta, theta_dot) over the closed levels of E_c
   (:func:`smr_viz.portraits.phase_portrait`).
-- :func:`table2_markdown`: Table 2 (:func:`smr_viz.analysis.table2`) with units and a definition for
+- :func:`table2_html`: Table 2 (:func:`smr_viz.analysis.table2`) with units and a definition for
   every column.
 
 uPlot draws a series' points in the order of the rows and does not break a line at NaN (it joins the
@@ -20,6 +20,7 @@ draw by bisecting x as if sorted), and each chart's ranges, ticks and tick label
 
 from __future__ import annotations
 
+import html
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -29,7 +30,7 @@ import numpy as np
 
 from ..analysis import ROA_FELL, ROA_SETTLED, ROA_UP, RoaMap, Table2Row
 from ..portraits import PhasePortrait, SigmaLocus
-from .charts import MINUS, Axis, axis_for, uplot_axis
+from .charts import MINUS, Axis, axis_for, uplot_axis, value_range
 
 __all__ = [
     "ChartView",
@@ -40,7 +41,7 @@ __all__ = [
     "phase_text",
     "roa_view",
     "phase_view",
-    "table2_markdown",
+    "table2_html",
     "sigma_axis",
     "LOCUS_SERIES",
     "REAL_SERIES",
@@ -85,7 +86,7 @@ def _framed(block: np.ndarray, x0: float, x1: float) -> tuple[np.ndarray, ...]:
 
 
 def _scales(x: Axis, y: Axis, ykey: str = "y") -> dict[str, Any]:
-    return {"x": {"time": False, "auto": False, "range": (x.lo, x.hi)}, ykey: {"auto": False, "range": (y.lo, y.hi)}}
+    return {"x": {"time": False, "auto": False, "range": (x.lo, x.hi)}, ykey: {"auto": False, "range": value_range(y)}}
 
 
 # ---- sigma locus ----------------------------------------------------------------------------------------
@@ -158,7 +159,7 @@ def locus_views(loc: SigmaLocus) -> tuple[ChartView, ChartView]:
     inner = top[(top < 0) & np.isfinite(top)]
     y = min(6.0, max(0.5, 1.3 * (float(-inner.min()) if inner.size else 0.5 * span)))
     ya2 = axis_for(-y, y)
-    y_lo, y_hi = ya2.lo, ya2.hi
+    y_lo, y_hi = ya2.lo, value_range(ya2)[1]  # the band and the lines up to the top of the chart
     extra: list[tuple[float, int, float]] = []  # (x, series, value): rows of the vertical lines and the band's edges
 
     def vertical(sigma: float, series: int) -> None:
@@ -373,23 +374,47 @@ TABLE2_COLUMNS = (
 )
 
 
-def table2_markdown(rows: Sequence[Table2Row], sigma: float) -> str:
-    """Table 2 as Markdown, with the paper's values where the paper has them, and what each column means."""
-    head = "| " + " | ".join(name for name, _ in TABLE2_COLUMNS) + " | paper |"
-    lines = [head, "|" + "---:|" * (len(TABLE2_COLUMNS) + 1)]
+def _cell(v: float | None, digits: int = 4) -> str:
+    if v is None:
+        return ""
+    if not math.isfinite(v):
+        return "\u2013"  # no value: the body never falls below any bound tried
+    return f"{v:.{digits}g}".replace("-", MINUS)
+
+
+def table2_html(rows: Sequence[Table2Row], sigma: float) -> str:
+    """Table 2 as an HTML table: a row per theta0, the paper's columns with their units, the paper's value beside
+    each of ours (where the paper has one: sigma = -0.2 and its theta0s), and what each column means."""
+    th = 'style="padding:2px 4px;border-bottom:1px solid #bbb;text-align:right;vertical-align:bottom"'
+    td = 'style="padding:2px 4px;text-align:right;white-space:nowrap"'
+    paper = 'style="padding:2px 4px;text-align:right;white-space:nowrap;color:#777"'
+    names = [html.escape(name) for name, _ in TABLE2_COLUMNS]
+    head = [names[0]]
+    for k, name in enumerate(names[1:], start=1):
+        head.append(name)
+        if k in _PAPER_OF:
+            head.append("paper")
+    out = [
+        '<div style="font-size:0.8em;margin:0 0.5em">',
+        f"<p>For this robot, \u03c3 = {_cell(sigma)}, undamped (k_c = 1, k_d = 0) as the paper made its table; "
+        "grey: the paper's value.</p>",
+        '<div style="overflow-x:auto"><table style="border-collapse:collapse">',
+        "<tr>" + "".join(f"<th {th}>{h}</th>" for h in head) + "</tr>",
+    ]
     for r in rows:
-        paper = (
-            f"{r.paper_max_input:g} / {r.paper_divergence_input:g} / {r.paper_max_accel:g}"
-            if r.paper_max_input is not None
-            else "-"
-        )
-        div = "-" if not math.isfinite(r.divergence_input) else f"{r.divergence_input:.4g}"
-        lines.append(
-            f"| {r.theta0:g} | {r.max_input:.4g} | {div} | {r.holding_torque:.4g} | {r.max_accel:.4g} | {paper} |"
-        )
-    defs = "  \n".join(f"**{name}**: {what}." for name, what in TABLE2_COLUMNS)
-    return (
-        f"For this robot, \u03c3 = {sigma:g}, undamped (k_c = 1, k_d = 0) as the paper made its table.\n\n"
-        + "\n".join(lines)
-        + f"\n\n{defs}  \n**paper**: the paper's max |u1| / falls below / max |r \u03c6\u0308| (for \u03c3 = \u22120.2)."
-    )
+        ours = (r.max_input, r.divergence_input, r.holding_torque, r.max_accel)
+        cells = [f"<td {td}>{_cell(r.theta0)}</td>"]
+        for k, v in enumerate(ours, start=1):
+            cells.append(f"<td {td}>{_cell(v)}</td>")
+            if k in _PAPER_OF:
+                cells.append(f"<td {paper}>{_cell(getattr(r, _PAPER_OF[k]))}</td>")
+        out.append("<tr>" + "".join(cells) + "</tr>")
+    out.append("</table></div>")
+    out.append("<p>" + "<br>".join(f"<b>{html.escape(n)}</b>: {html.escape(w)}." for n, w in TABLE2_COLUMNS))
+    out.append("<br><b>paper</b>: the paper's Table 2 (\u03c3 = \u22120.2), beside the value it compares with.</p>")
+    out.append("</div>")
+    return "".join(out)
+
+
+# the columns of TABLE2_COLUMNS (by index) the paper gives, and the Table2Row field of the paper's value
+_PAPER_OF = {1: "paper_max_input", 2: "paper_divergence_input", 4: "paper_max_accel"}

@@ -23,6 +23,7 @@ One process-wide instance, :data:`LIVE`: the compiled kernels are process-wide (
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import json
 import os
 import subprocess
@@ -37,15 +38,51 @@ from ..kernels import backend as _backend
 from ..kernels.backend import Backend
 from ..kernels.record import KernelParams
 
-__all__ = ["LiveKernels", "LIVE", "ENTRY_FILE", "entry_points", "save_signatures", "load_signatures"]
+__all__ = [
+    "LiveKernels",
+    "LIVE",
+    "ENTRY_FILE",
+    "ANALYSIS_ENTRY_POINTS",
+    "app_stamp",
+    "entry_points",
+    "save_signatures",
+    "load_signatures",
+]
 
-ENTRY_FILE = "entry-points.json"  # in the kernel cache directory: the entry points' signatures, as plain data
+
+def app_stamp(here: str | None = None) -> str:
+    """What the warm-up's coverage depends on besides the core (which the kernel cache directory is named by): the
+    app's own sources (the .py files in ``here``, default this package), whose views and analyses make the calls
+    it records (12 hex digits)."""
+    h = hashlib.sha256()
+    here = here or os.path.dirname(os.path.abspath(__file__))
+    for name in sorted(os.listdir(here)):
+        if name.endswith(".py"):
+            with open(os.path.join(here, name), "rb") as f:
+                h.update(name.encode() + b"\0" + f.read())
+    return h.hexdigest()[:12]
+
+
+# In the kernel cache directory: the entry points' signatures, as plain data. Named by the app's sources too: an
+# app that calls a kernel with new argument types (a new view, a new analysis) runs the warm-up again rather than
+# compile in the server.
+ENTRY_FILE = f"entry-points-{app_stamp()}.json"
+
+
+# the kernels the Analysis panel's background work calls besides the backend's (smr_viz.analysis: the region's
+# batch, Table 2's closed-loop rates); the warm-up runs those analyses, so the loader loads them too
+ANALYSIS_ENTRY_POINTS = ("run_batch", "closed_loop_rates")
 
 
 def entry_points() -> dict[str, Any]:
-    """Every compiled function the app calls from Python, by name: the compiled backend's and the array helpers'."""
+    """Every compiled function the app calls from Python, by name: the compiled backend's, the analyses' and the
+    array helpers'."""
+    from ..kernels.interpreted import compiled_kernels
+
     compiled = _backend.compiled()
     found = {f"kernels.{n}": getattr(compiled, n) for n in _backend.ENTRY_POINTS}
+    kernels = compiled_kernels()
+    found.update({f"kernels.{n}": getattr(kernels, n) for n in ANALYSIS_ENTRY_POINTS})
     found.update({f"arrays.{n}": getattr(arrays.COMPILED, n) for n in vars(arrays.COMPILED)})
     return {name: fn for name, fn in found.items() if hasattr(fn, "signatures")}  # none without numba
 

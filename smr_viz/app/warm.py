@@ -5,7 +5,9 @@ priority than the server). It runs robots headless through the very views the ap
 panel and plots on stand-ins for viser) on the compiled kernels: long enough for the time plots to
 thin (> 400 rows) and slide their buckets, with a push, a gain change, a long step, a reset and the
 first frame of a run (a trace of one row, whose columns are contiguous: numba compiles a kernel once
-per argument layout). Then it writes to OUT the argument types every entry point was called with, as JSON
+per argument layout). Then it runs the Analysis panel's background work on small cases through the very
+functions the panel's jobs call (the region of attraction on the batched kernels, Table 2): the same
+kernels with the same argument types as the full ones, so the server never compiles them either. Then it writes to OUT the argument types every entry point was called with, as JSON
 (:func:`smr_viz.app.backends.save_signatures`), which the server loads from the cache. Exit status 0
 when done, 1 (with one line on stderr) if a view failed.
 """
@@ -18,6 +20,7 @@ import sys
 from typing import Any
 
 from ..scenarios import Scenario, load_scenario
+from .analysis_panel import ROA_THETA0, ROA_THETA_DOT0, compute_region, compute_table2
 from .app import DEFAULT_SCENARIO, Session
 from .backends import save_signatures
 from .loop import Change, Kick, Reset, SetSpeed, Step
@@ -46,6 +49,7 @@ class _Headless:
 def warm_up(scn: Scenario) -> None:
     """Run one robot of ``scn`` headless through the app's views, calling every kernel a live session calls."""
     session = Session(_Headless(), _Headless(), scn, lambda title, body: None)
+    session.panel.analysis.close()  # its analyses are run below, small, in this thread
     loop = session.loop
     loop.run_ticks(1, wall_per_tick=0.0)  # the first frame of a run: a trace of one row
     loop.post(SetSpeed(10.0))
@@ -61,6 +65,20 @@ def warm_up(scn: Scenario) -> None:
     loop.sim.metrics()
     if frame.status == "error" or not math.isfinite(frame.t):
         raise RuntimeError(f"the app's views failed on {scn.name!r}: {frame.message}")
+    warm_analyses(scn)
+
+
+def warm_analyses(scn: Scenario) -> None:
+    """Run the Analysis panel's kernels on small cases: a 2 x 2 region for 0.1 s and a one-row Table 2 for 0.1 s."""
+
+    def progress(fraction: float) -> None:
+        return None
+
+    m = compute_region(scn.robot, scn.gains, scn.config, progress, theta0=ROA_THETA0[:2].copy(),
+                       theta_dot0=ROA_THETA_DOT0[:2].copy(), duration=0.1)  # fmt: skip
+    if m.code.shape != (2, 2):
+        raise RuntimeError("the region of attraction's warm-up gave no map")
+    compute_table2((0.1,), scn.robot, -0.2, progress, duration=0.1)  # the paper's sigma: a bounded swing
 
 
 def main(argv: list[str] | None = None) -> int:

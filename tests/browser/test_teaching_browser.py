@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import io
 import math
+import re
 import time
 from typing import Any
 
@@ -341,6 +342,18 @@ def expect_visible(locator: Any) -> None:
     expect(locator).to_be_visible()
 
 
+# The texts of the GUI (labels, explanations, Markdown) whose content is wider than their box: cut off or
+# spilling over what is beside them.
+CLIPPED_JS = """() => {
+  const out = [];
+  for (const el of document.querySelectorAll('label, .mantine-Text-root, p, .mantine-Button-label')) {
+    if (!el.offsetParent || !el.textContent.trim()) continue;
+    if (el.scrollWidth > el.clientWidth + 1) out.push([el.textContent.slice(0, 60), el.scrollWidth, el.clientWidth]);
+  }
+  return out;
+}"""
+
+
 def test_at_phone_width_the_robot_is_visible_and_the_plots_reachable(browser: Any, app: App) -> None:  # noqa: F811
     page, session = open_at(browser, app, 420, 900)
     client = client_of(app, session)
@@ -351,7 +364,10 @@ def test_at_phone_width_the_robot_is_visible_and_the_plots_reachable(browser: An
         wait_for(lambda: session.loop.frame().paused, what="the loop to pause")
         close_webgl_note(page)
         assert robot_pixels(page, session) > 100
-        bar = page.get_by_text("Plots \u00b7 Analysis", exact=True)  # the views' bar in the bottom sheet
+        # every word of the controls' sheet fits its box: no label, explanation or status line cut off
+        clipped = page.evaluate(CLIPPED_JS)
+        assert clipped == [], clipped
+        bar = page.get_by_text(re.compile("^Plots \u00b7 Analysis"))  # the views' bar in the bottom sheet
         bar.scroll_into_view_if_needed()
         bar.click()
         chart = page.locator(".uplot").filter(has_text="pitch").first

@@ -22,6 +22,8 @@ Starts the app on a free port, drives headless Chromium (Debian's binary, see
 from __future__ import annotations
 
 import argparse
+import contextlib
+import re
 import shutil
 import socket
 import time
@@ -65,7 +67,8 @@ def _open(browser: Any, app: App, viewport: dict[str, int]) -> tuple[Any, Any]:
 def _close_note(page: Any) -> None:
     note = page.locator(".mantine-Notification-root").filter(has_text="Software WebGL")
     for _ in range(note.count()):
-        note.locator("button").first.click()
+        with contextlib.suppress(Exception):  # closed meanwhile (a second note slides up as the first goes)
+            note.locator("button").first.click(timeout=3000)
 
 
 def _shoot(browser: Any, scenario: str, name: str, cheap: bool, until: Callable[[Any, Any], None],
@@ -153,7 +156,7 @@ def _table2(page: Any, session: Any) -> None:
 
 def _phone_plots(page: Any, session: Any) -> None:
     _at(3.0)(page, session)
-    bar = page.get_by_text("Plots \u00b7 Analysis", exact=True)  # the views' bar in the bottom sheet
+    bar = page.get_by_text(re.compile("^Plots \u00b7 Analysis"))  # the views' bar in the bottom sheet
     bar.scroll_into_view_if_needed()
     bar.click()
     page.locator(".uplot").first.scroll_into_view_if_needed()

@@ -473,3 +473,26 @@ def test_at_a_few_frames_per_second_the_status_line_is_still_refreshed_a_few_tim
     # 10 frames per second: every 3rd frame, no two refreshes more than 0.25 s and a frame apart (every 6th: 0.6 s)
     assert frames(20, 0.1) == 7
     session.close()
+
+
+def test_after_a_reset_with_a_new_torque_bound_the_inputs_plot_holds_no_sample_beyond_it() -> None:
+    """A run's first inputs are large (|u1| near 19 N m at t = 0 for parallel parking); after u_max = 5 and a
+    Reset, every sample the inputs chart is sent, its first included, is within the bound (the issue saw a stale
+    unbounded sample at t = 0 stay on the plot)."""
+    scn = load_scenario("parallel-parking")
+    loop = SimLoop(scn)
+    seen: list[np.ndarray] = []
+    for _ in range(30):
+        frame = loop.run_ticks(1)
+        if frame.views is not None and frame.views.charts is not None and "inputs" in frame.views.charts:
+            seen.append(np.asarray(frame.views.charts["inputs"][1]))
+    assert seen and max(float(np.nanmax(np.abs(u))) for u in seen) > 10.0  # unbounded: a large first input
+    loop.post(Change("config", (("u_max", 5.0),)))
+    loop.post(Reset())
+    seen.clear()
+    for _ in range(30):
+        frame = loop.run_ticks(1)
+        if frame.views is not None and frame.views.charts is not None and "inputs" in frame.views.charts:
+            seen.append(np.asarray(frame.views.charts["inputs"][1]))
+    assert loop.sim.config.u_max == 5.0 and loop.sim.t < 1.0
+    assert seen and max(float(np.nanmax(np.abs(u))) for u in seen) <= 5.0 + 1e-9

@@ -32,7 +32,7 @@ from .control.stiffness import substep_note
 from .kernels import backend as _backend
 from .kernels.backend import Backend
 from .kernels.integrate import MAX_PITCH_STEP
-from .kernels.metrics import N_METRICS
+from .kernels.metrics import M_T, N_METRICS
 from .kernels.record import N_COLS, STATUS_DIVERGED, STATUS_FALLEN, STATUS_OK, KernelParams
 from .limits import check_run
 from .metrics import SETTLE_BAND, SETTLE_HEADING, SETTLE_POSITION, RunMetrics, check_band
@@ -296,6 +296,48 @@ class Simulator:
             raise ValueError(f"a state has 8 entries, got shape {x.shape}")
         self._backend.fold_state(self._acc[0], self._x, self._p)
         self._x = x.copy()
+
+    def branch(self, t: float, trace: Trace | None = None) -> Trace:
+        """Restart from the state recorded at time t, with the settings now in force; returns the run branched from.
+
+        The restart point is the last row at or before t (a push recorded at t counts: its row comes after
+        the one before the push) of ``trace``, or of this simulator's own history if ``trace`` is None. A
+        row holds the whole state X (all eight entries, to the bit) and every controller here is a function
+        of X and the parameters alone (no integrator or filter state; the aware layer's governor too),
+        so the branch continues exactly as a run at that instant would: with unchanged settings it repeats
+        the recorded continuation bit for bit, and two branches from one instant are identical. The history
+        becomes the rows up to the restart point (the last ``capacity`` of them); the summary
+        (:meth:`metrics`) restarts at the branch instant; a stopped run runs again. The time must be a whole
+        number of steps of the dt in force (a pending dt change still waits for a reset). ValueError if no
+        row is at or before t, or t is not a finite number.
+        """
+        if isinstance(t, bool) or not isinstance(t, (int, float)) or not math.isfinite(t):
+            raise ValueError(f"a branch time must be a finite number of seconds, got {t!r}")
+        rows = self.history.rows() if trace is None else np.array(trace.data, dtype=np.float64)
+        times = rows[:, 0]
+        n = int(np.searchsorted(times, t + 1e-9 * self._dt, side="right"))  # the last row at or before t
+        if n == 0:
+            span = f"{times[0]:.6g} s to {times[-1]:.6g} s" if len(times) else "no rows"
+            raise ValueError(f"no recorded state at or before t = {t:.6g} s (the recording holds {span})")
+        row = rows[n - 1]
+        steps = round(float(row[0]) / self._dt)
+        if steps * self._dt != float(row[0]):
+            raise ValueError(
+                f"the recorded time {float(row[0])!r} s is not a whole number of steps of dt = {self._dt!r} s"
+            )
+        x = np.array(row[1:9], dtype=np.float64)
+        if not np.all(np.isfinite(x)):
+            raise ValueError(f"the state recorded at t = {float(row[0]):.6g} s is not finite")
+        ghost = Trace.adopt(rows) if trace is None else trace
+        self._x = x
+        self._steps = steps
+        self._status = STATUS_OK
+        self._status_t = 0.0
+        self._backend.init_metrics(self._acc[0], *self.settle_band)
+        self._acc[0, M_T] = self.t
+        self.history.clear()
+        self.history.extend(rows[:n])
+        return ghost
 
     # ---- stepping ------------------------------------------------------------------
     def _append_row(self) -> None:

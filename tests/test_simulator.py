@@ -260,3 +260,107 @@ def test_every_sigma_of_the_stable_interval_runs_in_every_mode() -> None:
             statuses.add(sim.step(1000))
     assert statuses <= {"ok", "fallen", "diverged"} and "ok" in statuses
     assert len(refused) <= 1
+
+
+# ---- branching from a recorded instant ------------------------------------------------------------
+BRANCH_RUNS = [
+    ("switching", []),
+    ("switching-saturated", ["saturation=aware"]),  # the aware layer's governor keeps no state either
+    ("parallel-parking", ["balance=lqr"]),
+    ("free-oscillation", []),
+]
+
+
+def _scenario(name, settings):
+    from smr_viz.settings import apply_settings
+
+    return apply_settings(load_scenario(name), settings)
+
+
+@pytest.mark.parametrize(("name", "settings"), BRANCH_RUNS, ids=lambda v: v if isinstance(v, str) else " ".join(v))
+def test_a_branch_with_unchanged_settings_repeats_the_recorded_run_bit_for_bit(name, settings):
+    """A trace row is a complete restart point: the state (all 8 entries) is all a controller reads."""
+    sim = _scenario(name, settings).simulator()
+    sim.run_until(10.0)
+    full = sim.trace()
+    ghost = sim.branch(4.0)
+    assert np.array_equal(ghost.data, full.data)  # the run branched from, whole
+    assert sim.t == 4.0 and sim.trace()["t"][-1] == 4.0 and sim.status == "ok"
+    sim.run_until(10.0)
+    assert np.array_equal(sim.trace().data, full.data)
+    m = sim.metrics()  # the summary restarts at the branch instant
+    after = full["t"] >= 4.0
+    assert m.t_end == 10.0 and m.t_peak_theta >= 4.0
+    assert m.peak_theta >= np.max(np.abs(full["theta"][after]))
+
+
+def test_two_branches_from_one_instant_with_the_settings_in_force_are_identical():
+    sim = load_scenario("parallel-parking").simulator()
+    sim.run_until(8.0)
+    original = sim.trace()
+    sim.set_gains(sim.gains.replace(k_d=2.0, kappa=8.0))
+    sim.branch(3.0)
+    sim.run_until(12.0)
+    first = sim.trace()
+    sim.run_until(15.0)  # run on, then branch again from the same instant
+    sim.branch(3.0)
+    sim.run_until(12.0)
+    second = sim.trace()
+    assert np.array_equal(first.data, second.data)
+    k = np.count_nonzero(original["t"] <= 3.0)
+    assert np.array_equal(first.data[:k], original.data[:k])  # the recording up to the branch is kept
+    assert not np.array_equal(first["theta"][k : k + 100], original["theta"][k : k + 100])  # new gains took effect
+
+
+def test_a_branch_from_another_runs_trace_read_back_from_csv_continues_it(tmp_path):
+    """The CSV's full-precision state restarts a fresh simulator exactly where the recorded run was."""
+    sc = load_scenario("switching")
+    sim = sc.simulator()
+    sim.run_until(6.0)
+    path = tmp_path / "run.csv"
+    sim.trace().write(path)
+    back = Trace(np.loadtxt(path, delimiter=",", skiprows=1))
+    fresh = sc.simulator()
+    fresh.branch(2.5, trace=back)
+    fresh.run_until(6.0)
+    assert np.array_equal(fresh.trace().data, sim.trace().data)
+
+
+def test_a_branch_at_a_push_restarts_from_the_pushed_state():
+    sim = load_scenario("parallel-parking").simulator()
+    sim.run_until(2.0)
+    sim.kick(1.0)
+    sim.run_until(5.0)
+    full = sim.trace()
+    sim.branch(2.0)  # the row after the push, at the same instant
+    assert sim.state[7] == full["theta_dot"][np.flatnonzero(full["t"] == 2.0)[-1]]
+    sim.run_until(5.0)
+    assert np.array_equal(sim.trace().data, full.data)
+
+
+def test_a_fallen_run_branched_with_new_settings_runs_again():
+    sim = load_scenario("switching-saturated").simulator()  # plain clipping at 5 N m falls at 0.63 s
+    sim.run_until(5.0)
+    assert sim.status == "fallen"
+    sim.set_config(sim.config.replace(saturation="aware"))
+    sim.branch(0.1)  # (from 0.2 s on the clipped robot leans too far for 5 N m to catch it: it falls again)
+    assert sim.run_until(5.0) == "ok" and sim.t == 5.0
+
+
+@pytest.mark.parametrize(("t", "needle"), [(-1.0, "no recorded state at or before t = -1"),
+                                           (float("nan"), "finite number"), ("1", "finite number")])  # fmt: skip
+def test_a_branch_outside_the_recording_is_refused_and_changes_nothing(t, needle):
+    sim = load_scenario("parallel-parking").simulator()
+    sim.run_until(1.0)
+    before = sim.trace()
+    with pytest.raises(ValueError, match=needle):
+        sim.branch(t)
+    assert sim.t == 1.0 and np.array_equal(sim.trace().data, before.data)
+
+
+def test_a_branch_from_a_trace_off_the_step_grid_is_refused():
+    sim = load_scenario("parallel-parking").simulator()
+    rows = np.zeros((1, len(TRACE_FIELDS)))
+    rows[0, 0] = 0.0005  # half a step of dt = 1 ms
+    with pytest.raises(ValueError, match="not a whole number of steps"):
+        sim.branch(1.0, trace=Trace(rows))

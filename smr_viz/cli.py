@@ -180,17 +180,11 @@ def cmd_scenarios(args: argparse.Namespace) -> int:
     return 1 if failed else 0
 
 
-def cmd_simulate(args: argparse.Namespace) -> int:
-    from .trace import FORMATS, ExportError, check_format
-
-    out = check_out("--out", args.out, FORMATS)
-    if out is not None:
-        try:
-            check_format(out)  # Parquet needs pyarrow: say so before the run
-        except ExportError as e:
-            raise UsageError(f"--out {shown(str(out))}: {e}") from None
-    scenario = apply_overrides(_load(args.scenario), args.set or [])
-    changes = {k: v for k, v in (("dt", args.dt), ("duration", args.duration)) if v is not None}
+def _prepared(args: argparse.Namespace, scenario: Scenario, *, flags: bool = True) -> tuple[Scenario, int]:
+    """``scenario`` with ``--dt`` and ``--duration`` applied (unless not ``flags``), and the steps per sample of
+    ``--sample-dt``; everything checked (limits, the stiffness rule) before anything is computed."""
+    given = (("dt", args.dt), ("duration", args.duration)) if flags else ()
+    changes = {k: v for k, v in given if v is not None}
     try:
         cfg = scenario.config.replace(**changes)
     except ValueError as e:
@@ -204,15 +198,36 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             cfg.duration,
             cfg.dt,
             record_every,
-            duration_name="--duration" if args.duration is not None else "the scenario's duration",
-            dt_name="--dt" if args.dt is not None else "dt",
+            duration_name="--duration" if "duration" in changes else "the scenario's duration",
+            dt_name="--dt" if "dt" in changes else "dt",
             sample_name="--sample-dt",
         )
         scenario = scenario.replace(config=cfg)
-        sim = scenario.simulator(record_every=record_every)
+        scenario.simulator(record_every=record_every)  # refuses what a run would refuse (e.g. a stiff loop)
     except ValueError as e:
         raise _refused("", e) from None
+    return scenario, record_every
+
+
+def _out_with_format(flag: str, text: str | None) -> Path | None:
+    """The output file of ``flag`` checked like ``--out`` of simulate: a trace format, its library present."""
+    from .trace import FORMATS, ExportError, check_format
+
+    out = check_out(flag, text, FORMATS)
+    if out is not None:
+        try:
+            check_format(out)  # Parquet needs pyarrow: say so before the run
+        except ExportError as e:
+            raise UsageError(f"{flag} {shown(str(out))}: {e}") from None
+    return out
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    out = _out_with_format("--out", args.out)
+    scenario, record_every = _prepared(args, apply_overrides(_load(args.scenario), args.set or []))
+    cfg = scenario.config
     _probe("--out", out)
+    sim = scenario.simulator(record_every=record_every)
     from .progress import progress
 
     with progress(sim.steps_to(cfg.duration), f"simulate {scenario.name}", quiet=args.quiet) as advance:
@@ -249,6 +264,68 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             print(f"at the bound    {m.time_at_bound:.4g} s with |u1| or |u2| = u_max = {cfg.u_max:g} N m")
         print(f"(summaries from all {m.steps} integration steps, not from the {args.sample_dt:g} s samples)")
     return 0 if result.status == "ok" else 1
+
+
+def _value(v: float | None, unit: str) -> str:
+    return "-" if v is None else f"{v:.4g} {unit}"
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    from .duel import METRIC_ROWS, alternative, compare
+
+    out = _out_with_format("--out", args.out)
+    out_with = _out_with_format("--out-with", args.out_with)
+    base, record_every = _prepared(args, apply_overrides(_load(args.scenario), args.set or []))
+    try:
+        alt = alternative(base, args.with_)
+    except SettingError as e:
+        raise UsageError(str(e)) from None
+    alt, alt_every = _prepared(args, alt, flags=False)  # --dt/--duration are in base already; --with may change them
+    _probe("--out", out)
+    _probe("--out-with", out_with)
+    c = compare(base, alt, record_every=(record_every, alt_every))
+    runs = [
+        {
+            "label": label,
+            "settings": list(settings),
+            "status": c.status(i),
+            "message": c.runs[i].message,
+            "metrics": c.runs[i].metrics.as_dict(),
+            "scenario": sc.to_dict(),
+        }
+        for i, (label, settings, sc) in enumerate(
+            (("scenario", args.set or [], base), ("alternative", [*(args.set or []), *args.with_], alt))
+        )
+    ]
+    for i, (flag, path) in enumerate((("--out", out), ("--out-with", out_with))):
+        if path is not None:
+            meta = {k: runs[i][k] for k in ("scenario", "status", "message", "metrics")}
+            trace = c.runs[i].trace
+            _write(flag, path, lambda p, trace=trace, meta=meta: trace.write(p, meta))
+    if args.json:
+        units = {key: unit for key, _label, unit, _get in METRIC_ROWS}
+        doc = {"scenario": base.name, "with": list(args.with_), "units": units, "runs": runs}
+        print(json.dumps(doc, indent=2, allow_nan=False))
+    else:
+        width, col = 50, 30
+        names = (_one_line(base.name, col - 2), _one_line(" ".join(["with", *args.with_]), 80))
+        print(f"{'':<{width}} {names[0]:<{col}} {names[1]}")
+        statuses = [
+            c.status(i) if r.status == "ok" else f"{r.status} at {r.metrics.t_end:.3f} s" for i, r in enumerate(c.runs)
+        ]
+        print(f"{'status':<{width}} {statuses[0]:<{col}} {statuses[1]}")
+        for _key, label, unit, get in METRIC_ROWS:
+            a, b = (get(r.metrics) for r in c.runs)
+            print(f"{f'{label} ({unit})':<{width}} {_value(a, unit):<{col}} {_value(b, unit)}")
+        band = c.runs[0].metrics.settle_band
+        print(
+            f"(settling: the last time outside {band[0]:g} m / {band[1]:g} rad, '-' if the run does not end inside; "
+            "summaries from every integration step)"
+        )
+        for i, (flag, path) in enumerate((("--out", out), ("--out-with", out_with))):
+            if path is not None:
+                print(f"wrote {len(c.runs[i].trace)} samples to {_one_line(str(path))} ({flag})")
+    return 0 if all(r.status == "ok" for r in c.runs) else 1
 
 
 def cmd_table2(args: argparse.Namespace) -> int:
@@ -404,6 +481,35 @@ def build_parser() -> _Parser:
     )  # fmt: skip
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar on stderr")
     p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser(
+        "compare",
+        help="run a scenario and an alternative (the scenario with --with settings) and compare their summaries",
+        description=(
+            "Run SCENARIO as given and again with the --with settings applied on top (same initial state, same "
+            "duration), each exactly as 'smr-viz simulate' runs it, and print both summaries with units: settling "
+            "time, peak |theta|, peak |u1| and |u2|, the effort (integral of u1^2 + u2^2), the time at the bound and "
+            "the final error. --with takes the NAME=VALUE settings of --set, e.g. balance=lqr (the LQR baseline), "
+            "posture_sign=printed (the printed sign), saturation=aware or saturation=clip (with u_max), sigma=-0.5. "
+            "Exit 1 if either run falls or diverges."
+        ),
+    )
+    p.add_argument("scenario", help="a bundled scenario name (see 'smr-viz scenarios') or a path to a .json file")
+    p.add_argument("--with", dest="with_", action="append", required=True, metavar="NAME=VALUE",
+                   help="a setting of the alternative (the names of --set); repeatable")  # fmt: skip
+    p.add_argument("--set", action="append", metavar="NAME=VALUE", help="a setting of both runs; repeatable")
+    p.add_argument("--duration", type=number_arg(field_spec(SimConfig, "duration")),
+                   help="simulated time in s (default: the scenario's)")  # fmt: skip
+    p.add_argument("--dt", type=number_arg(field_spec(SimConfig, "dt")),
+                   help="integration step in s (default: the scenario's, 0.001)")  # fmt: skip
+    p.add_argument(
+        "--sample-dt", type=number_arg(SAMPLE_DT_SPEC), default=0.01,
+        help="sample interval of the traces written with --out/--out-with, a multiple of dt (default 0.01)",
+    )  # fmt: skip
+    p.add_argument("--out", metavar="FILE", help="write the scenario's trace to FILE.csv or FILE.json")
+    p.add_argument("--out-with", metavar="FILE", help="write the alternative's trace to FILE.csv or FILE.json")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(func=cmd_compare)
 
     p = sub.add_parser(
         "table2",

@@ -94,6 +94,13 @@ class Scenario:
 
         return Simulator(self.robot, self.gains, self.config, self.initial, self.goal, **kwargs)
 
+    def run(self, **kwargs: Any) -> Simulator:
+        """A simulator of this scenario (``kwargs`` as :class:`~smr_viz.simulator.Simulator` takes them) run
+        for the scenario's duration: what ``smr-viz simulate`` and ``smr-viz compare`` run."""
+        sim = self.simulator(**kwargs)
+        sim.run_until(self.duration)
+        return sim
+
     def replace(self, **changes: Any) -> Scenario:
         return dataclasses.replace(self, **changes)
 

@@ -238,13 +238,21 @@ def out_args(draw, place: Path) -> list[str]:
 
 @st.composite
 def argvs(draw, place: Path, counter: list[int]) -> list[str]:
-    cmd = draw(st.sampled_from(["scenarios", "simulate", "table2", "stability", "roa", "saturation-sweep", "junk"]))
+    cmd = draw(
+        st.sampled_from(["scenarios", "simulate", "compare", "table2", "stability", "roa", "saturation-sweep", "junk"])
+    )
     if cmd == "scenarios":
         return ["scenarios", *draw(st.lists(nasty, max_size=1))]
     if cmd == "simulate":
         argv = ["simulate", draw(scenario_args(place, counter))]
         argv += draw(flag("--duration", durations)) + draw(flag("--dt", dts)) + draw(flag("--sample-dt", sample_dts))
         return argv + draw(sets()) + draw(out_args(place))
+    if cmd == "compare":
+        argv = ["compare", draw(scenario_args(place, counter))]
+        argv += draw(flag("--duration", durations)) + draw(flag("--dt", dts)) + draw(flag("--sample-dt", sample_dts))
+        withs = draw(st.lists(set_items(), max_size=2))
+        argv += [a for item in withs for a in ("--with", item)] + draw(sets(1))
+        return argv + draw(out_args(place)) + draw(st.sampled_from([[], ["--json"]]))
     if cmd == "table2":
         theta0 = mostly(
             st.floats(0.05, 3.1).map(repr), st.one_of(st.sampled_from(["-0.3", "1e-6", "3.1416", "4"]), nasty)
@@ -293,7 +301,60 @@ def test_every_invocation_ends_with_status_0_1_or_2_and_a_one_line_error(place, 
 
 
 COUNTER = [0]
-SUBCOMMANDS = ("scenarios", "simulate", "table2", "stability", "roa", "saturation-sweep")
+SUBCOMMANDS = ("scenarios", "simulate", "compare", "table2", "stability", "roa", "saturation-sweep")
+
+
+# ---- compare --with: the grammar and the errors of --set -------------------------------------------
+def _bad_number(cls_or_spec) -> st.SearchStrategy[str]:
+    """Text that is no allowed value of the field: not a number, not finite, or outside its range."""
+    s = cls_or_spec
+    outside = [v for v in (s.lo - 1.0 - abs(s.lo), s.hi * 10.0 + 1.0) if math.isfinite(v)]
+    outside += [v for v in (s.lo, s.hi) if math.isfinite(v) and not s.contains(v)]
+    not_numbers = st.text(max_size=8).filter(lambda t: not _is_float(t))
+    return st.one_of(st.sampled_from([repr(v) for v in outside] + ["nan", "inf", "-inf", "1e999"]), not_numbers)
+
+
+def _is_float(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+def _bad_withs() -> st.SearchStrategy[tuple[str, str]]:
+    """(a --with item that must be refused, what the one-line error must contain)."""
+    from smr_viz.model import Posture, State, field_range
+    from smr_viz.params import SimConfig
+
+    specs = {n: field_spec(RobotParams, n) for n in ROBOT} | {n: field_spec(Gains, n) for n in GAINS}
+    specs |= {n: field_spec(SimConfig, n) for n in ("dt", "duration", "theta_limit")}
+    specs |= {f"initial.{f.name}": field_range(State, f.name) for f in dataclasses.fields(State)}
+    specs |= {f"goal.{f.name}": field_range(Posture, f.name) for f in dataclasses.fields(Posture)}
+    numbers = st.sampled_from(sorted(specs)).flatmap(lambda n: _bad_number(specs[n]).map(lambda v: (f"{n}={v}", n)))
+    u_max = st.sampled_from(["0", "-5", "nan", "abc", "-inf", "1e999"]).map(lambda v: (f"u_max={v}", "u_max"))
+    choices = st.sampled_from(["controller", "posture_sign", "saturation", "balance"]).flatmap(
+        lambda n: st.text(max_size=8).filter(lambda t: t.strip() not in ("full", "balance", "none", "working",
+                                                                          "printed", "clip", "aware", "cl", "lqr"))
+        .map(lambda v: (f"{n}={v}", n))
+    )  # fmt: skip
+    names = set(settable_names())
+    unknown = st.text(max_size=12).filter(lambda t: "=" not in t and t.strip() and t.strip() not in names)
+    unknowns = st.tuples(unknown, st.text(max_size=6)).map(lambda nv: (f"{nv[0]}={nv[1]}", "unknown parameter"))
+    malformed = st.one_of(
+        st.text(max_size=10).filter(lambda t: "=" not in t), st.text(max_size=6).map(lambda v: "=" + v)
+    )
+    bad = st.one_of(numbers, u_max, choices, unknowns, malformed.map(lambda t: (t, "expects NAME=VALUE")))
+    return bad.filter(lambda b: not b[0].startswith("-"))  # (argparse would take it for a flag)
+
+
+@settings(max_examples=FUZZ_EXAMPLES or 200, deadline=None, derandomize=not FUZZ_EXAMPLES)
+@given(bad=_bad_withs(), good=st.sampled_from([[], ["--with", "k_d=2"], ["--with", "balance=lqr"]]))
+def test_a_bad_with_value_exits_2_with_one_line_naming_the_flag(bad, good):
+    item, needle = bad
+    rc, out, err = check_contract(["compare", "attitude", "--duration", "0.01", *good, "--with", item])
+    assert rc == 2 and out == "", err
+    assert err.startswith("error: --with") and needle in err, ascii(err)
 
 
 # ---- issue 9, item 11: the invocations that ended in a traceback or hung -------------------------

@@ -39,6 +39,7 @@ __all__ = [
     "bundled_scenarios",
     "scenario_dir",
     "parse_scenario",
+    "scenario_from_bytes",
     "MAX_NAME",
     "MAX_DESCRIPTION",
     "MAX_FILE_BYTES",
@@ -101,6 +102,12 @@ class Scenario:
         sim.run_until(self.duration)
         return sim
 
+    @classmethod
+    def from_simulator(cls, sim: Simulator, name: str, description: str = "") -> Scenario:
+        """The settings now in force in ``sim`` (robot, gains, options, goal, initial state; a dt change
+        that waits for a reset included) as a scenario: what a run from the simulator's reset replays."""
+        return cls(name, description, sim.robot, sim.gains, sim.config, sim.initial, sim.goal)
+
     def replace(self, **changes: Any) -> Scenario:
         return dataclasses.replace(self, **changes)
 
@@ -123,6 +130,10 @@ class Scenario:
             "theta_limit": c.theta_limit,
             "balance": c.balance,
         }
+
+    def to_json(self) -> str:
+        """The scenario file's text (:meth:`to_dict`; floats written exactly, so it replays bit for bit)."""
+        return json.dumps(self.to_dict(), indent=2, allow_nan=False) + "\n"
 
 
 _TOP_KEYS = {
@@ -255,8 +266,20 @@ def _exists(path: Path) -> bool:
         return False
 
 
-def _read(path: Path, label: str) -> str:
-    """The text of a scenario file: a regular file of at most MAX_FILE_BYTES, UTF-8."""
+def _decode(data: bytes, label: str) -> str:
+    """The text of a scenario file's bytes: at most MAX_FILE_BYTES, UTF-8 (a byte-order mark allowed)."""
+    if len(data) > MAX_FILE_BYTES:
+        raise ScenarioError(
+            f"scenario file {label} is larger than {MAX_FILE_BYTES / 1e6:g} MB; a scenario is a few hundred bytes"
+        )
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as e:
+        raise ScenarioError(f"scenario file {label} is not UTF-8 text: {e.reason} at byte {e.start}") from None
+
+
+def _read(path: Path, label: str) -> bytes:
+    """The bytes of a scenario file: a regular file, at most MAX_FILE_BYTES + 1 of them read."""
     flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0)
     try:
         fd = os.open(path, flags)  # non-blocking: opening a FIFO must not wait for a writer
@@ -273,19 +296,34 @@ def _read(path: Path, label: str) -> str:
         if not stat.S_ISREG(st.st_mode):
             raise ScenarioError(f"scenario file {label} is not a regular file (a device, a FIFO or a socket)")
         with os.fdopen(fd, "rb", closefd=False) as f:
-            data = f.read(MAX_FILE_BYTES + 1)
+            return f.read(MAX_FILE_BYTES + 1)
     except OSError as e:
         raise ScenarioError(f"scenario file {label} cannot be read: {e.strerror}") from None
     finally:
         os.close(fd)
-    if len(data) > MAX_FILE_BYTES:
-        raise ScenarioError(
-            f"scenario file {label} is larger than {MAX_FILE_BYTES / 1e6:g} MB; a scenario is a few hundred bytes"
-        )
+
+
+def _from_text(content: str, source: str) -> Scenario:
+    """A scenario from a file's text; ``source`` (the file's name) labels the messages."""
+    label = _label(source)
+    if _depth(content) > MAX_DEPTH:
+        raise ScenarioError(f"{label}: objects or arrays nest more than {MAX_DEPTH} levels deep (a scenario needs 2)")
     try:
-        return data.decode("utf-8-sig")  # a byte-order mark is allowed
-    except UnicodeDecodeError as e:
-        raise ScenarioError(f"scenario file {label} is not UTF-8 text: {e.reason} at byte {e.start}") from None
+        doc = json.loads(content, parse_int=_parse_int)
+    except json.JSONDecodeError as e:
+        raise ScenarioError(f"{label}: not valid JSON: {e.msg} at line {e.lineno}, column {e.colno}") from None
+    except RecursionError:  # a safety net: the count above reads valid JSON as the parser does
+        raise ScenarioError(f"{label}: objects or arrays nest too deep") from None
+    return parse_scenario(doc, source)
+
+
+def scenario_from_bytes(data: bytes, source: str = "scenario.json") -> Scenario:
+    """A scenario from the bytes of a file that did not come from disk (e.g. an upload), checked exactly as
+    :func:`load_scenario` checks a file: size, UTF-8, nesting, JSON, keys and values. ScenarioError (one line,
+    starting with ``source``) otherwise."""
+    if not isinstance(data, (bytes, bytearray)):
+        raise ScenarioError(f"a scenario file's content is bytes, got {shown(data)}")
+    return _from_text(_decode(bytes(data[: MAX_FILE_BYTES + 1]), _label(str(source))), str(source))
 
 
 def load_scenario(name_or_path: str | os.PathLike[str]) -> Scenario:
@@ -303,17 +341,8 @@ def load_scenario(name_or_path: str | os.PathLike[str]) -> Scenario:
             raise ScenarioError(
                 f"unknown scenario {shown(text)}; bundled scenarios are: {names} (or give a path to a .json file)"
             )
-    label = _label(path.name)
-    content = _read(path, shown(text, width=160))  # paths: long enough to keep the file's name
-    if _depth(content) > MAX_DEPTH:
-        raise ScenarioError(f"{label}: objects or arrays nest more than {MAX_DEPTH} levels deep (a scenario needs 2)")
-    try:
-        doc = json.loads(content, parse_int=_parse_int)
-    except json.JSONDecodeError as e:
-        raise ScenarioError(f"{label}: not valid JSON: {e.msg} at line {e.lineno}, column {e.colno}") from None
-    except RecursionError:  # a safety net: the count above reads valid JSON as the parser does
-        raise ScenarioError(f"{label}: objects or arrays nest too deep") from None
-    return parse_scenario(doc, path.name)
+    label = shown(text, width=160)  # paths: long enough to keep the file's name
+    return _from_text(_decode(_read(path, label), label), path.name)
 
 
 def bundled_scenarios() -> list[str]:

@@ -5,6 +5,7 @@ import json
 import math
 import os
 
+import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -19,6 +20,7 @@ from smr_viz.scenarios import (
     bundled_scenarios,
     load_scenario,
     parse_scenario,
+    scenario_from_bytes,
 )
 
 _SECTION_KEYS = {f.name for cls in (RobotParams, Gains, State, Posture) for f in dataclasses.fields(cls)}
@@ -264,3 +266,82 @@ def test_deeply_nested_documents_are_refused_without_recursion():
         parse_scenario({"name": "x", "robot": {"m_b": nested}})
     with pytest.raises(ScenarioError, match="a scenario must be a JSON object, got an array of 1 item"):
         parse_scenario([nested])
+
+
+# ---- export: the settings in force as a file; uploads read by the same code as files -------------
+def test_the_settings_in_force_export_to_a_file_that_simulate_replays_bit_for_bit(tmp_path, capsys):
+    from smr_viz.cli import main
+
+    sim = load_scenario("switching").simulator()
+    sim.step(700)  # a run under way when the settings change, as in the app
+    sim.set_gains(sim.gains.replace(k_d=0.1 + 0.2, kappa=7.3, sigma=-0.31))  # 0.1 + 0.2: a float with 17 digits
+    sim.set_goal(Posture(psi=0.4, x=1.0 / 3.0, y=-0.7))
+    sim.set_robot(sim.robot.replace(m_b=17.25))
+    sim.set_config(sim.config.replace(u_max=30.0, saturation="aware", duration=25.0))
+    sim.reset(State(psi=2.0, x=-4.1, y=3.3, theta=0.05))
+    sim.step(300)
+    exported = Scenario.from_simulator(sim, "my run", "the settings in force")
+    path = tmp_path / "my-run.json"
+    path.write_text(exported.to_json())
+    out = tmp_path / "replayed.csv"
+    assert main(["simulate", str(path), "--out", str(out)]) == 0
+    capsys.readouterr()
+    sim.reset()  # the in-process run with those settings, from the start
+    sim.run_until(sim.config.duration)
+    assert out.read_text() == sim.trace().to_csv()
+    assert load_scenario(str(path)) == exported
+
+
+def test_a_pending_dt_change_is_exported_as_the_dt_of_the_replay(tmp_path):
+    sim = load_scenario("parallel-parking").simulator()
+    sim.set_config(sim.config.replace(dt=0.002, duration=5.0))  # applies at the next reset
+    exported = Scenario.from_simulator(sim, "dt")
+    assert exported.config.dt == 0.002
+    sim.reset()
+    sim.run_until(5.0)
+    replay = scenario_from_bytes(exported.to_json().encode(), "dt.json").run()
+    assert np.array_equal(replay.trace().data, sim.trace().data)
+
+
+UPLOADS = [
+    '{"name": "x", "robot": {"m_b": 1' + "0" * 400 + "}}",
+    "[" * 100_000 + "]" * 100_000,
+    '{"name": "\\ud800"}',
+    '{"name": "x", "gains": {"sigma": 0.5}}',
+    '{"name": "x", "speed": 3}',
+    '{"name": "x",\n "duration": }',
+    '{"name": "x", "dt": NaN}',
+    '{"name": "x", "controller": "turbo"}',
+    "",
+    "[]",
+    "\ufeff{}",
+]
+
+
+@pytest.mark.parametrize("text", UPLOADS, ids=lambda t: ascii(t)[:40])
+def test_an_upload_is_refused_with_the_same_one_line_message_as_the_file(tmp_path, text):
+    with pytest.raises(ScenarioError) as from_file:
+        load_scenario(write(tmp_path, text))
+    with pytest.raises(ScenarioError) as from_upload:
+        scenario_from_bytes(text.encode("utf-8", "surrogatepass"), "s.json")
+    assert str(from_upload.value) == str(from_file.value)
+    assert str(from_upload.value).isprintable() and len(str(from_upload.value)) < 400
+
+
+@pytest.mark.parametrize(
+    ("data", "needle"),
+    [
+        (b'{"name": "\xff"}', "scenario file up.json is not UTF-8 text: invalid start byte at byte 10"),
+        (b" " * (MAX_FILE_BYTES + 1), "scenario file up.json is larger than 1 MB; a scenario is a few hundred bytes"),
+        ("{}", "a scenario file's content is bytes, got '{}'"),
+    ],
+)
+def test_an_upload_that_is_not_a_small_utf8_file_is_refused(data, needle):
+    with pytest.raises(ScenarioError) as e:
+        scenario_from_bytes(data, "up.json")
+    assert str(e.value) == needle
+
+
+def test_an_exported_file_uploads_to_the_same_scenario():
+    s = load_scenario("switching-saturated").replace(name="up")
+    assert scenario_from_bytes(s.to_json().encode(), "up.json") == s

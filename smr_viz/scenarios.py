@@ -11,7 +11,11 @@ missing entries take the paper's defaults (sec. 5.2), unknown keys are refused::
      "gains": {"sigma", "kappa", "k_d", "k_c", "k_b", "k_F"},
      "u_max": number | null, "dt": s,
      "posture_sign": "working" | "printed", "saturation": "clip" | "aware",
-     "theta_limit": rad, "balance": "cl" | "lqr"}
+     "theta_limit": rad, "balance": "cl" | "lqr",
+     "pushes": [{"t": s, "theta_dot": rad/s}, ...]}
+
+A push adds ``theta_dot`` to the pitch rate at the step nearest to ``t`` (0 <= t <= duration), as
+:meth:`~smr_viz.simulator.Simulator.kick` does; at most MAX_PUSHES of them.
 """
 
 from __future__ import annotations
@@ -44,12 +48,15 @@ __all__ = [
     "MAX_DESCRIPTION",
     "MAX_FILE_BYTES",
     "MAX_DEPTH",
+    "MAX_PUSHES",
 ]
 
 MAX_NAME = 80  # characters of a scenario's name
 MAX_DESCRIPTION = 1000  # characters of its description
 MAX_FILE_BYTES = 1_000_000  # a scenario file is a few hundred bytes; 1 MB leaves room for comments in descriptions
-MAX_DEPTH = 16  # nesting of objects and arrays in a scenario file (the format needs 2)
+MAX_DEPTH = 16  # nesting of objects and arrays in a scenario file (the format needs 3 with pushes)
+MAX_PUSHES = 1000  # pushes in one scenario
+_PUSH_RATE = 1e3  # rad/s: the largest pitch-rate change of one push (the range of the state's rates)
 
 
 class ScenarioError(ValueError):
@@ -73,6 +80,7 @@ class Scenario:
     config: SimConfig = field(default_factory=SimConfig)
     initial: State = field(default_factory=State)
     goal: Posture = field(default_factory=Posture)
+    pushes: tuple[tuple[float, float], ...] = ()
 
     def __post_init__(self) -> None:
         """Refuse fields of the wrong kind with a ValueError naming the field and the value."""
@@ -84,6 +92,7 @@ class Scenario:
             value = getattr(self, name)
             if not isinstance(value, cls):
                 raise ValueError(f"{name} must be a {cls.__name__}, got {shown(value)}")
+        object.__setattr__(self, "pushes", _check_pushes(self.pushes, self.config.duration))
 
     @property
     def duration(self) -> float:
@@ -97,16 +106,27 @@ class Scenario:
 
     def run(self, **kwargs: Any) -> Simulator:
         """A simulator of this scenario (``kwargs`` as :class:`~smr_viz.simulator.Simulator` takes them) run
-        for the scenario's duration: what ``smr-viz simulate`` and ``smr-viz compare`` run."""
+        for the scenario's duration with its pushes, each at the step nearest its time: what ``smr-viz
+        simulate`` and ``smr-viz compare`` run, and what a live run with the same pushes records."""
         sim = self.simulator(**kwargs)
+        for t, dv in self.pushes:
+            step = min(round(t / sim.dt), round(self.duration / sim.dt))
+            if step > sim.steps:
+                sim.step(step - sim.steps)
+            if sim.stopped:
+                break
+            sim.kick(dv)
         sim.run_until(self.duration)
         return sim
 
     @classmethod
     def from_simulator(cls, sim: Simulator, name: str, description: str = "") -> Scenario:
         """The settings now in force in ``sim`` (robot, gains, options, goal, initial state; a dt change
-        that waits for a reset included) as a scenario: what a run from the simulator's reset replays."""
-        return cls(name, description, sim.robot, sim.gains, sim.config, sim.initial, sim.goal)
+        that waits for a reset included) and the pushes since its reset, as a scenario: its run replays the
+        simulator's run since the reset bit for bit when no setting changed on the way (a change made
+        mid-run is replayed from the start)."""
+        pushes = tuple(p for p in sim.pushes if p[0] <= sim.config.duration)
+        return cls(name, description, sim.robot, sim.gains, sim.config, sim.initial, sim.goal, pushes)
 
     def replace(self, **changes: Any) -> Scenario:
         return dataclasses.replace(self, **changes)
@@ -114,6 +134,7 @@ class Scenario:
     def to_dict(self) -> dict[str, Any]:
         """The scenario as a JSON-ready dict in the file format (round-trips through parse_scenario)."""
         c = self.config
+        pushes = {"pushes": [{"t": t, "theta_dot": dv} for t, dv in self.pushes]} if self.pushes else {}
         return {
             "name": self.name,
             "description": self.description,
@@ -129,6 +150,7 @@ class Scenario:
             "saturation": c.saturation,
             "theta_limit": c.theta_limit,
             "balance": c.balance,
+            **pushes,
         }
 
     def to_json(self) -> str:
@@ -138,8 +160,34 @@ class Scenario:
 
 _TOP_KEYS = {
     "name", "description", "duration", "controller", "initial", "goal", "robot", "gains",
-    "u_max", "dt", "posture_sign", "saturation", "theta_limit", "balance",
+    "u_max", "dt", "posture_sign", "saturation", "theta_limit", "balance", "pushes",
 }  # fmt: skip
+
+
+def _check_pushes(pushes: Any, duration: float) -> tuple[tuple[float, float], ...]:
+    """pushes as a tuple of (t, theta_dot) floats in time order (a stable sort), or ValueError naming the push."""
+    if not isinstance(pushes, (tuple, list)):
+        raise ValueError(f"pushes must be a list of (t, theta_dot) pairs, got {shown(pushes)}")
+    if len(pushes) > MAX_PUSHES:
+        raise ValueError(f"pushes: at most {MAX_PUSHES} pushes, got {len(pushes)}")
+    out = []
+    for i, p in enumerate(pushes):
+        ok = isinstance(p, (tuple, list)) and len(p) == 2
+        ok = ok and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in p)
+        if not ok:
+            raise ValueError(f"pushes[{i}] must be a pair (t in s, theta_dot in rad/s), got {shown(p)}")
+        t, dv = float(p[0]), float(p[1])
+        if not (math.isfinite(t) and 0.0 <= t <= duration):
+            raise ValueError(f"pushes[{i}]: t = {shown(p[0])} s is not within the run, [0, {duration:g}] s")
+        if not (math.isfinite(dv) and abs(dv) <= _PUSH_RATE):
+            raise ValueError(
+                f"pushes[{i}]: theta_dot = {shown(p[1])} is not allowed: a push changes the pitch rate by at most "
+                f"{_PUSH_RATE:g} rad/s"
+            )
+        out.append((t, dv))
+    return tuple(sorted(out, key=lambda p: p[0]))
+
+
 _SECTIONS: dict[str, type] = {"initial": State, "goal": Posture, "robot": RobotParams, "gains": Gains}
 
 
@@ -201,6 +249,23 @@ def _section(where: str, cls: type, raw: Any) -> Any:
         raise ScenarioError(f"{where}: {e}") from None
 
 
+def _pushes(where: str, raw: Any) -> tuple[tuple[float, float], ...]:
+    """The file's pushes, [{"t": s, "theta_dot": rad/s}, ...], as (t, theta_dot) pairs (checked by Scenario)."""
+    if not isinstance(raw, list):
+        raise ScenarioError(f'{where}: expected a list of {{"t": s, "theta_dot": rad/s}} objects, got {shown(raw)}')
+    if len(raw) > MAX_PUSHES:
+        raise ScenarioError(f"{where}: at most {MAX_PUSHES} pushes, got {len(raw)}")
+    out = []
+    for i, item in enumerate(raw):
+        if not isinstance(item, dict):
+            raise ScenarioError(f'{where}[{i}]: expected an object {{"t": s, "theta_dot": rad/s}}, got {shown(item)}')
+        _keys(f"{where}[{i}]", item, {"t", "theta_dot"})
+        if set(item) != {"t", "theta_dot"}:
+            raise ScenarioError(f"{where}[{i}]: a push has both keys t and theta_dot")
+        out.append((_number(f"{where}[{i}].t", item["t"]), _number(f"{where}[{i}].theta_dot", item["theta_dot"])))
+    return tuple(out)
+
+
 def _names(cls: type) -> str:
     return ", ".join(f.name for f in dataclasses.fields(cls))
 
@@ -224,6 +289,8 @@ def parse_scenario(doc: Any, source: str = "scenario") -> Scenario:
     if "name" not in doc:
         raise ScenarioError(f"{source}: missing key 'name' (a short identifier, e.g. \"parallel-parking\")")
     parts = {k: _section(f"{source}: {k}", cls, doc[k]) for k, cls in _SECTIONS.items() if k in doc}
+    if "pushes" in doc:
+        parts["pushes"] = _pushes(f"{source}: pushes", doc["pushes"])
     cfg: dict[str, Any] = {}
     for key in ("duration", "dt", "theta_limit"):
         if key in doc:
@@ -307,7 +374,7 @@ def _from_text(content: str, source: str) -> Scenario:
     """A scenario from a file's text; ``source`` (the file's name) labels the messages."""
     label = _label(source)
     if _depth(content) > MAX_DEPTH:
-        raise ScenarioError(f"{label}: objects or arrays nest more than {MAX_DEPTH} levels deep (a scenario needs 2)")
+        raise ScenarioError(f"{label}: objects or arrays nest more than {MAX_DEPTH} levels deep (a scenario needs 3)")
     try:
         doc = json.loads(content, parse_int=_parse_int)
     except json.JSONDecodeError as e:

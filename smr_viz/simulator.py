@@ -234,6 +234,7 @@ class Simulator:
         self._steps = 0
         self._status = STATUS_OK
         self._status_t = 0.0
+        self._pushes: list[tuple[float, float]] = []
         self.history.clear()
         self._append_row()
 
@@ -288,7 +289,13 @@ class Simulator:
             raise ValueError(f"the kick must be a finite pitch-rate change in rad/s, got {theta_dot_delta!r}")
         self._backend.fold_state(self._acc[0], self._x, self._p)  # the state before the push ends the steps so far
         self._x[7] += theta_dot_delta
+        self._pushes.append((self.t, float(theta_dot_delta)))
         self._append_row()
+
+    @property
+    def pushes(self) -> tuple[tuple[float, float], ...]:
+        """The pushes since the last reset (or up to the branch instant): (time in s, pitch-rate change in rad/s)."""
+        return tuple(self._pushes)
 
     def set_state(self, x: np.ndarray) -> None:
         x = np.asarray(x, dtype=np.float64)
@@ -335,6 +342,7 @@ class Simulator:
         self._status_t = 0.0
         self._backend.init_metrics(self._acc[0], *self.settle_band)
         self._acc[0, M_T] = self.t
+        self._pushes = [(tp, dv) for tp, dv in self._pushes if tp <= self.t] if trace is None else []
         self.history.clear()
         self.history.extend(rows[:n])
         return ghost

@@ -20,9 +20,21 @@ DUELS = [
 ]
 
 
-@pytest.mark.parametrize(("name", "settings"), DUELS, ids=lambda v: v if isinstance(v, str) else " ".join(v))
+PUSHED = {"name": "pushed", "duration": 12, "initial": {"y": 1.5},
+          "pushes": [{"t": 1.0, "theta_dot": 1.2}, {"t": 4.5, "theta_dot": -2.0}]}  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    ("name", "settings"),
+    [*DUELS, ("pushed.json", ["k_d=3"]), ("pushed.json", ["balance=lqr"])],
+    ids=lambda v: v if isinstance(v, str) else " ".join(v),
+)
 def test_compare_equals_two_separate_simulate_runs_bit_for_bit(tmp_path, capsys, name, settings):
-    """The metrics (JSON) and the traces (CSV) of `compare` are those of `simulate` without and with --set."""
+    """The metrics (JSON) and the traces (CSV) of `compare` are those of `simulate` without and with --set
+    (with a scenario's pushes: both runs get them)."""
+    if name.endswith(".json"):
+        (tmp_path / name).write_text(json.dumps(PUSHED))
+        name = str(tmp_path / name)
     withs = [a for s in settings for a in ("--with", s)]
     a, b = tmp_path / "a.csv", tmp_path / "b.csv"
     rc = main(["compare", name, *withs, "--json", "--out", str(a), "--out-with", str(b)])

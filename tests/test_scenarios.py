@@ -345,3 +345,67 @@ def test_an_upload_that_is_not_a_small_utf8_file_is_refused(data, needle):
 def test_an_exported_file_uploads_to_the_same_scenario():
     s = load_scenario("switching-saturated").replace(name="up")
     assert scenario_from_bytes(s.to_json().encode(), "up.json") == s
+
+
+# ---- pushes: kicks at given times, in the file format --------------------------------------------
+def test_the_pushes_of_a_file_are_kicks_at_their_steps(tmp_path):
+    doc = {"name": "pushed", "duration": 6, "initial": {"y": 1.0},
+           "pushes": [{"t": 2.2346, "theta_dot": 0.8}, {"t": 0.5, "theta_dot": -0.4}, {"t": 6, "theta_dot": 0.1}]}  # fmt: skip
+    sc = load_scenario(write(tmp_path, json.dumps(doc)))
+    assert sc.pushes == ((0.5, -0.4), (2.2346, 0.8), (6.0, 0.1))  # in time order
+    by_hand = sc.simulator()
+    by_hand.step(500)
+    by_hand.kick(-0.4)
+    by_hand.step(2235 - 500)  # the step nearest 2.2346 s
+    by_hand.kick(0.8)
+    by_hand.run_until(6.0)
+    by_hand.kick(0.1)  # a push at the end: the final state is the pushed one
+    run = sc.run()
+    assert np.array_equal(run.trace().data, by_hand.trace().data)
+    assert run.pushes == ((0.5, -0.4), (2.235, 0.8), (6.0, 0.1))  # as applied, at the step's time
+    assert parse_scenario(sc.to_dict()) == sc and "pushes" not in load_scenario("switching").to_dict()
+
+
+def test_a_run_with_pushes_exports_to_a_file_that_replays_it_bit_for_bit(tmp_path, capsys):
+    from smr_viz.cli import main
+
+    sim = load_scenario("parallel-parking").simulator()
+    sim.set_gains(sim.gains.replace(k_b=12.5))  # settings changed before the run starts (as after a reset)
+    for n, push in ((1234, 0.9), (2000, -1.7), (1, 0.25)):  # the app steps a frame's worth, pushes, steps on
+        sim.step(n)
+        sim.kick(push)
+    sim.run_until(sim.config.duration)
+    path = tmp_path / "pushed.json"
+    path.write_text(Scenario.from_simulator(sim, "pushed").to_json())
+    out = tmp_path / "replayed.csv"
+    assert main(["simulate", str(path), "--out", str(out)]) == 0
+    capsys.readouterr()
+    assert out.read_text() == sim.trace().to_csv()
+
+
+@pytest.mark.parametrize(
+    ("pushes", "needle"),
+    [
+        ({"t": 1}, "s.json: pushes: expected a list of"),
+        ([[1, 0.5]], "s.json: pushes[0]: expected an object"),
+        ([{"t": 1, "theta_dot": 0.5, "force": 2}], "s.json: pushes[0]: unknown key 'force'"),
+        ([{"t": 1}], "s.json: pushes[0]: a push has both keys t and theta_dot"),
+        ([{"t": -1, "theta_dot": 0.5}], "s.json: pushes[0]: t = -1.0 s is not within the run, [0, 5] s"),
+        ([{"t": 1, "theta_dot": 0.5}, {"t": 5.5, "theta_dot": 0.5}], "pushes[1]: t = 5.5 s is not within the run"),
+        ([{"t": 1, "theta_dot": 1e4}], "pushes[0]: theta_dot = 10000.0 is not allowed"),
+        ([{"t": 1, "theta_dot": "x"}], "s.json: pushes[0].theta_dot: expected a finite number, got 'x'"),
+        ([{"t": 1, "theta_dot": 0.5}] * 1001, "s.json: pushes: at most 1000 pushes, got 1001"),
+    ],
+)
+def test_malformed_pushes_are_refused_with_the_push_named(tmp_path, pushes, needle):
+    with pytest.raises(ScenarioError) as e:
+        load_scenario(write(tmp_path, json.dumps({"name": "x", "duration": 5, "pushes": pushes})))
+    assert needle in str(e.value) and str(e.value).isprintable()
+
+
+def test_a_shorter_duration_than_the_pushes_is_refused_in_one_line(tmp_path, capsys):
+    from smr_viz.cli import main
+
+    path = write(tmp_path, json.dumps({"name": "x", "duration": 5, "pushes": [{"t": 3, "theta_dot": 0.5}]}))
+    assert main(["simulate", path, "--duration", "2"]) == 2
+    assert capsys.readouterr().err == "error: pushes[0]: t = 3.0 s is not within the run, [0, 2] s\n"

@@ -338,6 +338,19 @@ def test_a_branch_at_a_push_restarts_from_the_pushed_state():
     assert np.array_equal(sim.trace().data, full.data)
 
 
+def test_a_branch_keeps_the_pushes_up_to_its_instant():
+    sim = load_scenario("parallel-parking").simulator()
+    for t, push in ((1.0, 0.5), (3.0, -0.5)):
+        sim.run_until(t)
+        sim.kick(push)
+    sim.run_until(4.0)
+    assert sim.pushes == ((1.0, 0.5), (3.0, -0.5))
+    sim.branch(2.0)
+    assert sim.pushes == ((1.0, 0.5),)
+    sim.reset()
+    assert sim.pushes == ()
+
+
 def test_a_fallen_run_branched_with_new_settings_runs_again():
     sim = load_scenario("switching-saturated").simulator()  # plain clipping at 5 N m falls at 0.63 s
     sim.run_until(5.0)

@@ -138,9 +138,11 @@ class Duel:
             s.reset()
 
     def branch(self, t: float) -> tuple[Trace, Trace]:
-        """Both robots restart from their states recorded at time t (:meth:`Simulator.branch`); their runs so far."""
-        first = self.sims[0].branch(t)
-        return first, self.sims[1].branch(t)
+        """Both robots restart from their states recorded at time t (:meth:`Simulator.branch`); their runs so far.
+        Checked for both before either restarts: a refused branch changes neither."""
+        for s in self.sims:
+            s.restart_point(t)
+        return self.sims[0].branch(t), self.sims[1].branch(t)
 
     def metrics(self) -> tuple[RunMetrics, RunMetrics]:
         return self.sims[0].metrics(), self.sims[1].metrics()

@@ -304,20 +304,9 @@ class Simulator:
         self._backend.fold_state(self._acc[0], self._x, self._p)
         self._x = x.copy()
 
-    def branch(self, t: float, trace: Trace | None = None) -> Trace:
-        """Restart from the state recorded at time t, with the settings now in force; returns the run branched from.
-
-        The restart point is the last row at or before t (a push recorded at t counts: its row comes after
-        the one before the push) of ``trace``, or of this simulator's own history if ``trace`` is None. A
-        row holds the whole state X (all eight entries, to the bit) and every controller here is a function
-        of X and the parameters alone (no integrator or filter state; the aware layer's governor too),
-        so the branch continues exactly as a run at that instant would: with unchanged settings it repeats
-        the recorded continuation bit for bit, and two branches from one instant are identical. The history
-        becomes the rows up to the restart point (the last ``capacity`` of them); the summary
-        (:meth:`metrics`) restarts at the branch instant; a stopped run runs again. The time must be a whole
-        number of steps of the dt in force (a pending dt change still waits for a reset). ValueError if no
-        row is at or before t, or t is not a finite number.
-        """
+    def restart_point(self, t: float, trace: Trace | None = None) -> tuple[np.ndarray, int, int, np.ndarray]:
+        """Where :meth:`branch` would restart, without changing anything: (the recording's rows, how many of
+        them are kept, the step count, the state). ValueError as :meth:`branch` raises it."""
         if isinstance(t, bool) or not isinstance(t, (int, float)) or not math.isfinite(t):
             raise ValueError(f"a branch time must be a finite number of seconds, got {t!r}")
         rows = self.history.rows() if trace is None else np.array(trace.data, dtype=np.float64)
@@ -335,6 +324,23 @@ class Simulator:
         x = np.array(row[1:9], dtype=np.float64)
         if not np.all(np.isfinite(x)):
             raise ValueError(f"the state recorded at t = {float(row[0]):.6g} s is not finite")
+        return rows, n, steps, x
+
+    def branch(self, t: float, trace: Trace | None = None) -> Trace:
+        """Restart from the state recorded at time t, with the settings now in force; returns the run branched from.
+
+        The restart point is the last row at or before t (a push recorded at t counts: its row comes after
+        the one before the push) of ``trace``, or of this simulator's own history if ``trace`` is None. A
+        row holds the whole state X (all eight entries, to the bit) and every controller here is a function
+        of X and the parameters alone (no integrator or filter state; the aware layer's governor too),
+        so the branch continues exactly as a run at that instant would: with unchanged settings it repeats
+        the recorded continuation bit for bit, and two branches from one instant are identical. The history
+        becomes the rows up to the restart point (the last ``capacity`` of them); the summary
+        (:meth:`metrics`) restarts at the branch instant; a stopped run runs again. The time must be a whole
+        number of steps of the dt in force (a pending dt change still waits for a reset). ValueError if no
+        row is at or before t, or t is not a finite number.
+        """
+        rows, n, steps, x = self.restart_point(t, trace)
         ghost = Trace.adopt(rows) if trace is None else trace
         self._x = x
         self._steps = steps

@@ -145,3 +145,14 @@ def test_each_named_alternative_is_a_set_assignment_that_changes_what_it_names(n
 def test_an_alternative_refuses_a_setting_naming_the_flag():
     with pytest.raises(SettingError, match=r"^--with: kappa = -1\.0 is not allowed"):
         alternative(load_scenario("switching"), ["kappa=-1"])
+
+
+def test_a_branch_that_one_robot_cannot_take_changes_neither():
+    base = load_scenario("switching-saturated")
+    duel = Duel(base, alternative(base, ["saturation=aware"]), capacity=50)  # 0.5 s of history each
+    duel.step(3000)  # the clipped robot's history ends at its fall, 0.63 s; the other's starts at 2.5 s
+    before = [(s.t, s.status, s.trace().data.copy()) for s in duel.sims]
+    with pytest.raises(ValueError, match="no recorded state at or before t = 1"):
+        duel.branch(1.0)
+    for (t, status, rows), sim in zip(before, duel.sims, strict=True):
+        assert (sim.t, sim.status) == (t, status) and np.array_equal(sim.trace().data, rows)

@@ -11,7 +11,11 @@ missing entries take the paper's defaults (sec. 5.2), unknown keys are refused::
      "gains": {"sigma", "kappa", "k_d", "k_c", "k_b", "k_F"},
      "u_max": number | null, "dt": s,
      "posture_sign": "working" | "printed", "saturation": "clip" | "aware",
-     "theta_limit": rad, "balance": "cl" | "lqr"}
+     "theta_limit": rad, "balance": "cl" | "lqr",
+     "pushes": [{"t": s, "theta_dot": rad/s}, ...]}
+
+A push adds ``theta_dot`` to the pitch rate at the step nearest to ``t`` (0 <= t <= duration), as
+:meth:`~smr_viz.simulator.Simulator.kick` does; at most MAX_PUSHES of them.
 """
 
 from __future__ import annotations
@@ -39,16 +43,20 @@ __all__ = [
     "bundled_scenarios",
     "scenario_dir",
     "parse_scenario",
+    "scenario_from_bytes",
     "MAX_NAME",
     "MAX_DESCRIPTION",
     "MAX_FILE_BYTES",
     "MAX_DEPTH",
+    "MAX_PUSHES",
 ]
 
 MAX_NAME = 80  # characters of a scenario's name
 MAX_DESCRIPTION = 1000  # characters of its description
 MAX_FILE_BYTES = 1_000_000  # a scenario file is a few hundred bytes; 1 MB leaves room for comments in descriptions
-MAX_DEPTH = 16  # nesting of objects and arrays in a scenario file (the format needs 2)
+MAX_DEPTH = 16  # nesting of objects and arrays in a scenario file (the format needs 3 with pushes)
+MAX_PUSHES = 1000  # pushes in one scenario
+_PUSH_RATE = 1e3  # rad/s: the largest pitch-rate change of one push (the range of the state's rates)
 
 
 class ScenarioError(ValueError):
@@ -72,6 +80,7 @@ class Scenario:
     config: SimConfig = field(default_factory=SimConfig)
     initial: State = field(default_factory=State)
     goal: Posture = field(default_factory=Posture)
+    pushes: tuple[tuple[float, float], ...] = ()
 
     def __post_init__(self) -> None:
         """Refuse fields of the wrong kind with a ValueError naming the field and the value."""
@@ -83,6 +92,7 @@ class Scenario:
             value = getattr(self, name)
             if not isinstance(value, cls):
                 raise ValueError(f"{name} must be a {cls.__name__}, got {shown(value)}")
+        object.__setattr__(self, "pushes", _check_pushes(self.pushes, self.config.duration))
 
     @property
     def duration(self) -> float:
@@ -94,12 +104,37 @@ class Scenario:
 
         return Simulator(self.robot, self.gains, self.config, self.initial, self.goal, **kwargs)
 
+    def run(self, **kwargs: Any) -> Simulator:
+        """A simulator of this scenario (``kwargs`` as :class:`~smr_viz.simulator.Simulator` takes them) run
+        for the scenario's duration with its pushes, each at the step nearest its time: what ``smr-viz
+        simulate`` and ``smr-viz compare`` run, and what a live run with the same pushes records."""
+        sim = self.simulator(**kwargs)
+        for t, dv in self.pushes:
+            step = min(round(t / sim.dt), round(self.duration / sim.dt))
+            if step > sim.steps:
+                sim.step(step - sim.steps)
+            if sim.stopped:
+                break
+            sim.kick(dv)
+        sim.run_until(self.duration)
+        return sim
+
+    @classmethod
+    def from_simulator(cls, sim: Simulator, name: str, description: str = "") -> Scenario:
+        """The settings now in force in ``sim`` (robot, gains, options, goal, initial state; a dt change
+        that waits for a reset included) and the pushes since its reset, as a scenario: its run replays the
+        simulator's run since the reset bit for bit when no setting changed on the way (a change made
+        mid-run is replayed from the start)."""
+        pushes = tuple(p for p in sim.pushes if p[0] <= sim.config.duration)
+        return cls(name, description, sim.robot, sim.gains, sim.config, sim.initial, sim.goal, pushes)
+
     def replace(self, **changes: Any) -> Scenario:
         return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict[str, Any]:
         """The scenario as a JSON-ready dict in the file format (round-trips through parse_scenario)."""
         c = self.config
+        pushes = {"pushes": [{"t": t, "theta_dot": dv} for t, dv in self.pushes]} if self.pushes else {}
         return {
             "name": self.name,
             "description": self.description,
@@ -115,13 +150,44 @@ class Scenario:
             "saturation": c.saturation,
             "theta_limit": c.theta_limit,
             "balance": c.balance,
+            **pushes,
         }
+
+    def to_json(self) -> str:
+        """The scenario file's text (:meth:`to_dict`; floats written exactly, so it replays bit for bit)."""
+        return json.dumps(self.to_dict(), indent=2, allow_nan=False) + "\n"
 
 
 _TOP_KEYS = {
     "name", "description", "duration", "controller", "initial", "goal", "robot", "gains",
-    "u_max", "dt", "posture_sign", "saturation", "theta_limit", "balance",
+    "u_max", "dt", "posture_sign", "saturation", "theta_limit", "balance", "pushes",
 }  # fmt: skip
+
+
+def _check_pushes(pushes: Any, duration: float) -> tuple[tuple[float, float], ...]:
+    """pushes as a tuple of (t, theta_dot) floats in time order (a stable sort), or ValueError naming the push."""
+    if not isinstance(pushes, (tuple, list)):
+        raise ValueError(f"pushes must be a list of (t, theta_dot) pairs, got {shown(pushes)}")
+    if len(pushes) > MAX_PUSHES:
+        raise ValueError(f"pushes: at most {MAX_PUSHES} pushes, got {len(pushes)}")
+    out = []
+    for i, p in enumerate(pushes):
+        ok = isinstance(p, (tuple, list)) and len(p) == 2
+        ok = ok and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in p)
+        if not ok:
+            raise ValueError(f"pushes[{i}] must be a pair (t in s, theta_dot in rad/s), got {shown(p)}")
+        t, dv = float(p[0]), float(p[1])
+        if not (math.isfinite(t) and 0.0 <= t <= duration):
+            raise ValueError(f"pushes[{i}]: t = {shown(p[0])} s is not within the run, [0, {duration:g}] s")
+        if not (math.isfinite(dv) and abs(dv) <= _PUSH_RATE):
+            raise ValueError(
+                f"pushes[{i}]: theta_dot = {shown(p[1])} is not allowed: a push changes the pitch rate by at most "
+                f"{_PUSH_RATE:g} rad/s"
+            )
+        out.append((t, dv))
+    return tuple(sorted(out, key=lambda p: p[0]))
+
+
 _SECTIONS: dict[str, type] = {"initial": State, "goal": Posture, "robot": RobotParams, "gains": Gains}
 
 
@@ -183,6 +249,23 @@ def _section(where: str, cls: type, raw: Any) -> Any:
         raise ScenarioError(f"{where}: {e}") from None
 
 
+def _pushes(where: str, raw: Any) -> tuple[tuple[float, float], ...]:
+    """The file's pushes, [{"t": s, "theta_dot": rad/s}, ...], as (t, theta_dot) pairs (checked by Scenario)."""
+    if not isinstance(raw, list):
+        raise ScenarioError(f'{where}: expected a list of {{"t": s, "theta_dot": rad/s}} objects, got {shown(raw)}')
+    if len(raw) > MAX_PUSHES:
+        raise ScenarioError(f"{where}: at most {MAX_PUSHES} pushes, got {len(raw)}")
+    out = []
+    for i, item in enumerate(raw):
+        if not isinstance(item, dict):
+            raise ScenarioError(f'{where}[{i}]: expected an object {{"t": s, "theta_dot": rad/s}}, got {shown(item)}')
+        _keys(f"{where}[{i}]", item, {"t", "theta_dot"})
+        if set(item) != {"t", "theta_dot"}:
+            raise ScenarioError(f"{where}[{i}]: a push has both keys t and theta_dot")
+        out.append((_number(f"{where}[{i}].t", item["t"]), _number(f"{where}[{i}].theta_dot", item["theta_dot"])))
+    return tuple(out)
+
+
 def _names(cls: type) -> str:
     return ", ".join(f.name for f in dataclasses.fields(cls))
 
@@ -206,6 +289,8 @@ def parse_scenario(doc: Any, source: str = "scenario") -> Scenario:
     if "name" not in doc:
         raise ScenarioError(f"{source}: missing key 'name' (a short identifier, e.g. \"parallel-parking\")")
     parts = {k: _section(f"{source}: {k}", cls, doc[k]) for k, cls in _SECTIONS.items() if k in doc}
+    if "pushes" in doc:
+        parts["pushes"] = _pushes(f"{source}: pushes", doc["pushes"])
     cfg: dict[str, Any] = {}
     for key in ("duration", "dt", "theta_limit"):
         if key in doc:
@@ -248,8 +333,20 @@ def _exists(path: Path) -> bool:
         return False
 
 
-def _read(path: Path, label: str) -> str:
-    """The text of a scenario file: a regular file of at most MAX_FILE_BYTES, UTF-8."""
+def _decode(data: bytes, label: str) -> str:
+    """The text of a scenario file's bytes: at most MAX_FILE_BYTES, UTF-8 (a byte-order mark allowed)."""
+    if len(data) > MAX_FILE_BYTES:
+        raise ScenarioError(
+            f"scenario file {label} is larger than {MAX_FILE_BYTES / 1e6:g} MB; a scenario is a few hundred bytes"
+        )
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as e:
+        raise ScenarioError(f"scenario file {label} is not UTF-8 text: {e.reason} at byte {e.start}") from None
+
+
+def _read(path: Path, label: str) -> bytes:
+    """The bytes of a scenario file: a regular file, at most MAX_FILE_BYTES + 1 of them read."""
     flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0)
     try:
         fd = os.open(path, flags)  # non-blocking: opening a FIFO must not wait for a writer
@@ -266,19 +363,34 @@ def _read(path: Path, label: str) -> str:
         if not stat.S_ISREG(st.st_mode):
             raise ScenarioError(f"scenario file {label} is not a regular file (a device, a FIFO or a socket)")
         with os.fdopen(fd, "rb", closefd=False) as f:
-            data = f.read(MAX_FILE_BYTES + 1)
+            return f.read(MAX_FILE_BYTES + 1)
     except OSError as e:
         raise ScenarioError(f"scenario file {label} cannot be read: {e.strerror}") from None
     finally:
         os.close(fd)
-    if len(data) > MAX_FILE_BYTES:
-        raise ScenarioError(
-            f"scenario file {label} is larger than {MAX_FILE_BYTES / 1e6:g} MB; a scenario is a few hundred bytes"
-        )
+
+
+def _from_text(content: str, source: str) -> Scenario:
+    """A scenario from a file's text; ``source`` (the file's name) labels the messages."""
+    label = _label(source)
+    if _depth(content) > MAX_DEPTH:
+        raise ScenarioError(f"{label}: objects or arrays nest more than {MAX_DEPTH} levels deep (a scenario needs 3)")
     try:
-        return data.decode("utf-8-sig")  # a byte-order mark is allowed
-    except UnicodeDecodeError as e:
-        raise ScenarioError(f"scenario file {label} is not UTF-8 text: {e.reason} at byte {e.start}") from None
+        doc = json.loads(content, parse_int=_parse_int)
+    except json.JSONDecodeError as e:
+        raise ScenarioError(f"{label}: not valid JSON: {e.msg} at line {e.lineno}, column {e.colno}") from None
+    except RecursionError:  # a safety net: the count above reads valid JSON as the parser does
+        raise ScenarioError(f"{label}: objects or arrays nest too deep") from None
+    return parse_scenario(doc, source)
+
+
+def scenario_from_bytes(data: bytes, source: str = "scenario.json") -> Scenario:
+    """A scenario from the bytes of a file that did not come from disk (e.g. an upload), checked exactly as
+    :func:`load_scenario` checks a file: size, UTF-8, nesting, JSON, keys and values. ScenarioError (one line,
+    starting with ``source``) otherwise."""
+    if not isinstance(data, (bytes, bytearray)):
+        raise ScenarioError(f"a scenario file's content is bytes, got {shown(data)}")
+    return _from_text(_decode(bytes(data[: MAX_FILE_BYTES + 1]), _label(str(source))), str(source))
 
 
 def load_scenario(name_or_path: str | os.PathLike[str]) -> Scenario:
@@ -296,17 +408,8 @@ def load_scenario(name_or_path: str | os.PathLike[str]) -> Scenario:
             raise ScenarioError(
                 f"unknown scenario {shown(text)}; bundled scenarios are: {names} (or give a path to a .json file)"
             )
-    label = _label(path.name)
-    content = _read(path, shown(text, width=160))  # paths: long enough to keep the file's name
-    if _depth(content) > MAX_DEPTH:
-        raise ScenarioError(f"{label}: objects or arrays nest more than {MAX_DEPTH} levels deep (a scenario needs 2)")
-    try:
-        doc = json.loads(content, parse_int=_parse_int)
-    except json.JSONDecodeError as e:
-        raise ScenarioError(f"{label}: not valid JSON: {e.msg} at line {e.lineno}, column {e.colno}") from None
-    except RecursionError:  # a safety net: the count above reads valid JSON as the parser does
-        raise ScenarioError(f"{label}: objects or arrays nest too deep") from None
-    return parse_scenario(doc, path.name)
+    label = shown(text, width=160)  # paths: long enough to keep the file's name
+    return _from_text(_decode(_read(path, label), label), path.name)
 
 
 def bundled_scenarios() -> list[str]:

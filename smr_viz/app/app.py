@@ -17,19 +17,21 @@ import math
 import socket
 import threading
 import time
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
 import viser
 
 from ..designsweep.heatmap import SweepResult
+from ..lessons import Lesson, load_lessons
 from ..scenarios import Scenario, bundled_scenarios, load_scenario, scenario_dir
 from . import tabs
 from .admission import Gate
 from .backends import LIVE
 from .camera import CameraDirector
 from .guard import GuiGuard, OriginPolicy, origin_check
+from .lessons_tab import LessonsTab
 from .loop import Frame, SimLoop
 from .panel import Panel
 from .scene import RobotScene, setup_world
@@ -60,6 +62,7 @@ class Session:
         guard: GuiGuard | None = None,
         sweeps: Mapping[str, SweepResult] | None = None,
         clients: Callable[[], Iterable[Any]] = lambda: (),
+        lessons: Sequence[Lesson] = (),
     ) -> None:
         self._notify = notify
         self._count = 0
@@ -73,6 +76,10 @@ class Session:
         self.panel = Panel(gui, self.loop.post, scenario, self.scene, presets=presets, guard=guard, camera=self.camera)
         with self.panel.add_view_tab("Sweep map", "grid-dots"):
             self.sweep_view = SweepView(gui, sweeps or {}, guard)
+        with self.panel.add_view_tab("Lessons", "school"):
+            self.lessons = LessonsTab(
+                gui, lessons, self.panel.plots, panel=self.panel, post=self.loop.post, guard=guard
+            )
 
     def _render(self, frame: Frame) -> None:
         if self._closed.is_set():
@@ -87,6 +94,7 @@ class Session:
             if frame.views is not None:
                 self.panel.plots.update(frame.views)
                 self.panel.analysis.update(frame)
+                self.lessons.update(frame)
             now = time.monotonic()
             if self._count % STATUS_EVERY == 0 or frame.events or now - self._status_at >= STATUS_MAX_GAP:
                 self._status_at = now
@@ -161,6 +169,8 @@ class App:
     no limit); a later one is told the server is full (:mod:`smr_viz.app.admission`). A worker process of
     :mod:`smr_viz.app.workers` passes the listening socket it shares (``sock``) and its ``gate`` (which
     counts the clients of all the workers) instead.
+    ``lessons``: the Lessons tab's lessons (None: the bundled ones, :func:`smr_viz.lessons.load_lessons`, read
+    here once).
     """
 
     def __init__(
@@ -179,6 +189,7 @@ class App:
         max_clients: int | None = None,
         sock: socket.socket | None = None,
         gate: Gate | None = None,
+        lessons: Sequence[Lesson] | None = None,
     ) -> None:
         if not (math.isfinite(plot_hz) and 0 < plot_hz <= fps):
             raise ValueError(f"plot_hz = {plot_hz!r} is not allowed; choose a rate in (0, fps = {fps:g}] Hz")
@@ -191,6 +202,8 @@ class App:
         else:
             raise ValueError(f"unknown scenario {scenario!r}; offered: {', '.join(self.scenarios)}")
         self.sweeps = dict(sweeps or {})
+        # the lessons offered in the Lessons tab: read once here (smr_viz.lessons); a client picks one by name
+        self.lessons: tuple[Lesson, ...] = tuple(load_lessons() if lessons is None else lessons)
         self.host = host
         self.origins = OriginPolicy(host, allow_origins)
         self.requested_port = port
@@ -269,6 +282,7 @@ class App:
                 guard=shared_guard,
                 sweeps=self.sweeps,
                 clients=lambda: list(server.get_clients().values()),
+                lessons=self.lessons,
             )
             self.shared_session.start()
             return
@@ -282,7 +296,7 @@ class App:
             session = Session(
                 client.scene, client.gui, self.scenario, notify, atomic=self._wakes.atomic(client), fps=self.fps,
                 plot_hz=self.plot_hz, presets=self.scenarios, guard=guard, sweeps=self.sweeps,
-                clients=lambda: (client,),
+                clients=lambda: (client,), lessons=self.lessons,
             )  # fmt: skip
             with self._lock:
                 self.sessions[client.client_id] = session

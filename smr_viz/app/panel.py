@@ -569,6 +569,16 @@ class Panel:
         self._scene.set_goal_pose(scn.goal.psi, scn.goal.x, scn.goal.y)
         self._post(LoadScenario(scn))
 
+    def show_values(self, scn: Scenario) -> None:
+        """Show a scenario's parameter values in the inputs without loading it (posts nothing; the caller posts
+        the commands that set them, e.g. a lesson's "show me", smr_viz.app.lessons_tab)."""
+        self.gains.show(scn.gains)
+        self.goal.show(scn.goal)
+        self.initial.show(scn.initial)
+        self.robot.show(scn.robot)
+        self._show_config(scn.config)
+        self._scene.set_goal_pose(scn.goal.psi, scn.goal.x, scn.goal.y)
+
     def _show_preset(self, name: str) -> None:
         """The dropdown shows "NAME (running)" over every scenario's plain name, so that picking NAME, even the
         one running, restarts it (a dropdown tells nothing when its current entry is picked again)."""

@@ -1,4 +1,8 @@
-"""Serve the live smr-viz app: ``python server.py [--host H] [--port P] [--scenario NAME|PATH ...] [--cheap-lighting] [--shared]``.
+"""Serve the live smr-viz app: ``python server.py [--host H] [--port P] [--scenario NAME|PATH ...] [--cheap-lighting] [--shared] [--lecturer]``.
+
+``--lecturer``: one robot for the class, steered only by the tabs opened at the sign-in address printed
+on the console (smr_viz.app.classroom); the other tabs watch it without controls. One process (not
+with ``--workers``).
 
 ``--plot-hz HZ`` sets the refresh rate of the plots, trail and markers (default 10).
 ``--workers N`` spreads the tabs' robots over N processes (default: one per core; 1 with ``--shared``);
@@ -103,6 +107,11 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "--shared", action="store_true", help="one robot for every client (a lecturer's demo) instead of one per tab"
     )
     p.add_argument(
+        "--lecturer", action="store_true",
+        help="lecturer mode: one robot for everybody, steered only by the tabs opened at the sign-in address "
+        "printed on this console; every other tab watches (no controls)",
+    )  # fmt: skip
+    p.add_argument(
         "--allow-origin", type=_origin, action="append", default=[], metavar="ORIGIN",
         help="also let pages from ORIGIN (scheme://host[:port], e.g. a reverse proxy's) connect; repeatable. "
         "Without it only the server's own address may (a page from anywhere else gets 403)",
@@ -127,8 +136,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     args = p.parse_args(argv)
     if args.shared and args.workers not in (None, 1):
         p.error("--shared runs one robot for everybody in one process: leave out --workers")
+    if args.lecturer and args.workers not in (None, 1):
+        p.error("--lecturer runs one robot for the class in one process: leave out --workers")
     if args.workers is None:
-        args.workers = 1 if args.shared else default_workers()
+        args.workers = 1 if args.shared or args.lecturer else default_workers()
     if args.max_clients is None:
         args.max_clients = PER_WORKER * args.workers
     return args
@@ -165,13 +176,20 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     from smr_viz.app.app import DEFAULT_SCENARIO, App
     from smr_viz.app.backends import LIVE
+    from smr_viz.app.classroom import new_token
     from smr_viz.app.guard import is_loopback
     from smr_viz.app.workers import Supervisor, WorkerConfig
+    from smr_viz.lessons import LessonError, load_lessons
     from smr_viz.scenarios import Scenario, ScenarioError, load_scenario
 
     sweeps, problem = _load_sweeps(args.sweep)
     if problem is not None:
         sys.stderr.write(f"server.py: error: --sweep: {problem}\n")
+        return 2
+    try:
+        lessons = load_lessons()  # once, here; a worker process reads the same files when it starts
+    except LessonError as e:
+        sys.stderr.write(f"server.py: error: lessons: {e}\n")
         return 2
     loaded: list[Scenario] = []
     try:
@@ -194,7 +212,7 @@ def main(argv: list[str] | None = None) -> int:
             app = App(
                 args.host, args.port, loaded[0], scenarios=loaded, sweeps=sweeps, allow_origins=args.allow_origin,
                 cheap_lighting=args.cheap_lighting, shared=args.shared, plot_hz=args.plot_hz,
-                max_clients=args.max_clients,
+                max_clients=args.max_clients, lessons=lessons, lecturer=new_token() if args.lecturer else None,
             )  # fmt: skip
     except ScenarioError as e:
         sys.stderr.write(f"server.py: error: --scenario: {e}\n")
@@ -214,11 +232,20 @@ def main(argv: list[str] | None = None) -> int:
         except OSError as e:
             sys.stderr.write(f"server.py: error: cannot listen on {args.host}:{args.port}: {e}\n")
             return 2
-        mode = "one robot for all clients" if args.shared else "one robot per browser tab"
+        if args.lecturer:
+            mode = "lecturer mode: one robot, steered from the sign-in address below"
+        else:
+            mode = "one robot for all clients" if args.shared else "one robot per browser tab"
         mode += f", {args.workers} worker processes" if args.workers > 1 else ""
         mode += f", at most {args.max_clients} tabs"
         where = f" (or this machine's address, port {app.port})" if args.host in ("0.0.0.0", "::") else ""
         print(f"smr-viz: scenario {scenario.name!r}, {mode}. Open {app.url}{where}  (Ctrl-C to stop)", flush=True)
+        if isinstance(app, App) and app.lecturer_url is not None:
+            print(
+                f"smr-viz: lecturer, sign in at {app.lecturer_url} (keep it to yourself: whoever opens it steers; "
+                "it redirects to the plain address, and the students open the address above)",
+                flush=True,
+            )
         if LIVE.state == "compiling":
             print(
                 "smr-viz: the first start of this version on this machine: the kernels are compiled in the background "

@@ -27,12 +27,16 @@ from _viser_client import CAMERA, decode, encode
 from helpers import wait_for
 
 
-async def open_websocket(port: int, *, origin: str | None = None, host: str = "127.0.0.1") -> Any:
-    """A websocket to the app as viser's page opens it (its subprotocol), from ``origin`` (None: no Origin header)."""
+async def open_websocket(
+    port: int, *, origin: str | None = None, host: str = "127.0.0.1", cookie: str | None = None
+) -> Any:
+    """A websocket to the app as viser's page opens it (its subprotocol), from ``origin`` (None: no Origin header),
+    with the ``Cookie`` header ``cookie`` (None: none)."""
     return await websockets.asyncio.client.connect(
         f"ws://{host}:{port}",
         subprotocols=[websockets.typing.Subprotocol(f"viser-v{viser.__version__}")],
         origin=None if origin is None else websockets.typing.Origin(origin),
+        additional_headers=None if cookie is None else {"Cookie": cookie},
         max_size=None,
         open_timeout=10,
     )
@@ -56,7 +60,13 @@ class RawClient:
     """
 
     def __init__(
-        self, port: int, *, origin: str | None = None, host: str = "127.0.0.1", storage: dict[str, str] | None = None
+        self,
+        port: int,
+        *,
+        origin: str | None = None,
+        host: str = "127.0.0.1",
+        storage: dict[str, str] | None = None,
+        cookie: str | None = None,
     ) -> None:
         self.storage: dict[str, str] = {} if storage is None else storage
         self.contents: dict[str, str] = {}  # uuid -> the latest text of a markdown element
@@ -71,7 +81,7 @@ class RawClient:
         self._loop = asyncio.new_event_loop()
         self._thread = threading.Thread(target=self._loop.run_forever, name="raw-client", daemon=True)
         self._thread.start()
-        self._ws = self._run(open_websocket(port, origin=origin, host=host))
+        self._ws = self._run(open_websocket(port, origin=origin, host=host, cookie=cookie))
         self._reader = asyncio.run_coroutine_threadsafe(self._read(), self._loop)
         with contextlib.suppress(websockets.exceptions.ConnectionClosed):  # a server may close at once (full)
             self.send(CAMERA)

@@ -30,6 +30,7 @@ from . import tabs
 from .admission import Gate
 from .backends import LIVE
 from .camera import CameraDirector
+from .classroom import Classroom, LecturerKey
 from .guard import GuiGuard, OriginPolicy, origin_check
 from .lessons_tab import LessonsTab
 from .loop import Frame, SimLoop
@@ -170,7 +171,9 @@ class App:
     :mod:`smr_viz.app.workers` passes the listening socket it shares (``sock``) and its ``gate`` (which
     counts the clients of all the workers) instead.
     ``lessons``: the Lessons tab's lessons (None: the bundled ones, :func:`smr_viz.lessons.load_lessons`, read
-    here once).
+    here once). ``lecturer``: a token (:func:`smr_viz.app.classroom.new_token`) for lecturer mode: one robot
+    for everybody, steered only by the tabs that signed in at :attr:`lecturer_url`
+    (:mod:`smr_viz.app.classroom`; ``shared`` is then implied).
     """
 
     def __init__(
@@ -190,6 +193,7 @@ class App:
         sock: socket.socket | None = None,
         gate: Gate | None = None,
         lessons: Sequence[Lesson] | None = None,
+        lecturer: str | None = None,
     ) -> None:
         if not (math.isfinite(plot_hz) and 0 < plot_hz <= fps):
             raise ValueError(f"plot_hz = {plot_hz!r} is not allowed; choose a rate in (0, fps = {fps:g}] Hz")
@@ -204,6 +208,9 @@ class App:
         self.sweeps = dict(sweeps or {})
         # the lessons offered in the Lessons tab: read once here (smr_viz.lessons); a client picks one by name
         self.lessons: tuple[Lesson, ...] = tuple(load_lessons() if lessons is None else lessons)
+        # lecturer mode (smr_viz.app.classroom): one robot, steered by the tabs that signed in with this token
+        self.lecturer = LecturerKey(lecturer) if lecturer is not None else None
+        self.classroom: Classroom | None = None
         self.host = host
         self.origins = OriginPolicy(host, allow_origins)
         self.requested_port = port
@@ -230,13 +237,19 @@ class App:
     def url(self) -> str:
         return url_for(self.host, self.port)
 
+    @property
+    def lecturer_url(self) -> str | None:
+        """The lecturer's sign-in address in lecturer mode (None otherwise): print it on the console only."""
+        return None if self.lecturer is None else self.lecturer.sign_in(self.url)
+
     def start(self) -> None:
         # Serve at once: the robots run on the interpreted kernels until the compiled ones are loaded (compiled
         # in a background process on a cold cache); each switches at a step boundary (smr_viz.app.backends).
         LIVE.start()
         self.gate.open()  # before viser serves: a place taken from here on is counted
         try:
-            with origin_check(self.origins, sock=self.sock, gate=self.gate) as checked:
+            respond = self.lecturer.respond if self.lecturer is not None else None
+            with origin_check(self.origins, sock=self.sock, gate=self.gate, respond=respond) as checked:
                 server = viser.ViserServer(host=self.host, port=self.requested_port, verbose=False)
         except BaseException:
             self.gate.close()
@@ -264,6 +277,13 @@ class App:
                 client.add_notification(title, body, color="red", auto_close_seconds=8.0)
 
         shared_guard = GuiGuard(server.gui, refused)  # what clients send to server.gui (the shared robot's panel)
+        if self.lecturer is not None:
+            self.classroom = Classroom(
+                server, self.scenario, self.lecturer, presets=self.scenarios, lessons=self.lessons,
+                sweeps=self.sweeps, refused=refused, wakes=self._wakes, fps=self.fps, plot_hz=self.plot_hz,
+            )  # fmt: skip
+            self.classroom.start()
+            return
         if self.shared:
 
             def notify_all(title: str, body: str) -> None:
@@ -329,6 +349,9 @@ class App:
             self.shared_session = None
         for s in sessions:
             s.close()
+        if self.classroom is not None:
+            self.classroom.close()
+            self.classroom = None
         if self.server is not None:
             self.server.stop()
             self.server = None

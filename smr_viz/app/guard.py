@@ -160,13 +160,20 @@ class OriginPolicy:
 _SWAP_LOCK = threading.Lock()
 
 
-def _checking(policy: OriginPolicy, port: int, inner: Callable[..., Any] | None) -> Callable[..., Any]:
-    """A websockets ``process_request`` that refuses a foreign Origin with 403, then defers to ``inner``."""
+def _checking(
+    policy: OriginPolicy, port: int, inner: Callable[..., Any] | None, first: Callable[..., Any] | None = None
+) -> Callable[..., Any]:
+    """A websockets ``process_request`` that refuses a foreign Origin with 403, then asks ``first`` (a response,
+    or None to go on), then defers to ``inner``."""
 
     def process_request(connection: Any, request: Any) -> Any:
         origins = request.headers.get_all("Origin")
         if len(origins) > 1 or not policy.allows(origins[0] if origins else None, port):
             return connection.respond(http.HTTPStatus.FORBIDDEN, "Forbidden: this page's origin may not use the app.\n")
+        if first is not None:
+            response = first(connection, request)
+            if response is not None:
+                return response
         return None if inner is None else inner(connection, request)
 
     return process_request
@@ -190,7 +197,11 @@ def _admitting(handler: Callable[..., Any], gate: Gate) -> Callable[..., Any]:
 
 @contextlib.contextmanager
 def origin_check(
-    policy: OriginPolicy, *, sock: socket.socket | None = None, gate: Gate | None = None
+    policy: OriginPolicy,
+    *,
+    sock: socket.socket | None = None,
+    gate: Gate | None = None,
+    respond: Callable[[Any, Any], Any] | None = None,
 ) -> Iterator[list[int]]:
     """While the block runs, every ``websockets.asyncio.server.serve`` call checks Origin headers with ``policy``.
 
@@ -199,7 +210,9 @@ def origin_check(
     the block; it returns once its server thread listens. ``sock``: serve on this listening socket
     (shared by the worker processes of :mod:`smr_viz.app.workers`) instead of binding the host and
     port viser asks for. ``gate``: every websocket asks it for a place before viser sees it
-    (:mod:`smr_viz.app.admission`); HTTP requests (the page) are served regardless.
+    (:mod:`smr_viz.app.admission`); HTTP requests (the page) are served regardless. ``respond(connection,
+    request)``: asked first about every request that passed the check (a response, or None for viser's
+    own; the lecturer's sign-in, :mod:`smr_viz.app.classroom`).
     """
     applied: list[int] = []
     with _SWAP_LOCK:
@@ -213,7 +226,7 @@ def origin_check(
                 port_number = int(sock.getsockname()[1])
             else:
                 port_number = int(port)
-            kwargs["process_request"] = _checking(policy, port_number, kwargs.get("process_request"))
+            kwargs["process_request"] = _checking(policy, port_number, kwargs.get("process_request"), respond)
             if gate is not None:
                 handler = _admitting(handler, gate)
             applied.append(port_number)

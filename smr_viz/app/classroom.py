@@ -28,8 +28,8 @@ refused by ``server.py``.
 
 from __future__ import annotations
 
-import hashlib
 import dataclasses
+import hashlib
 import hmac
 import http
 import math
@@ -48,9 +48,9 @@ from ..params import Gains
 from ..scenarios import Scenario
 from .camera import CameraDirector
 from .controls import RecordControls, from_client
+from .frames import ViewData
 from .guard import GuiGuard
 from .lessons_tab import CHARTS, LessonsTab
-from .frames import ViewData
 from .loop import Command, Frame, SimLoop
 from .panel import MAIN_WIDTH, SIDE_WIDTH, Panel, _budget_text, _status_text
 from .plots import Plots
@@ -78,7 +78,7 @@ STATUS_MAX_GAP = 0.25
 SEAT_GAINS = ("sigma", "k_c", "k_d", "kappa")  # what a student's tab shows of the gains (read-only)
 STUDENT_NOTE = (
     "**You are watching the lecturer's robot.** The lecturer steers it and chooses the lesson; the values in "
-    "force show below (read-only), the charts on the left."
+    "force show below (read-only), the charts in the Plots panel (on the left; below on a phone)."
 )
 LECTURER_NOTE = "**Lecturer:** you steer this robot; every other tab watches it and the lesson you choose."
 

@@ -85,10 +85,10 @@ def _sections(lesson: Lesson) -> list[tuple[str, str]]:
 def lesson_markdown(lesson: Lesson, revealed: bool) -> str:
     """The lesson's text for the tab: its set-up, what to watch and the question; with ``revealed`` (after "show
     me") also its other sections (what the change does, an answer)."""
-    parts = [f"### {lesson.title}"]
+    parts = [f"#### {lesson.title}"]
     for name, text in _sections(lesson):
         if name in _FIRST or revealed:
-            parts.append(f"#### {name}\n\n{text}")
+            parts.append(f"###### {name}\n\n{text}")
     if not revealed:
         parts.append(f"*Press **Show me: {lesson.show_me_label}** to see the change.*")
     return "\n\n".join(parts)
@@ -169,10 +169,10 @@ class LessonsTab:
             self.gui_show_me = gui.add_button("Show me", disabled=True, hint="apply the lesson's change and run again")
             self.gui_back = gui.add_button("Back to the start", disabled=True, hint="load the lesson's scenario again")
             gui.add_html(explain_html("Show me restarts the lesson's run with its change; Back to the start without."))
-        self.gui_text = gui.add_markdown(" ")
-        self.gui_watch = gui.add_markdown(" ")
+        self.gui_watch = gui.add_markdown(" ")  # above the text, so that it stays in view
         self.gui_note = gui.add_markdown(" ")
         self.gui_note.visible = False
+        self.gui_text = gui.add_markdown(" ")
         if not self.read_only:
             self.gui_lesson.on_update(from_client(self._picked))
             self.gui_show_me.on_click(from_client(lambda _e: self.show_me()))
@@ -252,6 +252,8 @@ class LessonsTab:
     def _set_lesson(self, lesson: Lesson | None, revealed: bool, *, notify: bool = True) -> None:
         changed = lesson is not self.lesson or revealed != self.revealed
         self.lesson, self.revealed = lesson, revealed
+        if self.read_only:
+            self.gui_intro.visible = lesson is None
         self.gui_text.content = lesson_markdown(lesson, revealed) if lesson is not None else " "
         self._watch_text = ""
         self.gui_watch.content = self._watch_line(lesson, None) if lesson is not None else " "

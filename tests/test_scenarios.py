@@ -5,6 +5,7 @@ import json
 import math
 import os
 
+import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -19,6 +20,7 @@ from smr_viz.scenarios import (
     bundled_scenarios,
     load_scenario,
     parse_scenario,
+    scenario_from_bytes,
 )
 
 _SECTION_KEYS = {f.name for cls in (RobotParams, Gains, State, Posture) for f in dataclasses.fields(cls)}
@@ -264,3 +266,146 @@ def test_deeply_nested_documents_are_refused_without_recursion():
         parse_scenario({"name": "x", "robot": {"m_b": nested}})
     with pytest.raises(ScenarioError, match="a scenario must be a JSON object, got an array of 1 item"):
         parse_scenario([nested])
+
+
+# ---- export: the settings in force as a file; uploads read by the same code as files -------------
+def test_the_settings_in_force_export_to_a_file_that_simulate_replays_bit_for_bit(tmp_path, capsys):
+    from smr_viz.cli import main
+
+    sim = load_scenario("switching").simulator()
+    sim.step(700)  # a run under way when the settings change, as in the app
+    sim.set_gains(sim.gains.replace(k_d=0.1 + 0.2, kappa=7.3, sigma=-0.31))  # 0.1 + 0.2: a float with 17 digits
+    sim.set_goal(Posture(psi=0.4, x=1.0 / 3.0, y=-0.7))
+    sim.set_robot(sim.robot.replace(m_b=17.25))
+    sim.set_config(sim.config.replace(u_max=30.0, saturation="aware", duration=25.0))
+    sim.reset(State(psi=2.0, x=-4.1, y=3.3, theta=0.05))
+    sim.step(300)
+    exported = Scenario.from_simulator(sim, "my run", "the settings in force")
+    path = tmp_path / "my-run.json"
+    path.write_text(exported.to_json())
+    out = tmp_path / "replayed.csv"
+    assert main(["simulate", str(path), "--out", str(out)]) == 0
+    capsys.readouterr()
+    sim.reset()  # the in-process run with those settings, from the start
+    sim.run_until(sim.config.duration)
+    assert out.read_text() == sim.trace().to_csv()
+    assert load_scenario(str(path)) == exported
+
+
+def test_a_pending_dt_change_is_exported_as_the_dt_of_the_replay(tmp_path):
+    sim = load_scenario("parallel-parking").simulator()
+    sim.set_config(sim.config.replace(dt=0.002, duration=5.0))  # applies at the next reset
+    exported = Scenario.from_simulator(sim, "dt")
+    assert exported.config.dt == 0.002
+    sim.reset()
+    sim.run_until(5.0)
+    replay = scenario_from_bytes(exported.to_json().encode(), "dt.json").run()
+    assert np.array_equal(replay.trace().data, sim.trace().data)
+
+
+UPLOADS = [
+    '{"name": "x", "robot": {"m_b": 1' + "0" * 400 + "}}",
+    "[" * 100_000 + "]" * 100_000,
+    '{"name": "\\ud800"}',
+    '{"name": "x", "gains": {"sigma": 0.5}}',
+    '{"name": "x", "speed": 3}',
+    '{"name": "x",\n "duration": }',
+    '{"name": "x", "dt": NaN}',
+    '{"name": "x", "controller": "turbo"}',
+    "",
+    "[]",
+    "\ufeff{}",
+]
+
+
+@pytest.mark.parametrize("text", UPLOADS, ids=lambda t: ascii(t)[:40])
+def test_an_upload_is_refused_with_the_same_one_line_message_as_the_file(tmp_path, text):
+    with pytest.raises(ScenarioError) as from_file:
+        load_scenario(write(tmp_path, text))
+    with pytest.raises(ScenarioError) as from_upload:
+        scenario_from_bytes(text.encode("utf-8", "surrogatepass"), "s.json")
+    assert str(from_upload.value) == str(from_file.value)
+    assert str(from_upload.value).isprintable() and len(str(from_upload.value)) < 400
+
+
+@pytest.mark.parametrize(
+    ("data", "needle"),
+    [
+        (b'{"name": "\xff"}', "scenario file up.json is not UTF-8 text: invalid start byte at byte 10"),
+        (b" " * (MAX_FILE_BYTES + 1), "scenario file up.json is larger than 1 MB; a scenario is a few hundred bytes"),
+        ("{}", "a scenario file's content is bytes, got '{}'"),
+    ],
+)
+def test_an_upload_that_is_not_a_small_utf8_file_is_refused(data, needle):
+    with pytest.raises(ScenarioError) as e:
+        scenario_from_bytes(data, "up.json")
+    assert str(e.value) == needle
+
+
+def test_an_exported_file_uploads_to_the_same_scenario():
+    s = load_scenario("switching-saturated").replace(name="up")
+    assert scenario_from_bytes(s.to_json().encode(), "up.json") == s
+
+
+# ---- pushes: kicks at given times, in the file format --------------------------------------------
+def test_the_pushes_of_a_file_are_kicks_at_their_steps(tmp_path):
+    doc = {"name": "pushed", "duration": 6, "initial": {"y": 1.0},
+           "pushes": [{"t": 2.2346, "theta_dot": 0.8}, {"t": 0.5, "theta_dot": -0.4}, {"t": 6, "theta_dot": 0.1}]}  # fmt: skip
+    sc = load_scenario(write(tmp_path, json.dumps(doc)))
+    assert sc.pushes == ((0.5, -0.4), (2.2346, 0.8), (6.0, 0.1))  # in time order
+    by_hand = sc.simulator()
+    by_hand.step(500)
+    by_hand.kick(-0.4)
+    by_hand.step(2235 - 500)  # the step nearest 2.2346 s
+    by_hand.kick(0.8)
+    by_hand.run_until(6.0)
+    by_hand.kick(0.1)  # a push at the end: the final state is the pushed one
+    run = sc.run()
+    assert np.array_equal(run.trace().data, by_hand.trace().data)
+    assert run.pushes == ((0.5, -0.4), (2.235, 0.8), (6.0, 0.1))  # as applied, at the step's time
+    assert parse_scenario(sc.to_dict()) == sc and "pushes" not in load_scenario("switching").to_dict()
+
+
+def test_a_run_with_pushes_exports_to_a_file_that_replays_it_bit_for_bit(tmp_path, capsys):
+    from smr_viz.cli import main
+
+    sim = load_scenario("parallel-parking").simulator()
+    sim.set_gains(sim.gains.replace(k_b=12.5))  # settings changed before the run starts (as after a reset)
+    for n, push in ((1234, 0.9), (2000, -1.7), (1, 0.25)):  # the app steps a frame's worth, pushes, steps on
+        sim.step(n)
+        sim.kick(push)
+    sim.run_until(sim.config.duration)
+    path = tmp_path / "pushed.json"
+    path.write_text(Scenario.from_simulator(sim, "pushed").to_json())
+    out = tmp_path / "replayed.csv"
+    assert main(["simulate", str(path), "--out", str(out)]) == 0
+    capsys.readouterr()
+    assert out.read_text() == sim.trace().to_csv()
+
+
+@pytest.mark.parametrize(
+    ("pushes", "needle"),
+    [
+        ({"t": 1}, "s.json: pushes: expected a list of"),
+        ([[1, 0.5]], "s.json: pushes[0]: expected an object"),
+        ([{"t": 1, "theta_dot": 0.5, "force": 2}], "s.json: pushes[0]: unknown key 'force'"),
+        ([{"t": 1}], "s.json: pushes[0]: a push has both keys t and theta_dot"),
+        ([{"t": -1, "theta_dot": 0.5}], "s.json: pushes[0]: t = -1.0 s is not within the run, [0, 5] s"),
+        ([{"t": 1, "theta_dot": 0.5}, {"t": 5.5, "theta_dot": 0.5}], "pushes[1]: t = 5.5 s is not within the run"),
+        ([{"t": 1, "theta_dot": 1e4}], "pushes[0]: theta_dot = 10000.0 is not allowed"),
+        ([{"t": 1, "theta_dot": "x"}], "s.json: pushes[0].theta_dot: expected a finite number, got 'x'"),
+        ([{"t": 1, "theta_dot": 0.5}] * 1001, "s.json: pushes: at most 1000 pushes, got 1001"),
+    ],
+)
+def test_malformed_pushes_are_refused_with_the_push_named(tmp_path, pushes, needle):
+    with pytest.raises(ScenarioError) as e:
+        load_scenario(write(tmp_path, json.dumps({"name": "x", "duration": 5, "pushes": pushes})))
+    assert needle in str(e.value) and str(e.value).isprintable()
+
+
+def test_a_shorter_duration_than_the_pushes_is_refused_in_one_line(tmp_path, capsys):
+    from smr_viz.cli import main
+
+    path = write(tmp_path, json.dumps({"name": "x", "duration": 5, "pushes": [{"t": 3, "theta_dot": 0.5}]}))
+    assert main(["simulate", path, "--duration", "2"]) == 2
+    assert capsys.readouterr().err == "error: pushes[0]: t = 3.0 s is not within the run, [0, 2] s\n"

@@ -17,19 +17,22 @@ import math
 import socket
 import threading
 import time
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
 import viser
 
 from ..designsweep.heatmap import SweepResult
+from ..lessons import Lesson, load_lessons
 from ..scenarios import Scenario, bundled_scenarios, load_scenario, scenario_dir
 from . import tabs
 from .admission import Gate
 from .backends import LIVE
 from .camera import CameraDirector
+from .classroom import Classroom, LecturerKey
 from .guard import GuiGuard, OriginPolicy, origin_check
+from .lessons_tab import LessonsTab
 from .loop import Frame, SimLoop
 from .panel import Panel
 from .scene import RobotScene, setup_world
@@ -60,6 +63,7 @@ class Session:
         guard: GuiGuard | None = None,
         sweeps: Mapping[str, SweepResult] | None = None,
         clients: Callable[[], Iterable[Any]] = lambda: (),
+        lessons: Sequence[Lesson] = (),
     ) -> None:
         self._notify = notify
         self._count = 0
@@ -73,6 +77,10 @@ class Session:
         self.panel = Panel(gui, self.loop.post, scenario, self.scene, presets=presets, guard=guard, camera=self.camera)
         with self.panel.add_view_tab("Sweep map", "grid-dots"):
             self.sweep_view = SweepView(gui, sweeps or {}, guard)
+        with self.panel.add_view_tab("Lessons", "school"):
+            self.lessons = LessonsTab(
+                gui, lessons, self.panel.plots, panel=self.panel, post=self.loop.post, guard=guard
+            )
 
     def _render(self, frame: Frame) -> None:
         if self._closed.is_set():
@@ -87,6 +95,7 @@ class Session:
             if frame.views is not None:
                 self.panel.plots.update(frame.views)
                 self.panel.analysis.update(frame)
+                self.lessons.update(frame)
             now = time.monotonic()
             if self._count % STATUS_EVERY == 0 or frame.events or now - self._status_at >= STATUS_MAX_GAP:
                 self._status_at = now
@@ -161,6 +170,10 @@ class App:
     no limit); a later one is told the server is full (:mod:`smr_viz.app.admission`). A worker process of
     :mod:`smr_viz.app.workers` passes the listening socket it shares (``sock``) and its ``gate`` (which
     counts the clients of all the workers) instead.
+    ``lessons``: the Lessons tab's lessons (None: the bundled ones, :func:`smr_viz.lessons.load_lessons`, read
+    here once). ``lecturer``: a token (:func:`smr_viz.app.classroom.new_token`) for lecturer mode: one robot
+    for everybody, steered only by the tabs that signed in at :attr:`lecturer_url`
+    (:mod:`smr_viz.app.classroom`; ``shared`` is then implied).
     """
 
     def __init__(
@@ -179,6 +192,8 @@ class App:
         max_clients: int | None = None,
         sock: socket.socket | None = None,
         gate: Gate | None = None,
+        lessons: Sequence[Lesson] | None = None,
+        lecturer: str | None = None,
     ) -> None:
         if not (math.isfinite(plot_hz) and 0 < plot_hz <= fps):
             raise ValueError(f"plot_hz = {plot_hz!r} is not allowed; choose a rate in (0, fps = {fps:g}] Hz")
@@ -191,6 +206,11 @@ class App:
         else:
             raise ValueError(f"unknown scenario {scenario!r}; offered: {', '.join(self.scenarios)}")
         self.sweeps = dict(sweeps or {})
+        # the lessons offered in the Lessons tab: read once here (smr_viz.lessons); a client picks one by name
+        self.lessons: tuple[Lesson, ...] = tuple(load_lessons() if lessons is None else lessons)
+        # lecturer mode (smr_viz.app.classroom): one robot, steered by the tabs that signed in with this token
+        self.lecturer = LecturerKey(lecturer) if lecturer is not None else None
+        self.classroom: Classroom | None = None
         self.host = host
         self.origins = OriginPolicy(host, allow_origins)
         self.requested_port = port
@@ -217,13 +237,19 @@ class App:
     def url(self) -> str:
         return url_for(self.host, self.port)
 
+    @property
+    def lecturer_url(self) -> str | None:
+        """The lecturer's sign-in address in lecturer mode (None otherwise): print it on the console only."""
+        return None if self.lecturer is None else self.lecturer.sign_in(self.url)
+
     def start(self) -> None:
         # Serve at once: the robots run on the interpreted kernels until the compiled ones are loaded (compiled
         # in a background process on a cold cache); each switches at a step boundary (smr_viz.app.backends).
         LIVE.start()
         self.gate.open()  # before viser serves: a place taken from here on is counted
         try:
-            with origin_check(self.origins, sock=self.sock, gate=self.gate) as checked:
+            respond = self.lecturer.respond if self.lecturer is not None else None
+            with origin_check(self.origins, sock=self.sock, gate=self.gate, respond=respond) as checked:
                 server = viser.ViserServer(host=self.host, port=self.requested_port, verbose=False)
         except BaseException:
             self.gate.close()
@@ -251,6 +277,13 @@ class App:
                 client.add_notification(title, body, color="red", auto_close_seconds=8.0)
 
         shared_guard = GuiGuard(server.gui, refused)  # what clients send to server.gui (the shared robot's panel)
+        if self.lecturer is not None:
+            self.classroom = Classroom(
+                server, self.scenario, self.lecturer, presets=self.scenarios, lessons=self.lessons,
+                sweeps=self.sweeps, refused=refused, wakes=self._wakes, fps=self.fps, plot_hz=self.plot_hz,
+            )  # fmt: skip
+            self.classroom.start()
+            return
         if self.shared:
 
             def notify_all(title: str, body: str) -> None:
@@ -269,6 +302,7 @@ class App:
                 guard=shared_guard,
                 sweeps=self.sweeps,
                 clients=lambda: list(server.get_clients().values()),
+                lessons=self.lessons,
             )
             self.shared_session.start()
             return
@@ -282,7 +316,7 @@ class App:
             session = Session(
                 client.scene, client.gui, self.scenario, notify, atomic=self._wakes.atomic(client), fps=self.fps,
                 plot_hz=self.plot_hz, presets=self.scenarios, guard=guard, sweeps=self.sweeps,
-                clients=lambda: (client,),
+                clients=lambda: (client,), lessons=self.lessons,
             )  # fmt: skip
             with self._lock:
                 self.sessions[client.client_id] = session
@@ -315,6 +349,9 @@ class App:
             self.shared_session = None
         for s in sessions:
             s.close()
+        if self.classroom is not None:
+            self.classroom.close()
+            self.classroom = None
         if self.server is not None:
             self.server.stop()
             self.server = None

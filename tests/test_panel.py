@@ -155,3 +155,68 @@ def test_the_panel_says_when_the_saturation_aware_layer_is_outside_where_it_hold
     loop.post(SetConfig(scn.config.replace(saturation="clip")))
     loop.run_ticks(ticks)
     assert not panel.gui_layer_note.visible and "saturation-aware layer" not in panel.gui_status.content
+
+
+# ---- issue 11's words and actions, through a session on the fakes -----------------------------------------------
+def _settle(loop: Any, ticks: int = 40) -> Any:
+    """Run the loop until the stability readout is computed (it is asked for in the background)."""
+    import time
+
+    frame = loop.run_ticks(1)
+    deadline = time.monotonic() + 60
+    while frame.stable_status == "computing" and time.monotonic() < deadline:
+        time.sleep(0.05)
+        frame = loop.run_ticks(1)
+    return loop.run_ticks(ticks)
+
+
+def test_the_undamped_fig2_loop_is_called_stable_not_asymptotically_and_not_warned_about() -> None:
+    from smr_viz.app.loop import Change
+
+    session = Session(FakeScene(), FakeGui(), load_scenario("free-oscillation"), lambda t, b: None)
+    panel = session.panel
+    frame = _settle(session.loop)
+    assert frame.verdict is not None and frame.verdict.kind != "unstable"
+    text = panel.gui_sigma_info.content
+    assert "stable, but not asymptotically" in text and "E_c is conserved" in text, text
+    assert not panel.gui_warning.visible and "Warning" not in panel.gui_warning.content
+    session.loop.post(Change("gains", (("sigma", -4.0),)))  # outside eq. 17's interval: unstable, warned
+    _settle(session.loop)
+    assert panel.gui_warning.visible and "**Warning:**" in panel.gui_warning.content
+    assert "unstable" in panel.gui_warning.content
+
+
+def test_picking_the_running_scenario_again_restarts_it() -> None:
+    from app_fakes import Event
+
+    scn = load_scenario("switching")
+    session = Session(FakeScene(), FakeGui(), scn, lambda t, b: None)
+    loop, panel = session.loop, session.panel
+    loop.post(SetSpeed(10.0))
+    frame = loop.run_ticks(30)
+    assert frame.t > 1.0
+    panel.gui_preset.value = scn.name  # the plain entry, not "switching (running)"
+    panel._preset(Event())
+    frame = loop.run_ticks(1)
+    assert frame.t < 0.2, frame.t  # started again from t = 0
+
+
+def test_a_typed_start_of_the_region_starts_a_run_from_that_state_at_the_goal() -> None:
+    import asyncio
+
+    from app_fakes import Event
+
+    scn = load_scenario("parallel-parking")
+    session = Session(FakeScene(), FakeGui(), scn, lambda t, b: None)
+    loop, analysis = session.loop, session.panel.analysis
+    loop.run_ticks(5)
+    analysis.gui_start_theta.value = 0.4
+    analysis.gui_start_rate.value = -1.5
+    asyncio.run(analysis._clicked_run_from(Event()))
+    loop.run_ticks(1)
+    first = loop.sim.history.rows()[0]
+    goal = scn.goal
+    assert first[0] == 0.0
+    assert (first[1], first[2], first[3]) == (goal.x, goal.y, goal.psi)  # x, y, psi at the goal
+    assert first[5] == 0.4 and first[8] == -1.5  # theta, theta_dot as typed
+    assert first[6] == 0.0 and first[7] == 0.0  # at rest otherwise

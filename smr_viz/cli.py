@@ -231,7 +231,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from .progress import progress
 
     with progress(sim.steps_to(cfg.duration), f"simulate {scenario.name}", quiet=args.quiet) as advance:
-        sim.run_until(cfg.duration, progress=advance)
+        scenario.play(sim, progress=advance)  # with the scenario's pushes, as compare and a live run apply them
     result = sim.result()
     tr = result.trace
     m = result.metrics  # from every integration step, whatever --sample-dt is

@@ -32,6 +32,7 @@ from typing import TYPE_CHECKING, Any
 
 from .model import Posture, State
 from .params import Gains, RobotParams, SimConfig, shown
+from .progress import NO_PROGRESS, Advance
 
 if TYPE_CHECKING:
     from .simulator import Simulator
@@ -102,21 +103,30 @@ class Scenario:
         """A simulator of this scenario (keyword arguments: :class:`~smr_viz.simulator.Simulator`'s)."""
         from .simulator import Simulator  # not at the top: listing scenarios needs neither numpy nor the kernels
 
+        if self.pushes and kwargs.get("capacity") is None:  # room for the whole run: a push records a row of its own
+            every = kwargs.get("record_every", 10)
+            kwargs["capacity"] = math.ceil(self.duration / self.config.dt / every) + 2 + len(self.pushes)
         return Simulator(self.robot, self.gains, self.config, self.initial, self.goal, **kwargs)
 
     def run(self, **kwargs: Any) -> Simulator:
         """A simulator of this scenario (``kwargs`` as :class:`~smr_viz.simulator.Simulator` takes them) run
         for the scenario's duration with its pushes, each at the step nearest its time: what ``smr-viz
         simulate`` and ``smr-viz compare`` run, and what a live run with the same pushes records."""
-        sim = self.simulator(**kwargs)
+        return self.play(self.simulator(**kwargs))
+
+    def play(self, sim: Simulator, progress: Advance = NO_PROGRESS) -> Simulator:
+        """Run ``sim`` (a simulator of this scenario, at its start) for the scenario's duration with its pushes,
+        each at the step nearest its time; ``progress`` is told the steps taken (smr_viz.progress)."""
         for t, dv in self.pushes:
             step = min(round(t / sim.dt), round(self.duration / sim.dt))
             if step > sim.steps:
+                before = sim.steps
                 sim.step(step - sim.steps)
+                progress(sim.steps - before)
             if sim.stopped:
                 break
             sim.kick(dv)
-        sim.run_until(self.duration)
+        sim.run_until(self.duration, progress=progress)
         return sim
 
     @classmethod

@@ -198,9 +198,14 @@ class Simulator:
         return coverage_note(self.robot, self.gains, cfg.u_max, cfg.balance, float(s.theta), distance, at_rest)
 
     def _switch(self, p: KernelParams) -> None:
-        """Make p the parameters in force; the state now ends the old law's steps in the summary."""
+        """Make p the parameters in force; the state now ends the old law's steps in the summary. Before the
+        first step (and push) the run has not started: its first row is recorded again, with the new law's
+        inputs, as a run started with these settings records it."""
         self._backend.fold_state(self._acc[0], self._x, self._p)
         self._p = p
+        if self._steps == 0 and not self._pushes and len(self.history) == 1:
+            self.history.clear()
+            self._append_row()
 
     def set_gains(self, gains: Gains) -> None:
         self._switch(self._kernel_params(gains=gains))

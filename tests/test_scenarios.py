@@ -369,7 +369,7 @@ def test_the_pushes_of_a_file_are_kicks_at_their_steps(tmp_path):
 def test_a_run_with_pushes_exports_to_a_file_that_replays_it_bit_for_bit(tmp_path, capsys):
     from smr_viz.cli import main
 
-    sim = load_scenario("parallel-parking").simulator()
+    sim = load_scenario("parallel-parking").simulator(capacity=4010)  # room for the pushes' rows too
     sim.set_gains(sim.gains.replace(k_b=12.5))  # settings changed before the run starts (as after a reset)
     for n, push in ((1234, 0.9), (2000, -1.7), (1, 0.25)):  # the app steps a frame's worth, pushes, steps on
         sim.step(n)
@@ -409,3 +409,19 @@ def test_a_shorter_duration_than_the_pushes_is_refused_in_one_line(tmp_path, cap
     path = write(tmp_path, json.dumps({"name": "x", "duration": 5, "pushes": [{"t": 3, "theta_dot": 0.5}]}))
     assert main(["simulate", path, "--duration", "2"]) == 2
     assert capsys.readouterr().err == "error: pushes[0]: t = 3.0 s is not within the run, [0, 2] s\n"
+
+
+def test_simulate_runs_a_files_pushes_and_keeps_every_row(tmp_path, capsys):
+    """smr-viz simulate applies the pushes of the file (as Scenario.run and compare do) and its trace keeps the row
+    at t = 0 however many pushes there are (each push records a row of its own)."""
+    from smr_viz.cli import main
+
+    pushes = [{"t": 0.5 + 0.25 * k, "theta_dot": 0.3 * (-1) ** k} for k in range(6)]
+    path = write(tmp_path, json.dumps({"name": "pushed", "duration": 3, "pushes": pushes}))
+    out = tmp_path / "out.csv"
+    assert main(["simulate", path, "--out", str(out)]) == 0
+    capsys.readouterr()
+    run = load_scenario(path).run()
+    assert out.read_text() == run.trace().to_csv()
+    t = run.trace()["t"]
+    assert t[0] == 0.0 and len(t) == 301 + 6 and run.pushes == tuple((p["t"], p["theta_dot"]) for p in pushes)

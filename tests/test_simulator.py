@@ -377,3 +377,17 @@ def test_a_branch_from_a_trace_off_the_step_grid_is_refused():
     rows[0, 0] = 0.0005  # half a step of dt = 1 ms
     with pytest.raises(ValueError, match="not a whole number of steps"):
         sim.branch(1.0, trace=Trace(rows))
+
+
+def test_settings_changed_before_the_first_step_are_in_the_first_row():
+    """A run that has not started takes new settings as its own: the row at t = 0 holds the new law's inputs, as
+    a simulator made with them records it (the app changes gains at t = 0; a scenario file replays the run)."""
+    scn = load_scenario("parallel-parking")
+    sim = scn.simulator()
+    sim.set_gains(scn.gains.replace(k_b=12.5))
+    sim.set_config(scn.config.replace(u_max=30.0))
+    fresh = scn.replace(gains=scn.gains.replace(k_b=12.5), config=scn.config.replace(u_max=30.0)).simulator()
+    assert np.array_equal(sim.trace().data, fresh.trace().data) and len(sim.trace()) == 1
+    sim.step(10)
+    sim.set_gains(scn.gains)  # once the run has started, its rows stay as recorded
+    assert np.array_equal(sim.trace().data[0], fresh.trace().data[0])

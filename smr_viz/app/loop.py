@@ -23,6 +23,7 @@ import time
 import traceback
 from collections import deque
 from collections.abc import Callable
+from concurrent.futures import Future
 from dataclasses import dataclass, field
 from typing import Any, Generic, Literal, TypeVar
 
@@ -56,6 +57,10 @@ __all__ = [
     "Kick",
     "LoadScenario",
     "SetView",
+    "Snapshot",
+    "RunSnapshot",
+    "live_simulator",
+    "RECORD_EVERY",
     "SPEED_RANGE",
     "MAILBOX_SIZE",
     "RTF_WINDOW",
@@ -70,6 +75,7 @@ RTF_WINDOW = 1.0  # s of wall time the real-time factor of a frame is measured o
 # second still keeps its robots in real time (the steps are cheap next to drawing a frame); after a
 # longer stall the run slows down instead of jumping ahead
 CATCH_UP = 0.25
+RECORD_EVERY = 10  # physics steps per recorded row of a live run (10 ms at the default dt)
 
 
 # ---- commands (the mailbox's vocabulary) ------------------------------------------------
@@ -185,6 +191,46 @@ class SetView:
     settings: ViewSettings
 
 
+@dataclass(frozen=True)
+class RunSnapshot:
+    """The run as it stood at a step boundary (what a download is made from; :class:`Snapshot`).
+
+    ``scenario``: the settings in force and the pushes since the reset (:meth:`Scenario.from_simulator`), its
+    duration extended to the whole seconds the run has gone past it, so that ``smr-viz simulate`` replays the
+    whole run; None, with ``error`` saying why, if they make no scenario (e.g. more pushes than a file holds).
+    ``trace``: the recorded rows (the last :data:`~smr_viz.app.frames.HISTORY_WINDOW` s of the run, one every
+    ``record_every`` steps and one at each push). ``changed_at``: the first time a setting changed during the
+    run (None: none did), and ``dt_waits``: a new dt waits for the reset; either way the file replays the
+    run from the start with the settings now in force, which is not the run recorded. ``pending``: what waits
+    for the reset (robot parameters, initial conditions; not in the file, which has those in force).
+    """
+
+    scenario: Scenario | None
+    error: str
+    trace: Trace
+    t: float
+    dt: float
+    status: str
+    record_every: int
+    robot: RobotParams
+    goal: Posture
+    changed_at: float | None
+    dt_waits: bool
+    pending: tuple[str, ...]
+
+    @property
+    def exact(self) -> bool:
+        """Whether the scenario replays the recorded run bit for bit."""
+        return self.scenario is not None and self.changed_at is None and not self.dt_waits
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """Ask for the run as it stands: at the next step boundary ``reply`` gets a :class:`RunSnapshot` (copies)."""
+
+    reply: Future[RunSnapshot]
+
+
 Command = (
     SetGains
     | SetConfig
@@ -199,6 +245,7 @@ Command = (
     | Kick
     | LoadScenario
     | SetView
+    | Snapshot
 )
 
 
@@ -547,6 +594,13 @@ class _Achieved:
         self._wall = self._sim = 0.0
 
 
+def live_simulator(scenario: Scenario) -> Simulator:
+    """The simulator a loop runs ``scenario`` on (a row every :data:`RECORD_EVERY` steps, the views' window of
+    history, the app's kernels); ValueError, naming the value, if the core refuses the scenario."""
+    capacity = int(HISTORY_WINDOW / (RECORD_EVERY * scenario.config.dt)) + 8
+    return scenario.simulator(record_every=RECORD_EVERY, capacity=capacity, backend=LIVE.backend)
+
+
 def defer_to_pass_end(fn: Callable[[], None]) -> bool:
     """Have the stepping thread run ``fn`` once it has iterated every loop due now (False: not called from it).
 
@@ -669,9 +723,9 @@ class SimLoop:
 
     # ---- the loop -------------------------------------------------------------------------
     def _load(self, scenario: Scenario) -> None:
-        capacity = int(HISTORY_WINDOW / (10 * scenario.config.dt)) + 8
-        sim = scenario.simulator(record_every=10, capacity=capacity, backend=LIVE.backend)
+        sim = live_simulator(scenario)
         self._scenario = scenario
+        self._changed_at: float | None = None
         self._sim = sim
         self._pending_robot: RobotParams | None = None
         self._pending_initial: State | None = None
@@ -764,6 +818,9 @@ class SimLoop:
         except Exception as e:
             setter(old)  # the simulator's setters store before they pack: put the old value back
             self._refuse(cmd, what, e)
+            return
+        if new != old and self._sim.steps > 0 and self._changed_at is None:
+            self._changed_at = self._sim.t  # the run since the reset is no longer one scenario's run
 
     def _apply(self, cmd: Command) -> None:
         sim = self._sim
@@ -793,6 +850,9 @@ class SimLoop:
             sim.kick(cmd.theta_dot)
         elif isinstance(cmd, SetView):
             self._view_settings = cmd.settings
+        elif isinstance(cmd, Snapshot):
+            if not cmd.reply.done():
+                cmd.reply.set_result(self._snapshot())
         elif isinstance(cmd, LoadScenario):
             try:
                 self._load(cmd.scenario)
@@ -838,6 +898,7 @@ class SimLoop:
             self._set(SetRobot(robot), "these robot parameters", sim.set_robot, sim.robot, robot)
         sim.reset(self._pending_initial)
         self._pending_initial = None
+        self._changed_at = None
         self._error = None
         self._reported = False
         self._epoch += 1
@@ -869,6 +930,28 @@ class SimLoop:
             self._publish()
         except Exception:  # the view itself failed: keep the loop alive
             traceback.print_exc()
+
+    def _snapshot(self) -> RunSnapshot:
+        """The run as it stands (copies: the stepping thread goes on with the simulator)."""
+        sim = self._sim
+        scenario, error = None, ""
+        try:
+            scenario = Scenario.from_simulator(sim, self._scenario.name, self._scenario.description)
+            if sim.t > scenario.duration:  # a live run goes on past the duration: the file covers all of it
+                longer = scenario.config.replace(duration=float(math.ceil(sim.t)))
+                scenario = scenario.replace(config=longer, pushes=sim.pushes)
+        except ValueError as e:
+            error = str(e)
+        pending = tuple(
+            name
+            for name, v in (("robot parameters", self._pending_robot), ("initial conditions", self._pending_initial))
+            if v is not None
+        )
+        return RunSnapshot(
+            scenario=scenario, error=error, trace=sim.trace(), t=sim.t, dt=sim.dt, status=self._status(),
+            record_every=sim.record_every, robot=sim.robot, goal=sim.goal, changed_at=self._changed_at,
+            dt_waits=sim.config.dt != sim.dt, pending=pending,
+        )  # fmt: skip
 
     # ---- frames ---------------------------------------------------------------------------
     def _stable(self, robot: RobotParams, gains: Gains) -> Stability:

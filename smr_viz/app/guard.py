@@ -28,7 +28,9 @@ callback can look at it; a zero-byte file upload aimed at any input's uuid repla
 the file. :class:`GuiGuard` takes viser's place as the handler of those messages in one GUI API
 (``server.gui`` or ``client.gui``): only ``value`` reaches a handle, and only after the check its
 owner registered accepts it; a refused value is sent back to that client as the value in force,
-with a notification; disabled controls refuse; uploads are dropped (the app has no upload control).
+with a notification; disabled controls refuse; uploads are dropped, except those to an upload button the app
+allows (:meth:`GuiGuard.allow_upload`): a transfer that names that button in its start and in every part,
+declares at most the button's size and sends no more than it declared.
 """
 
 from __future__ import annotations
@@ -230,6 +232,8 @@ def origin_check(
 Check = Callable[[Any], Any]
 """Takes the value a client sent, returns the value to store (normalized) or raises ValueError saying why not."""
 
+_MAX_PARTS = 64  # parts of one upload (viser's client sends 512 kB parts)
+_MAX_TRANSFERS = 8  # uploads under way at once through one guard
 NOTE_LIMIT = 300  # characters of a refusal's notification (a value a client sent is echoed cut)
 
 
@@ -251,6 +255,7 @@ class GuiGuard:
             iface = gui._websock_interface
             self._viser_update = gui._handle_gui_updates
             self._inputs: dict[str, Any] = gui._gui_input_handle_from_uuid
+            self._upload_states: dict[str, Any] = gui._current_file_upload_states
             handlers = iface._incoming_handlers
             uploads = (
                 (vm.FileTransferStartUpload, gui._handle_file_transfer_start),
@@ -266,6 +271,9 @@ class GuiGuard:
         self._iface = iface
         self._notify = notify
         self._checks: dict[str, Check] = {}
+        self._viser_start, self._viser_part = (handler for _, handler in uploads)
+        self._uploads: dict[str, tuple[int, Callable[[int, str], None] | None]] = {}  # button uuid -> (bytes, refused)
+        self._transfers: dict[str, list[Any]] = {}  # transfer uuid -> [button uuid, declared bytes, bytes received]
         iface.unregister_handler(vm.GuiUpdateMessage, self._viser_update)
         iface.register_handler(vm.GuiUpdateMessage, self._on_update)
         for cls, handler in uploads:
@@ -274,6 +282,67 @@ class GuiGuard:
     def check(self, handle: Any, check: Check) -> None:
         """Values a client sends for ``handle`` pass ``check`` before they reach it."""
         self._checks[handle._impl.uuid] = check
+
+    def allow_upload(self, handle: Any, max_bytes: int, refused: Callable[[int, str], None] | None = None) -> None:
+        """Let files of at most ``max_bytes`` through to the upload button ``handle`` (and to no other input).
+
+        A larger file is refused when its transfer starts, before any of it is kept: the client is told why
+        (and ``refused(client_id, why)`` is called) and its progress is closed; a transfer that sends more than
+        it declared, or parts naming another input than the one it started for, is dropped."""
+        if not self._uploads:
+            self._iface.register_handler(vm.FileTransferStartUpload, self._on_upload_start)
+            self._iface.register_handler(vm.FileTransferPart, self._on_upload_part)
+        self._uploads[handle._impl.uuid] = (int(max_bytes), refused)
+
+    def _on_upload_start(self, client_id: int, message: Any) -> None:
+        allowed = self._uploads.get(message.source_component_uuid)
+        if allowed is None:
+            return  # not an upload button the app has: dropped as before
+        limit, refused = allowed
+        size, parts = message.size_bytes, message.part_count
+        why = ""
+        if not (isinstance(size, int) and isinstance(parts, int) and 0 <= parts <= _MAX_PARTS and size >= 0):
+            why = "the upload did not say how large it is"
+        elif size > limit:
+            why = (
+                f"{_cut(str(message.filename), 60)!r} is {size / 1e6:.3g} MB; files of at most {limit / 1e6:g} MB "
+                "are accepted here"
+            )
+        elif (parts == 0) != (size == 0) or len(self._transfers) >= _MAX_TRANSFERS:
+            why = "the upload was not sent as a browser sends one; try again"
+        if why:
+            self._iface.queue_message(  # close the client's progress: nothing more is expected of it
+                vm.FileTransferPartAck(
+                    source_component_uuid=message.source_component_uuid, transfer_uuid=message.transfer_uuid,
+                    transferred_bytes=size if isinstance(size, int) else 0,
+                    total_bytes=size if isinstance(size, int) else 0,
+                )
+            )  # fmt: skip
+            self._notify(client_id, "File not accepted", _cut(why))
+            if refused is not None:
+                refused(client_id, why)
+            return
+        self._transfers[message.transfer_uuid] = [message.source_component_uuid, size, 0]
+        self._viser_start(client_id, message)
+        self._forget_finished(message.transfer_uuid)
+
+    def _on_upload_part(self, client_id: int, message: Any) -> None:
+        transfer = self._transfers.get(message.transfer_uuid)
+        if transfer is None or message.source_component_uuid != transfer[0] or not isinstance(message.content, bytes):
+            return
+        transfer[2] += len(message.content)
+        if transfer[2] > transfer[1]:  # more than it declared: drop what came
+            del self._transfers[message.transfer_uuid]
+            self._upload_states.pop(message.transfer_uuid, None)
+            return
+        self._viser_part(client_id, message)
+        self._forget_finished(message.transfer_uuid)
+
+    def _forget_finished(self, transfer_uuid: str) -> None:
+        if transfer_uuid not in self._upload_states:  # finished (or purged by viser when its client left)
+            self._transfers.pop(transfer_uuid, None)
+        for stale in [t for t in self._transfers if t not in self._upload_states]:
+            del self._transfers[stale]
 
     def checked(self, handle: Any) -> bool:
         return handle._impl.uuid in self._checks

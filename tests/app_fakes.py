@@ -56,6 +56,7 @@ class FakeHandle:
         return fn
 
     on_click = on_update
+    on_upload = on_update
 
     def __enter__(self) -> FakeHandle:
         return self

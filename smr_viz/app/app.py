@@ -17,7 +17,7 @@ import math
 import socket
 import threading
 import time
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Coroutine, Iterable, Mapping
 from typing import Any
 
 import numpy as np
@@ -34,6 +34,7 @@ from .loop import Frame, SimLoop
 from .panel import Panel
 from .scene import RobotScene, setup_world
 from .sweep_view import SweepView
+from .takehome import TakeHome
 from .wakes import WakeBatch
 
 __all__ = ["App", "Session", "DEFAULT_SCENARIO", "scenario_map", "url_for"]
@@ -73,6 +74,8 @@ class Session:
         self.panel = Panel(gui, self.loop.post, scenario, self.scene, presets=presets, guard=guard, camera=self.camera)
         with self.panel.add_view_tab("Sweep map", "grid-dots"):
             self.sweep_view = SweepView(gui, sweeps or {}, guard)
+        with gui.add_folder("Take it home", expand_by_default=False):
+            self.takehome = TakeHome(gui, self.loop.post, self.panel.load, guard)
 
     def _render(self, frame: Frame) -> None:
         if self._closed.is_set():
@@ -204,7 +207,7 @@ class App:
         self.sock = sock
         self.gate = gate if gate is not None else Gate(max_clients)
         self._lock = threading.Lock()
-        self._tasks: set[asyncio.Future[bool]] = set()
+        self._tasks: set[asyncio.Future[Any]] = set()
         self._wakes = WakeBatch()  # the clients' frames of one pass of the stepping thread: one wake-up
 
     @property
@@ -287,9 +290,10 @@ class App:
             with self._lock:
                 self.sessions[client.client_id] = session
             session.start()
-            # Was this browser's robot on a process that died? (Asked once the callback has returned:
-            # viser sends a client nothing before.)
+            # Was this browser's robot on a process that died? Does it remember settings? (Asked once the
+            # callback has returned: viser sends a client nothing before.)
             asyncio.get_running_loop().call_soon(self._follow, client, notify)
+            asyncio.get_running_loop().call_soon(self._keep, session.takehome.offer_remembered(client))
 
         @server.on_client_disconnect
         async def _(client: viser.ClientHandle) -> None:
@@ -301,7 +305,11 @@ class App:
 
     def _follow(self, client: viser.ClientHandle, notify: Callable[[str, str], None]) -> None:
         """Tell the client if its browser's robot was on a process that died (:mod:`smr_viz.app.tabs`)."""
-        task = asyncio.ensure_future(tabs.follow(client, notify))
+        self._keep(tabs.follow(client, notify))
+
+    def _keep(self, work: Coroutine[Any, Any, Any]) -> None:
+        """Run ``work`` on the event loop, kept referenced until it is done."""
+        task = asyncio.ensure_future(work)
         self._tasks.add(task)
         task.add_done_callback(self._tasks.discard)
 

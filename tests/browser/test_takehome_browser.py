@@ -123,3 +123,46 @@ def test_a_malformed_upload_shows_the_error_and_leaves_the_run_as_it_was(browser
         assert (loop.scenario, loop.sim.gains, loop.frame().epoch) == before
     finally:
         app.stop()
+
+
+def test_settings_remembered_in_this_browser_are_offered_to_its_next_tab(browser: Any, tmp_path) -> None:  # noqa: F811
+    from test_app_browser import VIEWPORT
+
+    from smr_viz.app.loop import Change
+
+    app = start_app()
+    context = browser.new_context(viewport=VIEWPORT)  # one browser profile: its tabs share localStorage
+    try:
+        assert app.server is not None
+        first = context.new_page()
+        first.goto(f"{app.url}/?fixedDpr=1")
+        first.get_by_text("Connected", exact=True).wait_for(timeout=30_000)
+        session = wait_for(lambda: next(iter(app.sessions.values()), None), what="the first tab's robot")
+        session.loop.post(Change("gains", (("kappa", 6.5),)))
+        wait_for(lambda: session.loop.sim.gains.kappa == 6.5, what="kappa in force")
+        open_folder(first)
+        first.get_by_role("button", name="Remember in this browser").click()
+        first.get_by_text("This browser remembers", exact=False).wait_for(timeout=30_000)
+        first.screenshot(path=str(tmp_path / "folder.png"))
+        second = context.new_page()
+        second.goto(f"{app.url}/?fixedDpr=1")
+        second.get_by_text("Connected", exact=True).wait_for(timeout=30_000)
+        open_folder(second)
+        button = second.get_by_role("button", name="Load remembered: parallel-parking")
+        button.wait_for(timeout=30_000)
+        other = wait_for(lambda: next((s for s in app.sessions.values() if s is not session), None), what="tab 2")
+        assert other.loop.sim.gains.kappa != 6.5
+        button.click()
+        wait_for(lambda: other.loop.sim.gains.kappa == 6.5, what="the remembered settings in force in tab 2")
+        fresh = browser.new_page()  # another browser profile remembers nothing
+        try:
+            fresh.goto(f"{app.url}/?fixedDpr=1")
+            fresh.get_by_text("Connected", exact=True).wait_for(timeout=30_000)
+            open_folder(fresh)
+            fresh.get_by_role("button", name="Remember in this browser").wait_for()
+            assert fresh.get_by_role("button", name="Load remembered: parallel-parking").count() == 0
+        finally:
+            fresh.close()
+    finally:
+        context.close()
+        app.stop()

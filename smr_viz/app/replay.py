@@ -131,7 +131,9 @@ class ChartLines:
     x1: float
 
 
-def chart_lines(t: np.ndarray, v: np.ndarray, *, x0: float, x1: float, y: float, z0: float) -> ChartLines:
+def chart_lines(
+    t: np.ndarray, v: np.ndarray, *, x0: float, x1: float, y: float, z0: float, height: float = _BOARD_H
+) -> ChartLines:
     """The polyline of v(t) on a strip of the board ([x0, x1] by [z0, z0 + height] in the plane at y), at most
     CHART_POINTS points (a stride through the rows, the last one kept); the value range has a floor so that a
     still signal is drawn flat in the middle, not magnified noise."""
@@ -147,7 +149,7 @@ def chart_lines(t: np.ndarray, v: np.ndarray, *, x0: float, x1: float, y: float,
     lo, hi = mid - 0.55 * span, mid + 0.55 * span
     ts = float(t[-1] - t[0]) or 1.0
     px = x0 + (tt - t[0]) / ts * (x1 - x0)
-    pz = z0 + (vv - lo) / (hi - lo) * _BOARD_H
+    pz = z0 + (vv - lo) / (hi - lo) * height
     pts = np.column_stack([px, np.full(len(px), y), pz]).astype(np.float32)
     return ChartLines(np.stack([pts[:-1], pts[1:]], axis=1), lo, hi, z0, x0, x1)
 
@@ -222,7 +224,9 @@ def replay_html(trace: Trace, robot: RobotParams, goal: tuple[float, float, floa
     board_y = ymax + 0.4
     bx0, bx1 = xmin, max(xmax, xmin + 3.0)
     z_base = 0.15
-    height = len(CHARTS) * _BOARD_H + (len(CHARTS) - 1) * _BOARD_GAP
+    chart_h = max(_BOARD_H, 0.2 * (bx1 - bx0))  # a wide board (a long path) gets taller charts
+    gap = _BOARD_GAP * chart_h / _BOARD_H
+    height = len(CHARTS) * chart_h + (len(CHARTS) - 1) * gap
     corners = np.array(
         [[bx0 - 0.35, board_y + 0.01, z_base - 0.2], [bx1 + 0.1, board_y + 0.01, z_base - 0.2],
          [bx1 + 0.1, board_y + 0.01, z_base + height + 0.3], [bx0 - 0.35, board_y + 0.01, z_base + height + 0.3]],
@@ -233,20 +237,20 @@ def replay_html(trace: Trace, robot: RobotParams, goal: tuple[float, float, floa
         material="toon3", side="double", cast_shadow=False, receive_shadow=False,
     )  # fmt: skip
     for k, (column, label, color) in enumerate(reversed(CHARTS)):
-        z0 = z_base + k * (_BOARD_H + _BOARD_GAP)
-        lines = chart_lines(t, tr[column], x0=bx0, x1=bx1, y=board_y, z0=z0)
-        zero = z0 + (0.0 - lines.lo) / (lines.hi - lines.lo) * _BOARD_H
+        z0 = z_base + k * (chart_h + gap)
+        lines = chart_lines(t, tr[column], x0=bx0, x1=bx1, y=board_y, z0=z0, height=chart_h)
+        zero = z0 + (0.0 - lines.lo) / (lines.hi - lines.lo) * chart_h
         frame_pts = np.array(
-            [[[bx0, board_y, z0], [bx1, board_y, z0]], [[bx0, board_y, z0], [bx0, board_y, z0 + _BOARD_H]],
+            [[[bx0, board_y, z0], [bx1, board_y, z0]], [[bx0, board_y, z0], [bx0, board_y, z0 + chart_h]],
              [[bx0, board_y, zero], [bx1, board_y, zero]]], dtype=np.float32,
         )  # fmt: skip
         scene.add_line_segments(f"/charts/{column}/axes", frame_pts, (150, 150, 150), thickness=0.008)
         scene.add_line_segments(f"/charts/{column}/trace", lines.segments, color, thickness=0.025)
         scene.add_label(
-            f"/charts/{column}/label", label, position=(bx0, board_y, z0 + _BOARD_H + 0.02), anchor="bottom-left",
+            f"/charts/{column}/label", label, position=(bx0, board_y, z0 + chart_h + 0.02), anchor="bottom-left",
             font_screen_scale=0.9,
         )  # fmt: skip
-        for value, anchor_z in ((lines.hi, z0 + _BOARD_H), (lines.lo, z0)):
+        for value, anchor_z in ((lines.hi, z0 + chart_h), (lines.lo, z0)):
             scene.add_label(
                 f"/charts/{column}/{'hi' if anchor_z > z0 else 'lo'}", _fmt(value),
                 position=(bx0 - 0.03, board_y, anchor_z), anchor="center-right", font_screen_scale=0.7,

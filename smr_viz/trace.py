@@ -235,6 +235,12 @@ class History:
             return None
         return self._buf[(self._start + self._len - 1) % self.capacity].copy()
 
+    def first(self) -> np.ndarray | None:
+        """The oldest row kept (a copy), None if there is none."""
+        if self._len == 0:
+            return None
+        return self._buf[self._start].copy()
+
     def rows(self, since_t: float | None = None) -> np.ndarray:
         """The rows, oldest first (a copy), optionally only those at t >= since_t.
 

@@ -34,6 +34,7 @@ from .loop import Frame, SimLoop
 from .panel import Panel
 from .scene import RobotScene, setup_world
 from .sweep_view import SweepView
+from .timeline_view import GhostScene
 from .wakes import WakeBatch
 
 __all__ = ["App", "Session", "DEFAULT_SCENARIO", "scenario_map", "url_for"]
@@ -73,6 +74,7 @@ class Session:
         self.panel = Panel(gui, self.loop.post, scenario, self.scene, presets=presets, guard=guard, camera=self.camera)
         with self.panel.add_view_tab("Sweep map", "grid-dots"):
             self.sweep_view = SweepView(gui, sweeps or {}, guard)
+        self.ghost = GhostScene(scene, scenario.robot)  # the timeline's old run (smr_viz.app.timeline_view)
 
     def _render(self, frame: Frame) -> None:
         if self._closed.is_set():
@@ -83,6 +85,7 @@ class Session:
             if frame.refused:
                 self.panel.resync(frame)
             self.scene.update(frame)
+            self.ghost.update(frame)
             self.camera.update(frame)
             if frame.views is not None:
                 self.panel.plots.update(frame.views)

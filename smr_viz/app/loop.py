@@ -38,7 +38,22 @@ from ..scenarios import Scenario
 from ..simulator import Simulator, inputs_at, posture_error
 from ..trace import Trace
 from .backends import LIVE
-from .frames import HISTORY_WINDOW, ViewData, ViewPreparer, ViewSettings
+from .frames import ViewData, ViewPreparer, ViewSettings
+from .timeline import (
+    TIMELINE_COMMANDS,
+    BackToLive,
+    Branch,
+    ForgetGhost,
+    HoldReplay,
+    Play,
+    ReplayViews,
+    Scrub,
+    Timeline,
+    TimelineCommand,
+    TimelineState,
+    decorate,
+    history_capacity,
+)
 
 __all__ = [
     "Frame",
@@ -199,6 +214,7 @@ Command = (
     | Kick
     | LoadScenario
     | SetView
+    | TimelineCommand
 )
 
 
@@ -287,6 +303,7 @@ class Frame:
     refused: tuple[Command, ...] = field(default=())
     backend: Backend | None = None
     kernels_note: str = ""
+    timeline: TimelineState | None = None
 
     @_lazy
     def finite(self) -> bool:
@@ -605,6 +622,8 @@ class SimLoop:
         )
         self._views = ViewPreparer()
         self._view_settings = ViewSettings()
+        self._timeline = Timeline()  # the replay and the ghost (smr_viz.app.timeline)
+        self._replay_views = ReplayViews()
         self._load(scenario)
 
     # ---- public API (any thread) ----------------------------------------------------------
@@ -669,8 +688,8 @@ class SimLoop:
 
     # ---- the loop -------------------------------------------------------------------------
     def _load(self, scenario: Scenario) -> None:
-        capacity = int(HISTORY_WINDOW / (10 * scenario.config.dt)) + 8
-        sim = scenario.simulator(record_every=10, capacity=capacity, backend=LIVE.backend)
+        sim = scenario.simulator(record_every=10, capacity=history_capacity(scenario.config.dt), backend=LIVE.backend)
+        self._end_timeline()
         self._scenario = scenario
         self._sim = sim
         self._pending_robot: RobotParams | None = None
@@ -688,6 +707,8 @@ class SimLoop:
         try:
             self._follow_kernels()
             self._drain()
+            if self._timeline.replay is not None:
+                self._timeline.replay.advance(wall)
             advanced = 0.0
             if not self._paused and not self._sim.stopped:
                 advanced, self._carry = self._advance(wall, self._carry, period)
@@ -767,7 +788,11 @@ class SimLoop:
 
     def _apply(self, cmd: Command) -> None:
         sim = self._sim
-        if isinstance(cmd, SetGains):
+        if isinstance(cmd, TIMELINE_COMMANDS) or (
+            self._timeline.replaying and isinstance(cmd, (SetPaused, Step, Kick))
+        ):
+            self._apply_timeline(cmd)
+        elif isinstance(cmd, SetGains):
             self._set(cmd, "these gains", sim.set_gains, sim.gains, cmd.gains)
         elif isinstance(cmd, SetConfig):
             self._set(cmd, "this configuration", sim.set_config, sim.config, cmd.config)
@@ -805,6 +830,61 @@ class SimLoop:
         else:  # pragma: no cover - a programming error
             raise TypeError(f"unknown command {cmd!r}")
 
+    def _apply_timeline(self, cmd: Command) -> None:
+        """A command of the timeline (smr_viz.app.timeline), or a transport command during a replay: Pause stops a
+        playback, Resume goes back to the live run and runs it, Step moves the instant shown, a push is refused."""
+        tl, sim = self._timeline, self._sim
+        if isinstance(cmd, (Scrub, Play)):
+            if not tl.replaying:
+                self._replay_views = ReplayViews()  # the replay's views start afresh (the live ones were shown)
+            try:
+                replay = tl.enter(sim, self._paused)
+            except ValueError as e:
+                self._refuse(cmd, "a replay", e)
+                return
+            self._paused = True  # the live run waits
+            if isinstance(cmd, Scrub):
+                replay.playing = False
+                replay.seek(cmd.t)
+            else:
+                tl.speed = cmd.speed
+                replay.play(cmd.speed)
+        elif isinstance(cmd, HoldReplay) or (isinstance(cmd, SetPaused) and cmd.paused):
+            if tl.replay is not None:
+                tl.replay.playing = False
+        elif isinstance(cmd, (BackToLive, SetPaused)):
+            if tl.replaying:
+                was_paused = tl.leave()
+                self._paused = False if isinstance(cmd, SetPaused) else was_paused
+                self._views.forget()  # the views showed the replay: send the live ones again
+        elif isinstance(cmd, Step):
+            replay = tl.replay
+            if replay is not None:
+                replay.playing = False
+                replay.seek(replay.t + max(0, int(cmd.steps)) * sim.dt)
+        elif isinstance(cmd, Kick):
+            self._refuse(cmd, "a push", ValueError("the view shows the recording; branch from here or go back to live"))
+        elif isinstance(cmd, Branch):
+            try:
+                tl.branch(sim, cmd.t)
+            except ValueError as e:
+                self._refuse(cmd, "the branch", e)
+                return
+            self._error = None
+            self._reported = False
+            self._epoch += 1
+            self._paused = False
+            self._auto_paused = False
+        elif isinstance(cmd, ForgetGhost):
+            tl.ghost = None
+            self._views.forget()
+
+    def _end_timeline(self) -> None:
+        """A new run (reset, scenario): the replay ends (the run paused or running as before it), the ghost goes."""
+        if self._timeline.replaying:
+            self._paused = self._timeline.leave()
+        self._timeline.clear()
+
     def _change(self, cmd: Change) -> None:
         sim = self._sim
         current: Any = {
@@ -837,6 +917,7 @@ class SimLoop:
             robot, self._pending_robot = self._pending_robot, None
             self._set(SetRobot(robot), "these robot parameters", sim.set_robot, sim.robot, robot)
         sim.reset(self._pending_initial)
+        self._end_timeline()
         self._pending_initial = None
         self._error = None
         self._reported = False
@@ -883,6 +964,8 @@ class SimLoop:
         sim = self._sim
         if self._error is not None:
             return "error"
+        if self._timeline.replaying:
+            return "replay"
         if sim.stopped:
             return sim.status
         if self._paused:
@@ -900,12 +983,14 @@ class SimLoop:
         events: tuple[tuple[str, str], ...] = ()
         refused: tuple[Command, ...] = ()
         stable_status, stable, stable_error, verdict = self._stable(sim.robot, sim.gains)
+        replay = self._timeline.replay
+        t, state = (replay.t, replay.state) if replay is not None else (sim.t, sim.state)
         if take_events:
             events, self._events = tuple(self._events), []
             refused, self._refused = tuple(self._refused), []
         return Frame(
-            t=sim.t,
-            state=sim.state,
+            t=t,
+            state=state,
             params=sim.params,
             status=self._status(),
             message=message,
@@ -933,14 +1018,21 @@ class SimLoop:
             refused=refused,
             backend=sim.backend,
             kernels_note="" if sim.backend.is_compiled else (LIVE.note() or "interpreted kernels"),
+            timeline=self._timeline.state(sim, t),
         )
 
     def _publish(self) -> None:
         trace = views = None
         if self._tick % self._plot_every == 0:
-            sim = self._sim
-            trace = sim.trace(since_t=sim.t - self._view_settings.history)
-            views = self._views.prepare(trace, sim.goal, sim.robot, self._epoch, self._view_settings)
+            sim, tl = self._sim, self._timeline
+            if tl.replay is not None:  # the recording up to a little past the instant shown, with its cursor
+                trace, views = self._replay_views.prepare(
+                    tl.replay, tl.ghost, sim.goal, sim.robot, self._epoch, self._view_settings
+                )
+            else:
+                trace = sim.trace(since_t=sim.t - self._view_settings.history)
+                views = self._views.prepare(trace, sim.goal, sim.robot, self._epoch, self._view_settings)
+                views = decorate(views, tl.ghost, None)
         frame = self._make_frame(trace, views)
         with self._lock:
             self._frame = frame
@@ -959,6 +1051,8 @@ class SimLoop:
             try:
                 self._follow_kernels()
                 self._drain()
+                if self._timeline.replay is not None:
+                    self._timeline.replay.advance(wall)
                 if not self._paused and not self._sim.stopped:
                     _, carry = self._advance(wall, carry, math.inf)
                 self._check_stopped()

@@ -46,6 +46,7 @@ from .loop import SPEED_RANGE, Change, Command, Frame, Kick, LoadScenario, Reset
 from .plots import Plots
 from .scene import RobotScene
 from .senders import markdown_sender
+from .timeline_view import TimelinePanel
 
 __all__ = ["Panel", "yaw_of", "fmt_interval", "current_preset", "MAIN_WIDTH", "SIDE_WIDTH", "START_HERE"]
 
@@ -155,6 +156,8 @@ class Panel:
         self.gui_status = gui.add_markdown("starting ...")
         self.gui_warning = gui.add_markdown("", visible=False)
         self._build_transport()
+        with gui.add_folder("Timeline: replay and branch"):
+            self.timeline = TimelinePanel(gui, self._post, lambda client, why: _note(client, "Value not accepted", why))
         with gui.add_folder("Start here"):
             gui.add_markdown(START_HERE)
         with gui.add_folder("Scenario"):
@@ -366,6 +369,7 @@ class Panel:
             (self.gui_window, lambda raw: self._window(raw)),
             (self.gui_camera, self._camera_mode),
             *self.analysis.checks(),
+            *self.timeline.checks(),
         ]
         switches = (
             self.gui_bounded,
@@ -440,9 +444,7 @@ class Panel:
         self.gui_speed.on_update(
             from_client(lambda e: self._send(lambda: SetSpeed(float(self.gui_speed.value)), e.client))
         )
-        self.gui_push.on_click(
-            from_client(lambda e: self._send(lambda: Kick(float(self.gui_push_size.value)), e.client))
-        )
+        self.gui_push.on_click(from_client(self.push))
         self.gui_preset.on_update(from_client(self._preset))
         for h in (self.gui_markers, self.gui_trail, self.gui_marker_interval, self.gui_window, self.gui_show_tau):
             h.on_update(from_client(lambda e: self._send(lambda: SetView(self.read_view()), e.client)))
@@ -491,6 +493,20 @@ class Panel:
         psi, x, y = pose
         self.goal.show(Posture(psi=psi, x=x, y=y))  # echo-guarded: posts nothing
         self._send(lambda: Change("goal", (("psi", psi), ("x", x), ("y", y))), event.client)
+
+    # ---- the transport's actions (its buttons, and the hotkeys of smr_viz.app.push) ----------------------------
+    def post(self, command: Command) -> None:
+        self._post(command)
+
+    def toggle_pause(self, event: Any) -> None:
+        self._pause(event)
+
+    def step(self, event: Any) -> None:
+        self._step(event)
+
+    def push(self, event: Any) -> None:
+        """A push by the push slider's size."""
+        self._send(lambda: Kick(float(self.gui_push_size.value)), getattr(event, "client", None))
 
     def _pause(self, _event: Any) -> None:
         want = not self._last_paused
@@ -602,6 +618,7 @@ class Panel:
     def show(self, frame: Frame) -> None:
         """Status line, stability readouts and the torque budget from a frame (cheap; call at a few Hz)."""
         self._show("status", self.gui_status, _status_text(frame))
+        self.timeline.show(frame)
         if frame.paused != self._frame_paused:  # a transition (also an automatic pause on a fall)
             self._frame_paused = frame.paused
             self._last_paused = frame.paused

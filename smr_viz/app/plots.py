@@ -18,6 +18,7 @@ import numpy as np
 from .charts import Axis, RangeKeeper, axis_within, time_page, uplot_axis
 from .frames import CHART_AXES, PLOT_WINDOW, TIME_CHARTS, ViewData
 from .senders import markdown_sender, prop_sender
+from .timeline import CURSOR_SCALE, GHOST_COLUMNS
 
 __all__ = ["Plots", "COLORS", "time_axes"]
 
@@ -62,6 +63,7 @@ def time_axes(name: str, axes: tuple[Axis, ...]) -> tuple[dict[str, Any], dict[s
     spec = CHART_AXES[name]
     t = axes[0]
     scales: dict[str, Any] = {"x": {"time": False, "auto": False, "range": (t.lo, t.hi)}}
+    scales[CURSOR_SCALE] = {"auto": False, "range": (0.0, 1.0)}  # the timeline's cursor: the chart's height
     out = [{**uplot_axis(t, scale="x", side=2, label="t [s]"), "size": 34}]
     for k, ((scale, cols, _floor, _zero), axis) in enumerate(zip(spec.axes, axes[1:], strict=True)):
         scales[scale] = {"auto": False, "range": (axis.lo, axis.hi)}
@@ -73,6 +75,18 @@ def time_axes(name: str, axes: tuple[Axis, ...]) -> tuple[dict[str, Any], dict[s
             )
         )  # fmt: skip
     return scales, tuple(out)  # type: ignore[return-value]
+
+
+def timeline_series(name: str) -> tuple[dict[str, Any], ...]:
+    """The series the timeline adds after a time chart's own (:func:`smr_viz.app.timeline.decorate`): the old run
+    kept at a branch (faded and dashed, on the axes of the live series) and the cursor at the instant replayed."""
+    scale = {c: key for key, cols, _floor, _zero in CHART_AXES[name].axes for c in cols}
+    ghosts = tuple(
+        {"label": f"old run {LABELS[c].split(' [')[0]}", "stroke": f"{COLORS[c]}70", "width": 1.5, "dash": (6, 4),
+         "scale": scale[c]}
+        for c in GHOST_COLUMNS[name]
+    )  # fmt: skip
+    return (*ghosts, {"label": "replay", "stroke": "#222222", "width": 1.5, "scale": CURSOR_SCALE})
 
 
 def _initial_axes(name: str) -> tuple[Axis, ...]:
@@ -92,6 +106,8 @@ class Plots:
         self._gui = gui
         self.show_tau = False
         self._charts: dict[str, Any] = {}
+        self._series: dict[str, tuple[dict[str, Any], ...]] = {}  # each time chart's own series (t first)
+        self._width: dict[str, int] = {}  # the columns each time chart is drawing now
         self._readouts: dict[str, Any] = {}
         self._send: dict[str, Any] = {}
         self._time_chart(gui, "theta", (_series("theta", "y"), _series("theta_dot", "rate")))
@@ -136,6 +152,8 @@ class Plots:
             legend=_LEGEND, aspect=1.25, padding=PADDING,
         )  # fmt: skip
         self._charts[name] = chart
+        self._series[name] = ({"label": "t [s]"}, *series)
+        self._width[name] = len(columns)
         # straight to viser's queue, past its generic setter's casts (smr_viz.app.senders); the data are
         # fresh C-contiguous float64 arrays, the dtype viser stores them in
         self._send[name] = prop_sender(chart, "data")
@@ -175,7 +193,19 @@ class Plots:
 
     def _set_show_tau(self, show: bool) -> None:
         self.show_tau = bool(show)
-        self._charts["inputs"].series = ({"label": "t [s]"}, *self._input_series())
+        self._series["inputs"] = ({"label": "t [s]"}, *self._input_series())
+        self._charts["inputs"].series = self._series_for("inputs", self._width["inputs"])
+
+    def _series_for(self, name: str, width: int) -> tuple[dict[str, Any], ...]:
+        """A time chart's series for data of ``width`` columns: its own, and the timeline's when they are there."""
+        own = self._series[name]
+        return own if width <= len(own) else (*own, *timeline_series(name))
+
+    def _fit(self, name: str, width: int) -> None:
+        """The chart draws as many series as the data have columns (the timeline adds some while it is in use)."""
+        if self._width.get(name, width) != width:
+            self._width[name] = width
+            self._charts[name].series = self._series_for(name, width)
 
     def update(self, views: ViewData) -> None:
         """Send the charts' new data (the parts of ``views`` that changed)."""
@@ -192,7 +222,14 @@ class Plots:
             for name, data in views.charts.items():
                 send = self._send.get(name)
                 if send is not None:
-                    send(data)
+                    # more columns: the data first, then the series that draw them (a uPlot series without its
+                    # column fails in the browser); fewer: the series first
+                    if len(data) > self._width.get(name, len(data)):
+                        send(data)
+                        self._fit(name, len(data))
+                    else:
+                        self._fit(name, len(data))
+                        send(data)
         if views.xy_ranges is not None:
             self.gui_xy.scales = self._xy_scale_props(views.xy_ranges)
             if views.axes is not None and "xy" in views.axes:

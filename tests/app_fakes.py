@@ -23,6 +23,19 @@ class FakeNode:
     def on_update(self, fn):
         return fn
 
+    def on_drag(self, button: str = "left"):
+        """viser's scene on_drag: keep the callback (``drags``) for a test to call with a drag event."""
+
+        def register(fn):
+            self.drags.append(fn)
+            return fn
+
+        return register
+
+    @property
+    def drags(self) -> list:
+        return self.__dict__.setdefault("_drags", [])
+
 
 class FakeScene:
     """Records the scene calls of RobotScene (viser's scene API, without a server)."""
@@ -56,6 +69,7 @@ class FakeHandle:
         return fn
 
     on_click = on_update
+    on_trigger = on_update
 
     def __enter__(self) -> FakeHandle:
         return self

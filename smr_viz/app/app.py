@@ -31,7 +31,8 @@ from .backends import LIVE
 from .camera import CameraDirector
 from .guard import GuiGuard, OriginPolicy, origin_check
 from .loop import Frame, SimLoop
-from .panel import Panel
+from .panel import Panel, _note
+from .push import BodyPush, add_hotkeys
 from .scene import RobotScene, setup_world
 from .sweep_view import SweepView
 from .timeline_view import GhostScene
@@ -74,7 +75,10 @@ class Session:
         self.panel = Panel(gui, self.loop.post, scenario, self.scene, presets=presets, guard=guard, camera=self.camera)
         with self.panel.add_view_tab("Sweep map", "grid-dots"):
             self.sweep_view = SweepView(gui, sweeps or {}, guard)
-        self.ghost = GhostScene(scene, scenario.robot)  # the timeline's old run (smr_viz.app.timeline_view)
+        # the timeline's ghost, the drag push and the hotkeys (smr_viz.app.timeline_view, smr_viz.app.push)
+        self.ghost = GhostScene(scene, scenario.robot)
+        self.push = BodyPush(scene, self.scene, self.loop.post, lambda c, why: _note(c, "Push not accepted", why))
+        self.hotkeys = add_hotkeys(gui, self.panel)
 
     def _render(self, frame: Frame) -> None:
         if self._closed.is_set():
@@ -86,6 +90,7 @@ class Session:
                 self.panel.resync(frame)
             self.scene.update(frame)
             self.ghost.update(frame)
+            self.push.update(frame)
             self.camera.update(frame)
             if frame.views is not None:
                 self.panel.plots.update(frame.views)

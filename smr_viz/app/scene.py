@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -211,6 +212,7 @@ class RobotScene:
         self._nodes: dict[str, Any] = {}
         self._last_pose: tuple[float, ...] | None = None
         self._epoch = -1
+        self._rebuilt: list[Callable[[RobotScene], None]] = []  # told when the robot's nodes are made again
         colors = np.linspace(0.0, 1.0, TRAIL_SEGMENTS)[:, None]
         rgb = (1.0 - colors) * np.array([235.0, 235.0, 240.0]) + colors * np.array([30.0, 90.0, 220.0])
         self._trail_colors = np.repeat(rgb[:, None, :], 2, axis=1).astype(np.uint8)
@@ -277,6 +279,19 @@ class RobotScene:
         }
         self._robot = robot
         self._last_pose = None
+        for fn in self._rebuilt:
+            fn(self)
+
+    @property
+    def body_handle(self) -> Any:
+        """The body's frame (its meshes are its children): what a drag of the body grabs."""
+        return self._nodes["body"]
+
+    def on_rebuild(self, fn: Callable[[RobotScene], None]) -> None:
+        """Call ``fn(self)`` now and whenever the robot's nodes are made again (new robot parameters), e.g. to
+        attach a callback to :attr:`body_handle`."""
+        self._rebuilt.append(fn)
+        fn(self)
 
     @property
     def goal_handle(self) -> Any:

@@ -32,7 +32,9 @@ __all__ = ["TimelinePanel", "GhostScene", "GHOST_COLOR", "SCRUB_HOLD"]
 GHOST_COLOR = (235, 125, 50)  # the old run: orange, faded
 SCRUB_HOLD = 1.0  # s after a client moved the slider during which the server does not write it (unless it arrived)
 SLIDER_STEP = 0.01  # s: the recording's row interval at the default dt and sampling
-LIVE_RESOLUTION = 0.5  # s: while live, the slider's end and value are re-sent when they moved this much
+# s of wall time: while live, the slider's range and value are re-sent at most this often (each write re-renders
+# the slider in the browser, and a number being typed into its box then); at once when the end moved back
+LIVE_EVERY = 1.0
 
 
 def _round(t: float) -> float:
@@ -48,6 +50,7 @@ class TimelinePanel:
         self._note = note  # (client, why): tell a client its value was not accepted
         self._held_until = -math.inf  # the server leaves the slider alone until then (a client is dragging it)
         self._asked: float | None = None  # the instant a client asked for last
+        self._live_at = -math.inf  # when the slider was last written while live
         self._shown: dict[str, object] = {}
         self.gui_status = gui.add_markdown("**live**")
         self.gui_time = gui.add_slider(
@@ -157,8 +160,10 @@ class TimelinePanel:
         if arrived:
             self._asked, self._held_until, held = None, -math.inf, False
         last_max = self._shown.get("max")
-        stale = not isinstance(last_max, float) or abs(end - last_max) >= LIVE_RESOLUTION
-        if not held and (tl.replaying or stale):  # live: when the end moved LIVE_RESOLUTION on (or back)
+        now = time.monotonic()
+        stale = not isinstance(last_max, float) or end < last_max or now - self._live_at >= LIVE_EVERY
+        if not held and (tl.replaying or stale):
+            self._live_at = now
             hi = max(end, start + SLIDER_STEP)
             self._set("max", self.gui_time, "max", hi)  # the range only moves on: the new end first
             self._set("min", self.gui_time, "min", start)

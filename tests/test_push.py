@@ -133,11 +133,11 @@ def test_the_drag_handler_follows_a_rebuilt_robot() -> None:
     assert new is not old and old.removed and len(new.drags) == 1
 
 
-def test_hotkeys_space_s_r_p_do_what_the_buttons_do() -> None:
+def test_hotkeys_k_space_s_r_p_do_what_the_buttons_do() -> None:
     gui = FakeGui()
     session = Session(FakeScene(), gui, load_scenario("parallel-parking"), lambda t, b: None)
     commands = {h.kwargs["hotkey"]: h for method, h in gui.handles if method == "add_command"}
-    assert list(commands) == [key for key, _label, _what in HOTKEYS] == ["space", "S", "R", "P"]
+    assert list(commands) == [key for key, _label, _what in HOTKEYS] == ["K", "space", "S", "R", "P"]
     loop = session.loop
     loop.post(SetSpeed(10.0))
     loop.run_ticks(2, wall_per_tick=0.25)
@@ -147,6 +147,10 @@ def test_hotkeys_space_s_r_p_do_what_the_buttons_do() -> None:
             asyncio.run(cb(Event()))
         loop.run_ticks(1)
 
+    press("K")
+    assert loop.frame().paused
+    press("space")
+    assert not loop.frame().paused
     press("space")
     assert loop.frame().paused
     t = loop.sim.t
@@ -156,7 +160,7 @@ def test_hotkeys_space_s_r_p_do_what_the_buttons_do() -> None:
     session.panel.gui_push_size.value = 2.5
     press("P")
     assert float(loop.sim.state[7]) == before + 2.5
-    press("space")
+    press("K")
     assert not loop.frame().paused
     press("R")
     assert loop.sim.t < 0.3

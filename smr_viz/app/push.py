@@ -11,8 +11,11 @@ the run (a replay shows it, a branch keeps it, an exported scenario replays it).
 nothing.
 
 **Keys** (viser's command palette, ``gui.add_command`` with a hotkey; typing in a number box does not trigger
-them): space pauses or resumes, S steps 10 ms, R resets, P pushes by the Push slider's size. They do what the
-buttons do, through the same callbacks.
+them): K (and space) pauses or resumes, S steps 10 ms, R resets, P pushes by the Push slider's size. They do what
+the buttons do, through the same callbacks. Space is registered as viser documents it (``hotkey="space"``), but
+the client of viser 1.1.1 never fires it: in Chromium the keydown (key " ", code "Space") reaches the page, is not
+prevented, and no trigger is sent, while P and S are (its Mantine 9.5.1 ``useHotkeys`` does not match " " to
+"space"); so K, as in video players, does the same.
 """
 
 from __future__ import annotations
@@ -126,7 +129,8 @@ class BodyPush:
 
 # (hotkey, label, what it does): the actions are the panel's button callbacks
 HOTKEYS: tuple[tuple[str, str, str], ...] = (
-    ("space", "Pause / resume", "pause or resume the run (during a replay: back to the live run)"),
+    ("K", "Pause / resume", "pause or resume the run (during a replay: back to the live run)"),
+    ("space", "Pause / resume (space)", "the same as K, where the browser's viser client binds space"),
     ("S", "Step", "advance 10 ms (during a replay: the next 10 ms of the recording)"),
     ("R", "Reset", "back to the initial conditions"),
     ("P", "Push", "kick the body by the push size"),
@@ -136,6 +140,7 @@ HOTKEYS: tuple[tuple[str, str, str], ...] = (
 def add_hotkeys(gui: Any, panel: Any) -> list[Any]:
     """The commands of HOTKEYS in ``gui``'s command palette, each bound to its key and to the panel's action."""
     actions: dict[str, Callable[[Any], Any]] = {
+        "K": panel.toggle_pause,
         "space": panel.toggle_pause,
         "S": panel.step,
         "R": lambda _event: panel.post(Reset()),

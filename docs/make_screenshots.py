@@ -17,6 +17,8 @@ Starts the app on a free port, drives headless Chromium (Debian's binary, see
   app-1280x720.png       the default view on a 1280 x 720 screen
   app-phone.png          the default view on a 420 x 900 phone screen
   app-phone-plots.png    the same, the plots tab scrolled into view
+  timeline.png           the switching run branched at t = 1 s with k_d = 3, replayed at t = 4 s: the
+                         old run as the orange ghost, the cursor in every chart (also -1280x720, -phone)
 """
 
 from __future__ import annotations
@@ -32,7 +34,8 @@ from typing import Any
 from playwright.sync_api import sync_playwright
 
 from smr_viz.app.app import App
-from smr_viz.app.loop import Reset, SetPaused
+from smr_viz.app.loop import Reset, SetPaused, SetSpeed
+from smr_viz.app.timeline import Scrub
 
 DOCS = Path(__file__).resolve().parent
 BIG = {"width": 1600, "height": 1000}
@@ -159,6 +162,22 @@ def _phone_plots(page: Any, session: Any) -> None:
     page.locator(".uplot").first.scroll_into_view_if_needed()
 
 
+def _timeline(page: Any, session: Any) -> None:
+    """Branch the switching run at 1 s with k_d = 3, run on, then replay t = 4 s (smr_viz.app.timeline)."""
+    loop = session.loop
+    _restart(session)
+    loop.post(SetSpeed(4.0))
+    _wait(lambda: loop.sim.t >= 10.0)
+    loop.post(Scrub(1.0))  # posted, not typed: a slow software-rendered page may be too late for the recording
+    _wait(lambda: loop.frame().status == "replay")
+    _number(page, "k_d (dissipation)", 3.0)
+    _wait(lambda: loop.sim.gains.k_d == 3.0)
+    page.get_by_role("button", name="Branch from here").click()
+    _wait(lambda: loop.frame().status != "replay" and loop.sim.t >= 10.0)
+    loop.post(Scrub(4.0))
+    _wait(lambda: loop.frame().status == "replay" and session.ghost.robot.visible)
+
+
 SHOTS: dict[str, tuple[str, Callable[[Any, Any], None], dict[str, int]]] = {
     "app-default.png": ("parallel-parking", _at(3.0), BIG),
     "app-switching.png": ("switching", _at(6.0), BIG),
@@ -174,6 +193,9 @@ SHOTS: dict[str, tuple[str, Callable[[Any, Any], None], dict[str, int]]] = {
     "app-1280x720.png": ("parallel-parking", _at(3.0), {"width": 1280, "height": 720}),
     "app-phone.png": ("parallel-parking", _at(3.0), {"width": 420, "height": 900}),
     "app-phone-plots.png": ("parallel-parking", _phone_plots, {"width": 420, "height": 900}),
+    "timeline.png": ("switching", _timeline, BIG),
+    "timeline-1280x720.png": ("switching", _timeline, {"width": 1280, "height": 720}),
+    "timeline-phone.png": ("switching", _timeline, {"width": 420, "height": 900}),
 }
 
 

@@ -82,7 +82,7 @@ def timeline_series(name: str) -> tuple[dict[str, Any], ...]:
     kept at a branch (faded and dashed, on the axes of the live series) and the cursor at the instant replayed."""
     scale = {c: key for key, cols, _floor, _zero in CHART_AXES[name].axes for c in cols}
     ghosts = tuple(
-        {"label": f"old run {LABELS[c].split(' [')[0]}", "stroke": f"{COLORS[c]}70", "width": 1.5, "dash": (6, 4),
+        {"label": f"old run {LABELS[c].split(' [')[0]}", "stroke": f"{COLORS[c]}a0", "width": 1.5, "dash": (6, 4),
          "scale": scale[c]}
         for c in GHOST_COLUMNS[name]
     )  # fmt: skip

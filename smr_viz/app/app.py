@@ -34,10 +34,12 @@ from .classroom import Classroom, LecturerKey
 from .guard import GuiGuard, OriginPolicy, origin_check
 from .lessons_tab import LessonsTab
 from .loop import Frame, SimLoop
-from .panel import Panel
+from .panel import Panel, _note
+from .push import BodyPush, add_hotkeys
 from .scene import RobotScene, setup_world
 from .sweep_view import SweepView
 from .takehome import TakeHome
+from .timeline_view import GhostScene
 from .wakes import WakeBatch
 
 __all__ = ["App", "Session", "DEFAULT_SCENARIO", "scenario_map", "url_for"]
@@ -84,6 +86,10 @@ class Session:
             )
         with gui.add_folder("Take it home", expand_by_default=False):
             self.takehome = TakeHome(gui, self.loop.post, self.panel.load, guard)
+        # the timeline's ghost, the drag push and the hotkeys (smr_viz.app.timeline_view, smr_viz.app.push)
+        self.ghost = GhostScene(scene, scenario.robot)
+        self.push = BodyPush(scene, self.scene, self.loop.post, lambda c, why: _note(c, "Push not accepted", why))
+        self.hotkeys = add_hotkeys(gui, self.panel)
 
     def _render(self, frame: Frame) -> None:
         if self._closed.is_set():
@@ -94,6 +100,8 @@ class Session:
             if frame.refused:
                 self.panel.resync(frame)
             self.scene.update(frame)
+            self.ghost.update(frame)
+            self.push.update(frame)
             self.camera.update(frame)
             if frame.views is not None:
                 self.panel.plots.update(frame.views)

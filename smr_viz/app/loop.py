@@ -39,7 +39,22 @@ from ..scenarios import Scenario
 from ..simulator import Simulator, inputs_at, posture_error
 from ..trace import Trace
 from .backends import LIVE
-from .frames import HISTORY_WINDOW, ViewData, ViewPreparer, ViewSettings
+from .frames import ViewData, ViewPreparer, ViewSettings
+from .timeline import (
+    TIMELINE_COMMANDS,
+    BackToLive,
+    Branch,
+    ForgetGhost,
+    HoldReplay,
+    Play,
+    ReplayViews,
+    Scrub,
+    Timeline,
+    TimelineCommand,
+    TimelineState,
+    decorate,
+    history_capacity,
+)
 
 __all__ = [
     "Frame",
@@ -246,6 +261,7 @@ Command = (
     | LoadScenario
     | SetView
     | Snapshot
+    | TimelineCommand
 )
 
 
@@ -334,6 +350,7 @@ class Frame:
     refused: tuple[Command, ...] = field(default=())
     backend: Backend | None = None
     kernels_note: str = ""
+    timeline: TimelineState | None = None
 
     @_lazy
     def finite(self) -> bool:
@@ -597,7 +614,7 @@ class _Achieved:
 def live_simulator(scenario: Scenario) -> Simulator:
     """The simulator a loop runs ``scenario`` on (a row every :data:`RECORD_EVERY` steps, the views' window of
     history, the app's kernels); ValueError, naming the value, if the core refuses the scenario."""
-    capacity = int(HISTORY_WINDOW / (RECORD_EVERY * scenario.config.dt)) + 8
+    capacity = history_capacity(scenario.config.dt, RECORD_EVERY)
     return scenario.simulator(record_every=RECORD_EVERY, capacity=capacity, backend=LIVE.backend)
 
 
@@ -659,6 +676,8 @@ class SimLoop:
         )
         self._views = ViewPreparer()
         self._view_settings = ViewSettings()
+        self._timeline = Timeline()  # the replay and the ghost (smr_viz.app.timeline)
+        self._replay_views = ReplayViews()
         self._load(scenario)
 
     # ---- public API (any thread) ----------------------------------------------------------
@@ -724,6 +743,7 @@ class SimLoop:
     # ---- the loop -------------------------------------------------------------------------
     def _load(self, scenario: Scenario) -> None:
         sim = live_simulator(scenario)
+        self._end_timeline()
         self._scenario = scenario
         self._changed_at: float | None = None
         self._sim = sim
@@ -742,6 +762,8 @@ class SimLoop:
         try:
             self._follow_kernels()
             self._drain()
+            if self._timeline.replay is not None:
+                self._timeline.replay.advance(wall)
             advanced = 0.0
             if not self._paused and not self._sim.stopped:
                 advanced, self._carry = self._advance(wall, self._carry, period)
@@ -824,7 +846,11 @@ class SimLoop:
 
     def _apply(self, cmd: Command) -> None:
         sim = self._sim
-        if isinstance(cmd, SetGains):
+        if isinstance(cmd, TIMELINE_COMMANDS) or (
+            self._timeline.replaying and isinstance(cmd, (SetPaused, Step, Kick))
+        ):
+            self._apply_timeline(cmd)
+        elif isinstance(cmd, SetGains):
             self._set(cmd, "these gains", sim.set_gains, sim.gains, cmd.gains)
         elif isinstance(cmd, SetConfig):
             self._set(cmd, "this configuration", sim.set_config, sim.config, cmd.config)
@@ -865,6 +891,61 @@ class SimLoop:
         else:  # pragma: no cover - a programming error
             raise TypeError(f"unknown command {cmd!r}")
 
+    def _apply_timeline(self, cmd: Command) -> None:
+        """A command of the timeline (smr_viz.app.timeline), or a transport command during a replay: Pause stops a
+        playback, Resume goes back to the live run and runs it, Step moves the instant shown, a push is refused."""
+        tl, sim = self._timeline, self._sim
+        if isinstance(cmd, (Scrub, Play)):
+            if not tl.replaying:
+                self._replay_views = ReplayViews()  # the replay's views start afresh (the live ones were shown)
+            try:
+                replay = tl.enter(sim, self._paused)
+            except ValueError as e:
+                self._refuse(cmd, "a replay", e)
+                return
+            self._paused = True  # the live run waits
+            if isinstance(cmd, Scrub):
+                replay.playing = False
+                replay.seek(cmd.t)
+            else:
+                tl.speed = cmd.speed
+                replay.play(cmd.speed)
+        elif isinstance(cmd, HoldReplay) or (isinstance(cmd, SetPaused) and cmd.paused):
+            if tl.replay is not None:
+                tl.replay.playing = False
+        elif isinstance(cmd, (BackToLive, SetPaused)):
+            if tl.replaying:
+                was_paused = tl.leave()
+                self._paused = False if isinstance(cmd, SetPaused) else was_paused
+                self._views.forget()  # the views showed the replay: send the live ones again
+        elif isinstance(cmd, Step):
+            replay = tl.replay
+            if replay is not None:
+                replay.playing = False
+                replay.seek(replay.t + max(0, int(cmd.steps)) * sim.dt)
+        elif isinstance(cmd, Kick):
+            self._refuse(cmd, "a push", ValueError("the view shows the recording; branch from here or go back to live"))
+        elif isinstance(cmd, Branch):
+            try:
+                tl.branch(sim, cmd.t)
+            except ValueError as e:
+                self._refuse(cmd, "the branch", e)
+                return
+            self._error = None
+            self._reported = False
+            self._epoch += 1
+            self._paused = False
+            self._auto_paused = False
+        elif isinstance(cmd, ForgetGhost):
+            tl.ghost = None
+            self._views.forget()
+
+    def _end_timeline(self) -> None:
+        """A new run (reset, scenario): the replay ends (the run paused or running as before it), the ghost goes."""
+        if self._timeline.replaying:
+            self._paused = self._timeline.leave()
+        self._timeline.clear()
+
     def _change(self, cmd: Change) -> None:
         sim = self._sim
         current: Any = {
@@ -897,6 +978,7 @@ class SimLoop:
             robot, self._pending_robot = self._pending_robot, None
             self._set(SetRobot(robot), "these robot parameters", sim.set_robot, sim.robot, robot)
         sim.reset(self._pending_initial)
+        self._end_timeline()
         self._pending_initial = None
         self._changed_at = None
         self._error = None
@@ -966,6 +1048,8 @@ class SimLoop:
         sim = self._sim
         if self._error is not None:
             return "error"
+        if self._timeline.replaying:
+            return "replay"
         if sim.stopped:
             return sim.status
         if self._paused:
@@ -983,12 +1067,14 @@ class SimLoop:
         events: tuple[tuple[str, str], ...] = ()
         refused: tuple[Command, ...] = ()
         stable_status, stable, stable_error, verdict = self._stable(sim.robot, sim.gains)
+        replay = self._timeline.replay
+        t, state = (replay.t, replay.state) if replay is not None else (sim.t, sim.state)
         if take_events:
             events, self._events = tuple(self._events), []
             refused, self._refused = tuple(self._refused), []
         return Frame(
-            t=sim.t,
-            state=sim.state,
+            t=t,
+            state=state,
             params=sim.params,
             status=self._status(),
             message=message,
@@ -1016,14 +1102,21 @@ class SimLoop:
             refused=refused,
             backend=sim.backend,
             kernels_note="" if sim.backend.is_compiled else (LIVE.note() or "interpreted kernels"),
+            timeline=self._timeline.state(sim, t),
         )
 
     def _publish(self) -> None:
         trace = views = None
         if self._tick % self._plot_every == 0:
-            sim = self._sim
-            trace = sim.trace(since_t=sim.t - self._view_settings.history)
-            views = self._views.prepare(trace, sim.goal, sim.robot, self._epoch, self._view_settings)
+            sim, tl = self._sim, self._timeline
+            if tl.replay is not None:  # the recording up to a little past the instant shown, with its cursor
+                trace, views = self._replay_views.prepare(
+                    tl.replay, tl.ghost, sim.goal, sim.robot, self._epoch, self._view_settings
+                )
+            else:
+                trace = sim.trace(since_t=sim.t - self._view_settings.history)
+                views = self._views.prepare(trace, sim.goal, sim.robot, self._epoch, self._view_settings)
+                views = decorate(views, tl.ghost, None)
         frame = self._make_frame(trace, views)
         with self._lock:
             self._frame = frame
@@ -1042,6 +1135,8 @@ class SimLoop:
             try:
                 self._follow_kernels()
                 self._drain()
+                if self._timeline.replay is not None:
+                    self._timeline.replay.advance(wall)
                 if not self._paused and not self._sim.stopped:
                     _, carry = self._advance(wall, carry, math.inf)
                 self._check_stopped()

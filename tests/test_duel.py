@@ -138,7 +138,7 @@ def test_each_named_alternative_is_a_set_assignment_that_changes_what_it_names(n
     p0, p1 = (kernel_params(s.robot, s.gains, s.config, s.goal) for s in (base, alt))
     changed = {f for f in p0._fields if getattr(p0, f) != getattr(p1, f)}
     assert field in changed
-    assert changed <= {field, "lqr_theta", "lqr_varphi_dot", "lqr_theta_dot", "v_max", "omega_max", "e_max",
+    assert changed <= {field, "lqr_theta", "lqr_varphi_dot", "lqr_theta_dot", "v_max", "omega_max", "e_max", "ref_gain",
                        "substeps", "fastest_rate"}  # fmt: skip
 
 

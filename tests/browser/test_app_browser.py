@@ -12,6 +12,7 @@ import io
 import os
 import re
 import shutil
+import time
 from collections.abc import Iterator
 from typing import Any
 
@@ -121,7 +122,17 @@ def test_page_connects_and_the_robot_moves_only_while_running(browser: Any, app:
         wait_for(lambda: session.loop.frame().paused, what="the loop to pause")
         t_paused = session.loop.sim.t
         page.get_by_role("button", name="Resume").wait_for()
-        still = canvas_pixels(page)
+        # frames already on their way and the follow camera's short reframing (it may end while paused) settle
+        # first; a robot still running would never give two equal pictures 0.3 s apart
+        settled: list[np.ndarray] = [canvas_pixels(page)]
+
+        def still_for_a_moment() -> bool:
+            time.sleep(0.3)
+            settled.append(canvas_pixels(page))
+            return changed_fraction(settled[-2], settled[-1]) == 0.0
+
+        wait_for(still_for_a_moment, timeout=30, what="the paused picture to settle")
+        still = settled[-1]
         ticks = session.count
         wait_for(lambda: session.count > ticks + 30, what="30 more frames")  # ~0.5 s of a paused loop
         assert session.loop.sim.t == t_paused

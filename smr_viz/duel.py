@@ -19,7 +19,16 @@ from .settings import apply_settings
 from .simulator import RunResult, Simulator
 from .trace import Trace
 
-__all__ = ["ALTERNATIVES", "METRIC_ROWS", "metric_rows", "Duel", "Comparison", "compare", "alternative"]
+__all__ = [
+    "ALTERNATIVES",
+    "METRIC_ROWS",
+    "metric_rows",
+    "Duel",
+    "Comparison",
+    "compare",
+    "alternative",
+    "check_duel",
+]
 
 # The duel's named alternatives: a description and the settings (``--set`` assignments) that make them.
 ALTERNATIVES: dict[str, tuple[str, tuple[str, ...]]] = {
@@ -87,6 +96,18 @@ def compare(scenario: Scenario, alt: Scenario, *, record_every: int | tuple[int,
     return Comparison(scenario, alt, (sims[0].result(), sims[1].result()), (sims[0].converged(), sims[1].converged()))
 
 
+def check_duel(scenario: Scenario, alt: Scenario) -> None:
+    """Refuse (ValueError) an alternative that a duel cannot run beside ``scenario``: another dt (one clock) or
+    another initial state (one start)."""
+    if alt.config.dt != scenario.config.dt:
+        raise ValueError(
+            f"a duel runs both robots on one clock: the alternative's dt = {alt.config.dt!r} s differs from "
+            f"the scenario's {scenario.config.dt!r} s"
+        )
+    if alt.initial != scenario.initial:
+        raise ValueError("a duel starts both robots from one state: the alternative changes the initial state")
+
+
 class Duel:
     """A scenario's robot and an alternative's, stepped in lockstep: one clock, one initial state, the same pushes.
 
@@ -97,13 +118,7 @@ class Duel:
     """
 
     def __init__(self, scenario: Scenario, alt: Scenario, *, record_every: int = 10, capacity: int | None = None):
-        if alt.config.dt != scenario.config.dt:
-            raise ValueError(
-                f"a duel runs both robots on one clock: the alternative's dt = {alt.config.dt!r} s differs from "
-                f"the scenario's {scenario.config.dt!r} s"
-            )
-        if alt.initial != scenario.initial:
-            raise ValueError("a duel starts both robots from one state: the alternative changes the initial state")
+        check_duel(scenario, alt)
         self.sims: tuple[Simulator, Simulator] = (
             scenario.simulator(record_every=record_every, capacity=capacity),
             alt.simulator(record_every=record_every, capacity=capacity),

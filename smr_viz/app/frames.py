@@ -28,6 +28,7 @@ import functools
 import itertools
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -424,6 +425,9 @@ class ViewData:
     readouts: dict[str, str] | None = None
     phase: tuple[np.ndarray, np.ndarray] | None = None
     epoch: int = 0
+    # the other runs drawn over the robot's own (a duel's robot, the previous run: smr_viz.app.overlays), whose
+    # series follow the robot's in ``charts`` and ``xy``
+    overlays: tuple[Any, ...] = ()
 
 
 PHASE_EVERY = 5  # refreshes per phase trajectory (2 Hz at the default 10 Hz of the plots)

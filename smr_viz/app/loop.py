@@ -39,6 +39,7 @@ from ..simulator import Simulator, inputs_at, posture_error
 from ..trace import Trace
 from .backends import LIVE
 from .frames import HISTORY_WINDOW, ViewData, ViewPreparer, ViewSettings
+from .rival import ClearPrevious, CompareCommand, CompareFrame, Comparisons, EndDuel, KeepPrevious, StartDuel
 
 __all__ = [
     "Frame",
@@ -199,6 +200,7 @@ Command = (
     | Kick
     | LoadScenario
     | SetView
+    | CompareCommand
 )
 
 
@@ -287,6 +289,7 @@ class Frame:
     refused: tuple[Command, ...] = field(default=())
     backend: Backend | None = None
     kernels_note: str = ""
+    compare: CompareFrame | None = None  # a duel's robot B and the previous run (smr_viz.app.rival)
 
     @_lazy
     def finite(self) -> bool:
@@ -605,6 +608,7 @@ class SimLoop:
         )
         self._views = ViewPreparer()
         self._view_settings = ViewSettings()
+        self._compare = Comparisons()
         self._load(scenario)
 
     # ---- public API (any thread) ----------------------------------------------------------
@@ -626,6 +630,11 @@ class SimLoop:
     def view_settings(self) -> ViewSettings:
         """What the views show (the last :class:`SetView` applied)."""
         return self._view_settings
+
+    @property
+    def compare(self) -> Comparisons:
+        """The duel's robot B and the previous run (read it for tests; only the loop thread writes it)."""
+        return self._compare
 
     @property
     def pending_robot(self) -> RobotParams | None:
@@ -673,11 +682,22 @@ class SimLoop:
         sim = scenario.simulator(record_every=10, capacity=capacity, backend=LIVE.backend)
         self._scenario = scenario
         self._sim = sim
+        self._capacity = capacity
         self._pending_robot: RobotParams | None = None
         self._pending_initial: State | None = None
         self._error = None
         self._reported = False
         self._epoch += 1
+        self._compare.loaded()
+        self._tell(self._compare.after_reset(self._in_force(), sim.backend))  # robot B takes the new scenario along
+
+    def _in_force(self) -> Scenario:
+        """The settings in force as a scenario (robot B's base)."""
+        return Scenario.from_simulator(self._sim, self._scenario.name)
+
+    def _tell(self, note: str) -> None:
+        if note:
+            self._events.append(("Robot B", note))
 
     def _iterate(self) -> None:
         """One iteration (a frame): drain the mailbox, advance by the wall time since the last one, publish."""
@@ -689,7 +709,7 @@ class SimLoop:
             self._follow_kernels()
             self._drain()
             advanced = 0.0
-            if not self._paused and not self._sim.stopped:
+            if not self._paused and not self._compare.stopped(self._sim):
                 advanced, self._carry = self._advance(wall, self._carry, period)
             else:
                 self._carry = 0.0
@@ -713,6 +733,9 @@ class SimLoop:
         kernels = LIVE.backend
         if kernels is not self._sim.backend:
             self._sim.use_backend(kernels)
+        rival = self._compare.rival
+        if rival is not None and kernels is not rival.sim.backend:
+            rival.sim.use_backend(kernels)
 
     def _advance(self, wall: float, carry: float, period: float) -> tuple[float, float]:
         """Step the simulator by wall * speed seconds within a compute budget; returns (advanced, carry)."""
@@ -722,16 +745,17 @@ class SimLoop:
         n = int(budget / dt)
         carry = budget - n * dt
         deadline = time.perf_counter() + self._compute_share * period
-        t0 = sim.t
+        compare = self._compare
+        t0 = compare.clock(sim)
         chunk = 100
-        while n > 0 and not sim.stopped:
+        while n > 0 and not compare.stopped(sim):
             k = min(chunk, n)
-            sim.step(k)
+            compare.step(sim, k)  # with a duel, robot B too, on the same clock
             n -= k
             if time.perf_counter() > deadline:
                 carry = 0.0  # cannot keep up: drop the backlog, the run slows down
                 break
-        return sim.t - t0, carry
+        return compare.clock(sim) - t0, carry
 
     def _drain(self) -> None:
         commands, dropped, n = self._mailbox.take()
@@ -758,21 +782,34 @@ class SimLoop:
             )
         )
 
-    def _set(self, cmd: Command, what: str, setter: Callable[[Any], None], old: Any, new: Any) -> None:
+    def _set(self, cmd: Command, what: str, setter: Callable[[Any], None], old: Any, new: Any) -> bool:
         try:
             setter(new)
         except Exception as e:
             setter(old)  # the simulator's setters store before they pack: put the old value back
             self._refuse(cmd, what, e)
+            return False
+        return True
+
+    def _changed(self, group: str, ok: bool) -> None:
+        """A setting in force changed (``ok``): robot B takes it; with the previous run kept, a gain or an option
+        restarts the run (before / after, smr_viz.app.rival)."""
+        if not ok:
+            return
+        self._tell(self._compare.followed(self._in_force()))
+        if self._compare.keep and group in ("gains", "config"):
+            self._reset()
 
     def _apply(self, cmd: Command) -> None:
         sim = self._sim
+        if isinstance(cmd, (SetGains, SetConfig, Change)):
+            self._compare.before_change(sim)  # the settings the run had, should the change restart it
         if isinstance(cmd, SetGains):
-            self._set(cmd, "these gains", sim.set_gains, sim.gains, cmd.gains)
+            self._changed("gains", self._set(cmd, "these gains", sim.set_gains, sim.gains, cmd.gains))
         elif isinstance(cmd, SetConfig):
-            self._set(cmd, "this configuration", sim.set_config, sim.config, cmd.config)
+            self._changed("config", self._set(cmd, "this configuration", sim.set_config, sim.config, cmd.config))
         elif isinstance(cmd, SetGoal):
-            self._set(cmd, "this goal", sim.set_goal, sim.goal, cmd.goal)
+            self._changed("goal", self._set(cmd, "this goal", sim.set_goal, sim.goal, cmd.goal))
         elif isinstance(cmd, Change):
             self._change(cmd)
         elif isinstance(cmd, SetRobot):
@@ -783,14 +820,13 @@ class SimLoop:
             self._paused = bool(cmd.paused)
             self._auto_paused = False
         elif isinstance(cmd, Step):
-            if not sim.stopped:
-                sim.step(max(0, int(cmd.steps)))
+            self._compare.step(sim, max(0, int(cmd.steps)))
         elif isinstance(cmd, Reset):
             self._reset()
         elif isinstance(cmd, SetSpeed):
             self._speed = cmd.speed  # checked when the command was made
         elif isinstance(cmd, Kick):
-            sim.kick(cmd.theta_dot)
+            self._compare.kick(sim, cmd.theta_dot)  # with a duel, robot B too
         elif isinstance(cmd, SetView):
             self._view_settings = cmd.settings
         elif isinstance(cmd, LoadScenario):
@@ -802,8 +838,27 @@ class SimLoop:
             if self._auto_paused:
                 self._paused = False
                 self._auto_paused = False
+        elif isinstance(cmd, (StartDuel, EndDuel, KeepPrevious, ClearPrevious)):
+            self._compare_command(cmd)
         else:  # pragma: no cover - a programming error
             raise TypeError(f"unknown command {cmd!r}")
+
+    def _compare_command(self, cmd: CompareCommand) -> None:
+        """The duel and before / after (smr_viz.app.rival): a new or another robot B restarts both robots."""
+        compare = self._compare
+        if isinstance(cmd, StartDuel):
+            try:
+                compare.start(cmd, self._in_force(), self._capacity, self._sim.backend)
+            except Exception as e:  # B's settings, or a simulator that cannot run them: nothing changes
+                self._refuse(cmd, "robot B's settings", e)
+                return
+            self._reset()
+        elif isinstance(cmd, EndDuel):
+            compare.end()
+        elif isinstance(cmd, KeepPrevious):
+            compare.set_keep(cmd.keep)
+        else:
+            compare.clear()
 
     def _change(self, cmd: Change) -> None:
         sim = self._sim
@@ -821,11 +876,11 @@ class SimLoop:
             self._refuse(cmd, what, e)
             return
         if cmd.group == "gains":
-            self._set(cmd, what, sim.set_gains, sim.gains, new)
+            self._changed("gains", self._set(cmd, what, sim.set_gains, sim.gains, new))
         elif cmd.group == "config":
-            self._set(cmd, what, sim.set_config, sim.config, new)
+            self._changed("config", self._set(cmd, what, sim.set_config, sim.config, new))
         elif cmd.group == "goal":
-            self._set(cmd, what, sim.set_goal, sim.goal, new)
+            self._changed("goal", self._set(cmd, what, sim.set_goal, sim.goal, new))
         elif cmd.group == "robot":
             self._pending_robot = None if new == sim.robot else new
         else:
@@ -833,6 +888,7 @@ class SimLoop:
 
     def _reset(self) -> None:
         sim = self._sim
+        self._compare.before_reset(sim)  # with the previous run kept, this run is it
         if self._pending_robot is not None:
             robot, self._pending_robot = self._pending_robot, None
             self._set(SetRobot(robot), "these robot parameters", sim.set_robot, sim.robot, robot)
@@ -841,19 +897,32 @@ class SimLoop:
         self._error = None
         self._reported = False
         self._epoch += 1
+        self._tell(self._compare.after_reset(self._in_force(), sim.backend))  # robot B restarts with it
         if self._auto_paused:  # paused by a fall or an error: Reset resumes
             self._paused = False
             self._auto_paused = False
 
     def _check_stopped(self) -> None:
         sim = self._sim
+        rival = self._compare.rival
         if sim.stopped and not self._reported:
             self._reported = True
             title = "The body fell" if sim.status == "fallen" else "The simulation diverged"
             msg = sim.message()
-            self._pause_with(
-                title, f"{msg[:1].upper()}{msg[1:]}. The run is paused: press Reset (or change the gains first)."
-            )
+            if rival is not None and not rival.sim.stopped:  # a duel: robot B runs on
+                self._events.append((f"Robot A: {title.lower()}", f"{msg[:1].upper()}{msg[1:]}. Robot B runs on."))
+            else:
+                self._pause_with(
+                    title, f"{msg[:1].upper()}{msg[1:]}. The run is paused: press Reset (or change the gains first)."
+                )
+        if rival is not None and rival.sim.stopped and not rival.reported:
+            rival.reported = True
+            msg = rival.sim.message()
+            body = f"{rival.label}: {msg}."
+            if sim.stopped:
+                self._pause_with("Robot B stopped too", f"{body} The run is paused: press Reset.")
+            else:
+                self._events.append(("Robot B stopped", f"{body} Robot A runs on."))
 
     def _pause_with(self, title: str, body: str) -> None:
         if not self._paused:
@@ -889,7 +958,14 @@ class SimLoop:
             return "paused"
         return "converged" if sim.converged() else "running"
 
-    def _make_frame(self, trace: Trace | None, views: ViewData | None = None, *, take_events: bool = True) -> Frame:
+    def _make_frame(
+        self,
+        trace: Trace | None,
+        views: ViewData | None = None,
+        *,
+        take_events: bool = True,
+        compare: CompareFrame | None = None,
+    ) -> Frame:
         sim = self._sim
         pending = tuple(
             name
@@ -933,15 +1009,19 @@ class SimLoop:
             refused=refused,
             backend=sim.backend,
             kernels_note="" if sim.backend.is_compiled else (LIVE.note() or "interpreted kernels"),
+            compare=compare,
         )
 
     def _publish(self) -> None:
         trace = views = None
+        sim = self._sim
         if self._tick % self._plot_every == 0:
-            sim = self._sim
+            if self._compare.restyle():  # robot B or the previous run came or went: send every view again
+                self._views.forget()
             trace = sim.trace(since_t=sim.t - self._view_settings.history)
             views = self._views.prepare(trace, sim.goal, sim.robot, self._epoch, self._view_settings)
-        frame = self._make_frame(trace, views)
+        views, compare = self._compare.frame(sim, views, trace, self._view_settings, sim.goal)
+        frame = self._make_frame(trace, views, compare=compare)
         with self._lock:
             self._frame = frame
         if self._render is not None:
@@ -959,7 +1039,7 @@ class SimLoop:
             try:
                 self._follow_kernels()
                 self._drain()
-                if not self._paused and not self._sim.stopped:
+                if not self._paused and not self._compare.stopped(self._sim):
                     _, carry = self._advance(wall, carry, math.inf)
                 self._check_stopped()
                 self._publish()

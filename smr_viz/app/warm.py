@@ -21,6 +21,7 @@ from ..scenarios import Scenario, load_scenario
 from .app import DEFAULT_SCENARIO, Session
 from .backends import save_signatures
 from .loop import Change, Kick, Reset, SetSpeed, Step
+from .rival import EndDuel, KeepPrevious, StartDuel
 
 __all__ = ["warm_up", "main"]
 
@@ -61,6 +62,21 @@ def warm_up(scn: Scenario) -> None:
     loop.sim.metrics()
     if frame.status == "error" or not math.isfinite(frame.t):
         raise RuntimeError(f"the app's views failed on {scn.name!r}: {frame.message}")
+    # a duel's robot B and a previous run kept (smr_viz.app.rival): their views, pushes and restarts
+    loop.post(SetSpeed(10.0))
+    loop.post(StartDuel(("balance=lqr",), "B: LQR baseline"))
+    loop.post(KeepPrevious(True))
+    loop.run_ticks(60)
+    loop.post(Kick(0.5))
+    loop.post(Change("gains", (("k_d", scn.gains.k_d * 1.02),)))  # restarts both, keeps the run so far
+    loop.run_ticks(60)
+    loop.post(Reset())
+    loop.run_ticks(12)
+    loop.post(EndDuel())
+    loop.post(KeepPrevious(False))
+    frame = loop.run_ticks(12)
+    if frame.status == "error" or not math.isfinite(frame.t):
+        raise RuntimeError(f"the duel's views failed on {scn.name!r}: {frame.message}")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -29,6 +29,7 @@ from . import tabs
 from .admission import Gate
 from .backends import LIVE
 from .camera import CameraDirector
+from .duel_view import DuelView
 from .guard import GuiGuard, OriginPolicy, origin_check
 from .loop import Frame, SimLoop
 from .panel import Panel
@@ -73,6 +74,12 @@ class Session:
         self.panel = Panel(gui, self.loop.post, scenario, self.scene, presets=presets, guard=guard, camera=self.camera)
         with self.panel.add_view_tab("Sweep map", "grid-dots"):
             self.sweep_view = SweepView(gui, sweeps or {}, guard)
+        # the controller duel and before / after, in folders after the scenario's
+        order = getattr(self.panel.gui_description, "order", None)
+        self.duel = DuelView(
+            scene, gui, self.loop.post, self.panel.shown_scenario, self.panel.read_gains, scenario.gains,
+            guard=guard, atomic=atomic, order=float(order) + 0.5 if isinstance(order, (int, float)) else None,
+        )  # fmt: skip
 
     def _render(self, frame: Frame) -> None:
         if self._closed.is_set():
@@ -82,7 +89,9 @@ class Session:
         with self._atomic():
             if frame.refused:
                 self.panel.resync(frame)
+                self.duel.resync(frame)
             self.scene.update(frame)
+            self.duel.update(frame)
             self.camera.update(frame)
             if frame.views is not None:
                 self.panel.plots.update(frame.views)
@@ -92,6 +101,7 @@ class Session:
                 self._status_at = now
                 self.panel.show(frame)
                 self.sweep_view.show(frame)
+                self.duel.show(frame)
         self._count += 1
         for title, body in frame.events:
             self._notify(title, body)

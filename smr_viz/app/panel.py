@@ -318,6 +318,14 @@ class Panel:
     def read_robot(self, over: Mapping[str, Any] | None = None) -> RobotParams:
         return self.robot.read(over)
 
+    def shown_scenario(self) -> Scenario:
+        """The scenario in force with the values the inputs show (robot parameters and initial conditions as the
+        next reset applies them)."""
+        return self._scenario.replace(
+            robot=self.read_robot(), gains=self.read_gains(), config=self.read_config(), initial=self.read_initial(),
+            goal=self.read_goal(),
+        )  # fmt: skip
+
     def read_config(self, over: Mapping[str, Any] | None = None) -> SimConfig:
         v = {
             "bounded": self.gui_bounded.value,

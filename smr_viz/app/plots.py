@@ -17,6 +17,7 @@ import numpy as np
 
 from .charts import Axis, RangeKeeper, axis_within, time_page, uplot_axis
 from .frames import CHART_AXES, PLOT_WINDOW, TIME_CHARTS, ViewData
+from .overlays import OverlayStyle, overlay_series, xy_overlay_series
 from .senders import markdown_sender, prop_sender
 
 __all__ = ["Plots", "COLORS", "time_axes"]
@@ -54,10 +55,10 @@ def _series(column: str, scale: str, **kw: Any) -> dict[str, Any]:
     return {"label": LABELS[column], "stroke": COLORS[column], "width": 1.5, "scale": scale, **kw}
 
 
-def time_axes(name: str, axes: tuple[Axis, ...]) -> tuple[dict[str, Any], dict[str, Any]]:
+def time_axes(name: str, axes: tuple[Axis, ...], *, plain: bool = False) -> tuple[dict[str, Any], dict[str, Any]]:
     """(scales, axes) props of time chart ``name`` for its axes (time, then each value axis): every range fixed
     with the given ticks; time in seconds below, the first value axis on the left, a second on the right in
-    its series' colour. (A fixed time range, moved in steps by the server: with an auto-ranged time axis viser's
+    its series' colour (``plain``: in the text's, when colours name runs: a duel). (A fixed time range, moved in steps by the server: with an auto-ranged time axis viser's
     client loses the range when a chart is rebuilt for new value ranges.)"""
     spec = CHART_AXES[name]
     t = axes[0]
@@ -69,7 +70,7 @@ def time_axes(name: str, axes: tuple[Axis, ...]) -> tuple[dict[str, Any], dict[s
         out.append(
             uplot_axis(
                 axis, scale=scale, side=3 if k == 0 else 1, label=LABELS[cols[0]] if two else "u [N m]",
-                stroke=COLORS[cols[0]] if two else None,
+                stroke=COLORS[cols[0]] if two and not plain else None,
             )
         )  # fmt: skip
     return scales, tuple(out)  # type: ignore[return-value]
@@ -91,6 +92,7 @@ class Plots:
     def __init__(self, gui: Any) -> None:
         self._gui = gui
         self.show_tau = False
+        self.overlays: tuple[OverlayStyle, ...] = ()  # the other runs drawn over the robot's (smr_viz.app.overlays)
         self._charts: dict[str, Any] = {}
         self._readouts: dict[str, Any] = {}
         self._send: dict[str, Any] = {}
@@ -124,7 +126,21 @@ class Plots:
 
     def add_lyapunov(self, gui: Any) -> Any:
         """The Lyapunov functions' chart (E_c of the balance law, F of the posture law), in the current container."""
-        return self._time_chart(gui, "lyapunov", (_series("E_c", "y"), _series("F", "F")))
+        return self._time_chart(gui, "lyapunov", self._own_series("lyapunov"))
+
+    def _own_series(self, name: str) -> tuple[dict[str, Any], ...]:
+        if name == "theta":
+            return (_series("theta", "y"), _series("theta_dot", "rate"))
+        if name == "inputs":
+            return self._input_series()
+        return (_series("E_c", "y"), _series("F", "F"))
+
+    def _restyle(self, overlays: tuple[OverlayStyle, ...]) -> None:
+        """Draw the other runs of ``overlays`` over the robot's own series from now on (no other run: its own only)."""
+        self.overlays = overlays
+        for name, chart in self._charts.items():
+            chart.series = ({"label": "t [s]"}, *overlay_series(name, self._own_series(name), overlays))
+        self.gui_xy.series = xy_overlay_series(self._xy_series(), overlays)
 
     def _time_chart(self, gui: Any, name: str, series: tuple[dict[str, Any], ...]) -> Any:
         columns = TIME_CHARTS[name].columns
@@ -175,19 +191,23 @@ class Plots:
 
     def _set_show_tau(self, show: bool) -> None:
         self.show_tau = bool(show)
-        self._charts["inputs"].series = ({"label": "t [s]"}, *self._input_series())
+        own = self._input_series()
+        self._charts["inputs"].series = ({"label": "t [s]"}, *overlay_series("inputs", own, self.overlays))
 
     def update(self, views: ViewData) -> None:
         """Send the charts' new data (the parts of ``views`` that changed)."""
         if views.settings.show_tau != self.show_tau:
             self._set_show_tau(views.settings.show_tau)
+        if views.overlays != self.overlays:
+            self._restyle(views.overlays)
+        plain = any(not s.faded for s in self.overlays)
         if views.axes is not None:
             for name, axes in views.axes.items():
                 if name == "xy":
                     continue  # with its ranges, below
                 chart = self._charts.get(name)
                 if chart is not None:
-                    chart.scales, chart.axes = time_axes(name, axes)
+                    chart.scales, chart.axes = time_axes(name, axes, plain=plain)
         if views.charts is not None:
             for name, data in views.charts.items():
                 send = self._send.get(name)

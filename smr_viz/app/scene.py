@@ -106,14 +106,14 @@ def wheel_mesh(robot: RobotParams) -> dict[str, trimesh.Trimesh]:
     return {"tyre": tyre, "spokes": _merge(spokes, SPOKE)}
 
 
-def body_mesh(robot: RobotParams) -> dict[str, trimesh.Trimesh]:
+def body_mesh(robot: RobotParams, color: tuple[int, int, int, int] = BODY) -> dict[str, trimesh.Trimesh]:
     """The body in its own frame (origin on the axle): a box whose centre, the CoM, is ell above the axle.
 
     A green panel marks the front (+x, the driving direction) and a black disc the CoM.
     """
     d = _dims(robot)
     ell = robot.ell
-    box = _colored(trimesh.creation.box(extents=(d["body_d"], d["body_w"], d["body_h"])), BODY)
+    box = _colored(trimesh.creation.box(extents=(d["body_d"], d["body_w"], d["body_h"])), color)
     box.apply_translation((0.0, 0.0, ell))
     front = _colored(
         trimesh.creation.box(extents=(0.02 * d["body_d"] + 0.004, 0.8 * d["body_w"], 0.5 * d["body_h"])), FRONT
@@ -134,9 +134,9 @@ def axle_mesh(robot: RobotParams) -> trimesh.Trimesh:
     )
 
 
-def robot_meshes(robot: RobotParams) -> dict[str, Any]:
-    """{"body": {part: mesh}, "wheel": {part: mesh}, "axle": mesh}, each part one colour."""
-    return {"body": body_mesh(robot), "wheel": wheel_mesh(robot), "axle": axle_mesh(robot)}
+def robot_meshes(robot: RobotParams, body: tuple[int, int, int, int] = BODY) -> dict[str, Any]:
+    """{"body": {part: mesh}, "wheel": {part: mesh}, "axle": mesh}, each part one colour (the body's ``body``)."""
+    return {"body": body_mesh(robot, body), "wheel": wheel_mesh(robot), "axle": axle_mesh(robot)}
 
 
 def marker_mesh(robot: RobotParams) -> trimesh.Trimesh:
@@ -201,7 +201,14 @@ def setup_world(scene: Any, *, cheap_lighting: bool, extent: int = 8) -> None:
 
 
 class RobotScene:
-    """The nodes of one robot in a viser scene (``server.scene`` or a client's ``client.scene``)."""
+    """The nodes of one robot in a viser scene (``server.scene`` or a client's ``client.scene``).
+
+    A subclass may draw another robot (a duel's second one: :mod:`smr_viz.app.duel_view`) in its own body colour
+    and trail colour, without a goal of its own (``with_goal``)."""
+
+    body_color: tuple[int, int, int, int] = BODY
+    trail_rgb: tuple[float, float, float] = (30.0, 90.0, 220.0)
+    with_goal = True
 
     def __init__(self, scene: Any, robot: RobotParams, *, prefix: str = "", atomic: Any = None) -> None:
         self._scene = scene
@@ -212,9 +219,12 @@ class RobotScene:
         self._last_pose: tuple[float, ...] | None = None
         self._epoch = -1
         colors = np.linspace(0.0, 1.0, TRAIL_SEGMENTS)[:, None]
-        rgb = (1.0 - colors) * np.array([235.0, 235.0, 240.0]) + colors * np.array([30.0, 90.0, 220.0])
+        rgb = (1.0 - colors) * np.array([235.0, 235.0, 240.0]) + colors * np.array(self.trail_rgb)
         self._trail_colors = np.repeat(rgb[:, None, :], 2, axis=1).astype(np.uint8)
-        self._add_goal(robot)
+        self._goal: Any = None
+        self._goal_mesh: Any = None
+        if self.with_goal:
+            self._add_goal(robot)
         self._build(robot)
 
     def _name(self, path: str) -> str:
@@ -240,7 +250,7 @@ class RobotScene:
                 handle.remove()
         self._nodes = {}
         sc = self._scene
-        meshes = robot_meshes(robot)
+        meshes = robot_meshes(robot, self.body_color)
         n = self._nodes
         n["robot"] = sc.add_frame(self._name("/robot"), show_axes=False, position=(0.0, 0.0, robot.r))
         n["body"] = sc.add_frame(self._name("/robot/body"), show_axes=False)

@@ -9,7 +9,7 @@ gives both runs' summaries with units, read through :func:`smr_viz.duel.metric_r
 ``smr-viz compare`` prints). Every value is tried by the core before it reaches an input (the GUI guard): a
 refused one is put back and the client told why.
 
-**Before / after.** Tick *keep the previous run when I change a gain*: a change of a gain or an option then
+**Before / after.** Tick *keep previous run*: a change of a gain or an option then
 starts the run again and the run before it stays, faded, as a path and a pale robot in the scene and as pale
 series in the charts, until *clear* (or the box is unticked).
 
@@ -58,7 +58,7 @@ _WORDS = {
 B_GAINS = ("sigma", "kappa", "k_d")
 MAX_TEXT = 400  # characters of typed settings
 RIVAL_BODY = (224, 100, 30, 255)
-PREVIOUS_COLOR = (120, 140, 190)
+PREVIOUS_COLOR = (150, 150, 155)  # grey: apart from the trail (blue) and the markers
 LABEL_HEIGHT = 0.25  # m above the body's top
 
 
@@ -123,6 +123,14 @@ class RivalScene(RobotScene):
 
     def show_trail(self, segments: np.ndarray) -> None:
         self._send["trail"](segments)
+
+    def remove(self) -> None:
+        """Remove B's nodes (the robot's frame takes its children along)."""
+        for key in ("robot", "trail", "markers"):
+            node = self._nodes.get(key)
+            if node is not None:
+                node.remove()
+        self._nodes = {}
 
 
 class DuelView:
@@ -190,12 +198,13 @@ class DuelView:
             self.gui_table.visible = False
         with gui.add_folder("Before / after", order=None if order is None else order + 0.25, expand_by_default=False):
             self.gui_keep = gui.add_checkbox(
-                "keep the previous run when I change a gain", False,
+                "keep previous run", False,
                 hint="a gain or option change restarts the run and keeps the run before it, faded",
             )  # fmt: skip
             gui.add_html(explain_html(
-                "Then a change of a gain or an option starts the run again and the run before stays faded in "
-                "the scene and the plots, so you see what the change did. Reset keeps it too."
+                "Keep the previous run when I change a gain: the change starts the run again and the run before "
+                "stays faded (grey in the scene, pale in the plots), so you see what the change did. Reset keeps "
+                "it too."
             ))  # fmt: skip
             self.gui_clear = gui.add_button("Clear the previous run", hint="remove the faded run")
             self.gui_previous_info = gui.add_markdown(" ")

@@ -258,7 +258,7 @@ def test_both_robots_are_in_the_scene_and_in_every_chart_named_in_the_legends() 
     assert len(plots.gui_xy.series) == 6 and [s["label"] for s in plots.gui_xy.series[4:]] == ["B path", "B"]
     loop.post(EndDuel())
     loop.run_ticks(12)
-    assert scene.nodes["/duel_b/robot/body/shell"].removed and scene.nodes["/duel/label_b"].removed
+    assert scene.nodes["/duel_b/robot"].removed and scene.nodes["/duel/label_b"].removed  # its frame, children and all
     assert len(plots.gui_theta.series) == 3 and plots.overlays == ()
 
 

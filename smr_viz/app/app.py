@@ -31,6 +31,7 @@ from .admission import Gate
 from .backends import LIVE
 from .camera import CameraDirector
 from .classroom import Classroom, LecturerKey
+from .duel_view import DuelView
 from .guard import GuiGuard, OriginPolicy, origin_check
 from .lessons_tab import LessonsTab
 from .loop import Frame, SimLoop
@@ -90,6 +91,12 @@ class Session:
         self.ghost = GhostScene(scene, scenario.robot)
         self.push = BodyPush(scene, self.scene, self.loop.post, lambda c, why: _note(c, "Push not accepted", why))
         self.hotkeys = add_hotkeys(gui, self.panel)
+        # the controller duel and before / after, in folders after the scenario's
+        order = getattr(self.panel.gui_description, "order", None)
+        self.duel = DuelView(
+            scene, gui, self.loop.post, self.panel.shown_scenario, self.panel.read_gains, scenario.gains,
+            guard=guard, atomic=atomic, order=float(order) + 0.5 if isinstance(order, (int, float)) else None,
+        )  # fmt: skip
 
     def _render(self, frame: Frame) -> None:
         if self._closed.is_set():
@@ -99,9 +106,11 @@ class Session:
         with self._atomic():
             if frame.refused:
                 self.panel.resync(frame)
+                self.duel.resync(frame)
             self.scene.update(frame)
             self.ghost.update(frame)
             self.push.update(frame)
+            self.duel.update(frame)
             self.camera.update(frame)
             if frame.views is not None:
                 self.panel.plots.update(frame.views)
@@ -112,6 +121,7 @@ class Session:
                 self._status_at = now
                 self.panel.show(frame)
                 self.sweep_view.show(frame)
+                self.duel.show(frame)
         self._count += 1
         for title, body in frame.events:
             self._notify(title, body)

@@ -421,3 +421,42 @@ def test_nothing_compiles_in_the_stepping_thread_with_a_duel_and_a_previous_run(
     assert result["kernels"] == "<compiled kernels>", result["note"]  # the warm-up ran the duel's views too
     stepping = [name for thread, name in result["compiled"] if thread == "sim-loops"]  # the stepping thread
     assert stepping == [], stepping
+
+
+def test_a_duel_beside_the_timeline_draws_as_many_series_as_columns_and_refuses_a_branch() -> None:
+    """The duel and the timeline in one chart: the series always match the data; starting robot B restarts the
+    run (the timeline's ghost goes); a branch while robot B runs is refused with the reason (B cannot go back
+    with A) and changes nothing; a replay's charts show the recording alone, with the cursor, and robot B's series
+    come back with the live run."""
+    from smr_viz.app.loop import SetSpeed
+    from smr_viz.app.timeline import BackToLive, Branch, Scrub
+
+    scn = load_scenario("switching")
+    session = Session(FakeScene(), FakeGui(), scn, lambda t, b: None)
+    loop, plots = session.loop, session.panel.plots
+    loop.post(SetSpeed(10.0))
+    loop.run_ticks(3, wall_per_tick=0.25)
+    loop.post(Branch(2.0))  # one robot: the branch is taken and its old run kept as the ghost
+    loop.run_ticks(12)
+    assert loop._timeline.ghost is not None
+    loop.post(LQR)
+    loop.run_ticks(24)
+    assert loop._timeline.ghost is None  # robot B restarted the run
+    for chart in (plots.gui_theta, plots.gui_inputs):
+        assert len(chart.series) == len(chart.data)
+    assert any(s["label"].startswith("B ") for s in plots.gui_theta.series[1:])
+    t_before, b_t = loop.sim.t, loop.compare.rival.sim.t  # type: ignore[union-attr]
+    loop.post(Branch(1.0))
+    frame = loop.run_ticks(1)
+    assert any(isinstance(c, Branch) for c in frame.refused)
+    assert loop.sim.t >= t_before and loop.compare.rival.sim.t >= b_t  # type: ignore[union-attr]
+    assert loop._timeline.ghost is None
+    loop.post(Scrub(1.0))  # a replay: the charts show the recording alone, with the cursor
+    loop.run_ticks(12)
+    labels = [s["label"] for s in plots.gui_theta.series[1:]]
+    assert len(plots.gui_theta.series) == len(plots.gui_theta.data)
+    assert labels[-1] == "replay" and not any(lab.startswith("B ") for lab in labels)
+    loop.post(BackToLive())
+    loop.run_ticks(12)
+    assert len(plots.gui_theta.series) == len(plots.gui_theta.data)
+    assert any(s["label"].startswith("B ") for s in plots.gui_theta.series[1:])

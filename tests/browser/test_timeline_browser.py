@@ -10,6 +10,7 @@ own hook for end-to-end tests), the charts' data as uPlot holds them (``window._
 from __future__ import annotations
 
 import math
+import time
 from typing import Any
 
 import numpy as np
@@ -156,6 +157,13 @@ def test_a_drag_of_the_robot_body_pushes_it_and_the_hotkeys_work(browser: Any) -
         page.get_by_role("button", name="Pause").click()
         wait_for(lambda: loop.frame().paused, what="the loop to pause")
         client = client_of(app, session)
+
+        def camera_still() -> bool:  # the follow camera may be reframing when the run pauses: let it end
+            before = (tuple(client.camera.position), tuple(client.camera.look_at))
+            time.sleep(0.5)
+            return (tuple(client.camera.position), tuple(client.camera.look_at)) == before
+
+        wait_for(camera_still, timeout=30, what="the camera to hold still")
         x = loop.sim.state
         robot = loop.sim.robot
         # the body's middle, half way up (the body leans by theta about the axle)

@@ -33,6 +33,37 @@ def wait_for(pred: Callable[[], Any], timeout: float = 20.0, what: str = "condit
     raise AssertionError(f"timed out after {timeout:g} s waiting for {what}")
 
 
+# The start of a script run in a fresh interpreter (:func:`run_app_script`) that records every kernel compiled, or
+# loaded from numba's cache, with the name of the thread that did it: ``compiled``, a list of (thread, kernel).
+COMPILE_SPY = r"""
+import json, os, sys, threading, time
+from numba.core import dispatcher, sigutils
+
+compiled = []
+original = dispatcher.Dispatcher.compile
+
+def spy(self, sig):
+    args, _ = sigutils.normalize_signature(sig)
+    if tuple(args) not in self.overloads:  # a first call: compiled here, or loaded from the cache here
+        compiled.append((threading.current_thread().name, self.py_func.__qualname__))
+    return original(self, sig)
+
+dispatcher.Dispatcher.compile = spy
+"""
+
+
+def run_app_script(script: str, env: dict[str, str] | None = None) -> dict[str, Any]:
+    """Run ``script`` (it takes a free port as its argument) in a fresh interpreter; the JSON of its last line."""
+    import json
+
+    out = subprocess.run(
+        [sys.executable, "-c", script, str(free_port())],
+        capture_output=True, text=True, cwd=ROOT, timeout=600, env={**os.environ, **(env or {})},
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr[-2000:]
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
 def port_is_free(port: int) -> bool:
     with socket.socket() as s:
         s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)

@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 import pytest
 from app_fakes import Event, FakeGui, FakeScene
+from helpers import COMPILE_SPY, run_app_script
 
 from smr_viz.app.app import Session
 from smr_viz.app.duel_view import CHOICES, metrics_table, parse_settings, table_cells
@@ -353,20 +354,9 @@ def test_with_a_duel_and_keep_a_gain_change_restarts_both_and_b_follows_with_its
 
 
 # ---- nothing compiles in the stepping thread with a duel and a previous run -----------------------------------
-_DUEL_SCRIPT = r"""
-import json, sys, threading, time
-from numba.core import dispatcher, sigutils
-
-compiled = []
-original = dispatcher.Dispatcher.compile
-
-def spy(self, sig):
-    args, _ = sigutils.normalize_signature(sig)
-    if tuple(args) not in self.overloads:  # a first call: compiled here, or loaded from the cache here
-        compiled.append((threading.current_thread().name, self.py_func.__qualname__))
-    return original(self, sig)
-
-dispatcher.Dispatcher.compile = spy
+_DUEL_SCRIPT = (
+    COMPILE_SPY
+    + r"""
 from smr_viz.app.app import App
 from smr_viz.app.backends import LIVE
 from smr_viz.app.loop import Change, Kick, Reset, SetSpeed
@@ -399,24 +389,13 @@ print(json.dumps({"compiled": compiled, "rival": rival is not None and rival.sim
                   "note": LIVE.note(),
                   "previous": loop.compare._previous is not None, "table": "peak" in table}))
 """
+)
 
 
 def test_nothing_compiles_in_the_stepping_thread_with_a_duel_and_a_previous_run() -> None:
     """As tests/test_server.py's check, with robot B and the previous run drawn: their views use the array helpers
     in the layouts the app's own views use (or numpy), so the stepping thread never compiles or loads a kernel."""
-    import json
-    import os
-    import subprocess
-    import sys
-
-    from helpers import ROOT, free_port
-
-    out = subprocess.run(
-        [sys.executable, "-c", _DUEL_SCRIPT, str(free_port())], capture_output=True, text=True, cwd=ROOT,
-        timeout=600, env=dict(os.environ),
-    )  # fmt: skip
-    assert out.returncode == 0, out.stderr[-2000:]
-    result = json.loads(out.stdout.strip().splitlines()[-1])
+    result = run_app_script(_DUEL_SCRIPT)
     assert result["rival"] and result["previous"] and result["table"]
     assert result["kernels"] == "<compiled kernels>", result["note"]  # the warm-up ran the duel's views too
     stepping = [name for thread, name in result["compiled"] if thread == "sim-loops"]  # the stepping thread

@@ -3,19 +3,25 @@
 from __future__ import annotations
 
 import json
-import os
 import pathlib
 import shutil
 import signal
 import socket
-import subprocess
-import sys
 import time
 from pathlib import Path
 from typing import Any
 
 import pytest
-from helpers import ROOT, connect, free_port, load_server_module, port_is_free, server_process, wait_for
+from helpers import (
+    COMPILE_SPY,
+    connect,
+    free_port,
+    load_server_module,
+    port_is_free,
+    run_app_script,
+    server_process,
+    wait_for,
+)
 
 from smr_viz.app.app import App
 from smr_viz.scenarios import load_scenario
@@ -23,20 +29,9 @@ from smr_viz.scenarios import load_scenario
 pytestmark = pytest.mark.filterwarnings("ignore:Queued a .* on a closed connection:UserWarning")
 
 
-_NO_COMPILE_IN_THE_STEPPING_THREAD = r"""
-import json, os, sys, threading, time
-from numba.core import dispatcher, sigutils
-
-compiled = []
-original = dispatcher.Dispatcher.compile
-
-def spy(self, sig):
-    args, _ = sigutils.normalize_signature(sig)
-    if tuple(args) not in self.overloads:  # a first call: compiled here, or loaded from the cache here
-        compiled.append((threading.current_thread().name, self.py_func.__qualname__))
-    return original(self, sig)
-
-dispatcher.Dispatcher.compile = spy
+_NO_COMPILE_IN_THE_STEPPING_THREAD = (
+    COMPILE_SPY
+    + r"""
 t0 = time.monotonic()
 from smr_viz.app.app import App
 from smr_viz.app.backends import LIVE
@@ -70,6 +65,7 @@ app.stop()
 print(json.dumps({"t": t, "state": state_at_start, "first": first, "switched": switched, "compiled": compiled,
                   "compiled_here": LIVE.compiled_here}))
 """
+)
 
 
 # ---- the server ------------------------------------------------------------------------------------------
@@ -226,12 +222,7 @@ def test_server_py_refuses_two_scenario_files_of_one_name(tmp_path: Path, capsys
 
 
 def _run_app_script(env: dict[str, str]) -> dict[str, Any]:
-    out = subprocess.run(
-        [sys.executable, "-c", _NO_COMPILE_IN_THE_STEPPING_THREAD, str(free_port())],
-        capture_output=True, text=True, cwd=ROOT, timeout=600, env={**os.environ, **env},
-    )  # fmt: skip
-    assert out.returncode == 0, out.stderr[-2000:]
-    return json.loads(out.stdout.strip().splitlines()[-1])
+    return run_app_script(_NO_COMPILE_IN_THE_STEPPING_THREAD, env)
 
 
 def test_nothing_compiles_in_the_stepping_thread() -> None:

@@ -585,12 +585,7 @@ class Panel:
         self._scenario = scn
         self._show_preset(scn.name)
         self.gui_description.content = scn.description or ""
-        self.gains.show(scn.gains)
-        self.goal.show(scn.goal)
-        self.initial.show(scn.initial)
-        self.robot.show(scn.robot)
-        self._show_config(scn.config)
-        self._scene.set_goal_pose(scn.goal.psi, scn.goal.x, scn.goal.y)
+        self.show_values(scn)
         self._post(LoadScenario(scn))
 
     def show_values(self, scn: Scenario) -> None:

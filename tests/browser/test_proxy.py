@@ -25,8 +25,8 @@ from typing import Any
 import pytest
 import websockets.exceptions
 from helpers import ROOT, free_port, port_is_free, wait_for
-from playwright.sync_api import sync_playwright
 from rawclient import open_websocket
+from test_app_browser import browser  # noqa: F401 (a fixture)
 
 from smr_viz.app import tabs
 
@@ -46,20 +46,6 @@ def nginx() -> str:
             pytest.fail(message + " (SMR_VIZ_REQUIRE_NGINX is set, as in .ci/run)")
         pytest.skip(message)
     return exe
-
-
-@pytest.fixture(scope="module")
-def browser() -> Iterator[Any]:
-    exe = shutil.which("chromium")
-    if exe is None:
-        message = "Debian's chromium is needed for the browser tests: apt-get install -y chromium"
-        if _required("SMR_VIZ_REQUIRE_BROWSER"):
-            pytest.fail(message + " (SMR_VIZ_REQUIRE_BROWSER is set, as in .ci/run)")
-        pytest.skip(message)
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=exe)
-        yield b
-        b.close()
 
 
 @pytest.fixture(scope="module")
@@ -128,7 +114,7 @@ class _Reader:
         self._thread.join(timeout)
 
 
-def open_browser(browser: Any, port: int) -> tuple[Any, Any]:
+def open_browser(browser: Any, port: int) -> tuple[Any, Any]:  # noqa: F811
     """A new browser (its own cookies and storage) on the hall, with its robot running: (context, page)."""
     context = browser.new_context(viewport={"width": 1100, "height": 760})
     page = context.new_page()
@@ -182,7 +168,8 @@ def handshake_status(port: int, origin: str) -> int:
 
 
 def test_two_browsers_on_two_servers_keep_their_robots_and_survive_a_server_restart(
-    browser: Any, hall: tuple[int, list[str]]
+    browser: Any,  # noqa: F811
+    hall: tuple[int, list[str]],
 ) -> None:
     port, log = hall
     # the Origin check works behind the proxy: its own pages are accepted, a foreign page is refused

@@ -509,3 +509,50 @@ def test_a_check_that_fails_unexpectedly_still_refuses(bounded_app: App) -> None
         client.set_value(uuid_of(k_d), 0.5)
         (note,) = wait_for(lambda: refusals(client, 0), what="the refusal")
         assert "k_d" in note["body"] and k_d.value == session.loop.sim.gains.k_d == 0.8
+
+
+def test_every_input_of_a_tab_takes_any_hostile_value_and_the_robot_keeps_running(bounded_app: App) -> None:
+    """Beyond the parameter controls above: every input the tab has (the duel's, the timeline's, the lessons', the
+    take-home folder's, the analyses', the sweep map's) gets every hostile value of its kind from a raw client. The
+    server-side values stay of their kind and finite, the robot's loop never ends in an error, and the tab still
+    steps its robot afterwards."""
+    import math
+
+    from smr_viz.app.loop import LoadScenario, SetPaused
+    from smr_viz.app.timeline import BackToLive
+    from smr_viz.scenarios import load_scenario
+
+    client, session = connect(bounded_app)
+    inputs = dict(session.panel._gui._gui_input_handle_from_uuid)
+    fields = [h for h in inputs.values() if not h._impl.is_button]
+    assert len(fields) >= 40, len(fields)  # the whole tab, not only the parameter folders
+    kinds = {uuid_of(h): type(h.value) for h in fields}
+    sent = 0
+    with client:
+        for handle in fields:
+            for raw in hostile_values(handle):
+                client.set_value(uuid_of(handle), raw)
+                sent += 1
+            wait_for(
+                lambda: session.loop.frame().status != "error",
+                timeout=10,
+                what=f"{getattr(handle, 'label', uuid_of(handle))}: no error",
+            )
+        frames = session.count
+        wait_for(lambda: session.count > frames + 10, timeout=30, what="the tab still drawn")
+        for handle in fields:
+            kind, value = kinds[uuid_of(handle)], handle.value
+            assert type(value) is kind or (kind in (int, float) and type(value) in (int, float)), (handle, value)
+            if isinstance(value, float):
+                assert math.isfinite(value), (handle, value)
+        assert session.loop.frame().status != "error", session.loop.frame().message
+        frames = session.count  # the flood's commands applied (or refused past the mailbox's bound) first
+        wait_for(lambda: session.count > frames + 30, timeout=30, what="30 more frames")
+        # the values it accepted may well make a robot that falls at once (they are in range, not sensible):
+        # the scenario loaded again runs
+        session.loop.post(BackToLive())
+        session.loop.post(LoadScenario(load_scenario("switching-saturated")))
+        session.loop.post(SetPaused(False))
+        t0 = session.loop.sim.t
+        wait_for(lambda: session.loop.sim.t > t0 + 0.1, timeout=30, what="the robot to run again")
+    print(f"\n{sent} hostile values over {len(fields)} inputs")
